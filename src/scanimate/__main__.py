@@ -1,0 +1,3 @@
+from scanimate.cli import main
+
+raise SystemExit(main())

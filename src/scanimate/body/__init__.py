@@ -1,0 +1,17 @@
+"""Body models (open anny24, user-supplied SMPL), kinematics and linear blend skinning."""
+
+from scanimate.body.loaders import load_anny24, load_body_model, load_smpl
+from scanimate.body.model import BodyModel, BodyOutput
+from scanimate.body.skeleton import JOINT_NAMES, NUM_JOINTS, PARENTS, vitruvian_pose
+
+__all__ = [
+    "BodyModel",
+    "BodyOutput",
+    "JOINT_NAMES",
+    "NUM_JOINTS",
+    "PARENTS",
+    "load_anny24",
+    "load_body_model",
+    "load_smpl",
+    "vitruvian_pose",
+]

@@ -1,0 +1,247 @@
+"""Kinematics and linear blend skinning as small pure tensor functions.
+
+Shape names used throughout: ``B`` batch (frames), ``N`` points, ``V`` body vertices,
+``J`` joints (24), ``K`` shape coefficients. Units are metres and radians. Rotations act on
+column vectors (x' = R x). A "transform" is a (4, 4) rigid or affine matrix in homogeneous
+coordinates.
+
+Spaces:
+  * rest space: the body model's rest pose (T-pose), where its vertices and joints are defined;
+  * canonical space: the body in a chosen canonical pose (scanimate's default is the
+    Vitruvian pose of :func:`scanimate.body.skeleton.vitruvian_pose`);
+  * posed space: the body in pose theta with the global rotation and translation removed
+    (see :func:`remove_global` / :func:`apply_global`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import roma
+import torch
+from torch import Tensor
+
+
+def axis_angle_to_matrix(axis_angle: Tensor) -> Tensor:
+    """Rodrigues' formula. (..., 3) axis-angle, radians, right-handed -> (..., 3, 3)."""
+    return roma.rotvec_to_rotmat(axis_angle)
+
+
+def matrix_to_axis_angle(rotation: Tensor) -> Tensor:
+    """(..., 3, 3) rotation matrix -> (..., 3) axis-angle with angle in [0, pi]."""
+    return roma.rotmat_to_rotvec(rotation)
+
+
+def make_transform(rotation: Tensor, translation: Tensor) -> Tensor:
+    """(..., 3, 3) linear part and (..., 3) translation -> (..., 4, 4) homogeneous transform."""
+    top = torch.cat([rotation, translation[..., :, None]], dim=-1)
+    bottom = torch.zeros_like(top[..., :1, :])
+    bottom[..., 0, 3] = 1.0
+    return torch.cat([top, bottom], dim=-2)
+
+
+def invert_rigid(transform: Tensor) -> Tensor:
+    """Inverse of a (..., 4, 4) rigid transform, using R^T (exact for rotations only)."""
+    rot_t = transform[..., :3, :3].transpose(-1, -2)
+    return make_transform(rot_t, -(rot_t @ transform[..., :3, 3:4])[..., 0])
+
+
+def pose_to_matrices(pose: Tensor) -> Tensor:
+    """(B, J*3) or (B, J, 3) axis-angle pose -> (B, J, 3, 3) local joint rotations."""
+    if pose.dim() == 2:
+        pose = pose.reshape(pose.shape[0], -1, 3)
+    return axis_angle_to_matrix(pose)
+
+
+def forward_kinematics(
+    rotations: Tensor, rest_joints: Tensor, parents: Sequence[int] | np.ndarray
+) -> tuple[Tensor, Tensor]:
+    """World transforms of the joints for local rotations about the rest joint positions.
+
+    The joint frames are aligned with the world at rest, so G_j = G_parent [R_j | J_j - J_parent]
+    and G_root = [R_root | J_root].
+
+    Args:
+        rotations: (B, J, 3, 3) local rotation of each joint.
+        rest_joints: (B, J, 3) or (J, 3) joint positions in rest space.
+        parents: (J,) parent index per joint, -1 for the root; parents precede children.
+
+    Returns:
+        world: (B, J, 4, 4) joint frames in posed space (translation = posed joint position).
+        posed_joints: (B, J, 3).
+    """
+    batch = rotations.shape[0]
+    rest_joints = rest_joints.expand(batch, -1, -1)
+    offsets = rest_joints.clone()
+    par = [int(p) for p in parents]
+    offsets[:, 1:] = rest_joints[:, 1:] - rest_joints[:, par[1:]]
+    local = make_transform(rotations, offsets)
+    chain = [local[:, 0]]
+    for j in range(1, len(par)):
+        chain.append(chain[par[j]] @ local[:, j])
+    world = torch.stack(chain, dim=1)
+    return world, world[:, :, :3, 3]
+
+
+def skinning_transforms(world: Tensor, rest_joints: Tensor) -> Tensor:
+    """Transforms that carry rest-space points to posed space: A_j = G_j [I | -J_j].
+
+    Args:
+        world: (B, J, 4, 4) from :func:`forward_kinematics`.
+        rest_joints: (B, J, 3) or (J, 3).
+
+    Returns:
+        (B, J, 4, 4).
+    """
+    rest_joints = rest_joints.expand(world.shape[0], -1, -1)
+    rot = world[..., :3, :3]
+    trans = world[..., :3, 3] - (rot @ rest_joints[..., None])[..., 0]
+    return make_transform(rot, trans)
+
+
+def pose_transforms(
+    pose: Tensor, rest_joints: Tensor, parents: Sequence[int] | np.ndarray
+) -> tuple[Tensor, Tensor]:
+    """Skinning transforms from rest space for an axis-angle pose.
+
+    Args:
+        pose: (B, J*3) or (B, J, 3) axis-angle, radians; joint 0 is the global orientation.
+        rest_joints: (B, J, 3) or (J, 3).
+        parents: (J,).
+
+    Returns:
+        transforms: (B, J, 4, 4), rest -> posed.
+        posed_joints: (B, J, 3).
+    """
+    world, posed_joints = forward_kinematics(pose_to_matrices(pose), rest_joints, parents)
+    return skinning_transforms(world, rest_joints), posed_joints
+
+
+def bone_transforms(
+    pose: Tensor,
+    rest_joints: Tensor,
+    parents: Sequence[int] | np.ndarray,
+    canonical_pose: Tensor | None = None,
+) -> Tensor:
+    """Bone transforms relative to a canonical pose: T_j = A_j(pose) A_j(canonical)^-1.
+
+    Args:
+        pose: (B, J*3) axis-angle.
+        rest_joints: (B, J, 3) or (J, 3).
+        parents: (J,).
+        canonical_pose: (J*3,) or (B, J*3) axis-angle; None means the rest pose (T_j = A_j).
+
+    Returns:
+        (B, J, 4, 4), canonical -> posed.
+    """
+    posed, _ = pose_transforms(pose, rest_joints, parents)
+    if canonical_pose is None:
+        return posed
+    canonical_pose = canonical_pose.to(pose).reshape(-1, pose.reshape(pose.shape[0], -1).shape[1])
+    canonical_pose = canonical_pose.expand(pose.shape[0], -1)
+    canon, _ = pose_transforms(canonical_pose, rest_joints, parents)
+    return posed @ invert_rigid(canon)
+
+
+def blend_transforms(weights: Tensor, transforms: Tensor) -> Tensor:
+    """Per-point blended transform sum_j w_j T_j.
+
+    Args:
+        weights: (B, N, J) or (N, J) skinning weights (rows sum to 1).
+        transforms: (B, J, 4, 4).
+
+    Returns:
+        (B, N, 4, 4).
+    """
+    if weights.dim() == 2:
+        return torch.einsum("nj,bjrc->bnrc", weights, transforms)
+    return torch.einsum("bnj,bjrc->bnrc", weights, transforms)
+
+
+def apply_transform(points: Tensor, transforms: Tensor) -> Tensor:
+    """(B, N, 3) points and (B, N, 4, 4) per-point transforms -> (B, N, 3)."""
+    return (transforms[..., :3, :3] @ points[..., None])[..., 0] + transforms[..., :3, 3]
+
+
+def lbs(points: Tensor, weights: Tensor, transforms: Tensor) -> Tensor:
+    """Linear blend skinning x' = (sum_j w_j T_j) x.
+
+    Args:
+        points: (B, N, 3) or (N, 3) points in the space the transforms start from.
+        weights: (B, N, J) or (N, J).
+        transforms: (B, J, 4, 4).
+
+    Returns:
+        (B, N, 3).
+    """
+    points = points.expand(transforms.shape[0], -1, -1)
+    return apply_transform(points, blend_transforms(weights, transforms))
+
+
+def inverse_lbs(points: Tensor, weights: Tensor, transforms: Tensor) -> Tensor:
+    """Undo :func:`lbs` for points whose weights are known: x = M^-1 (x' - t), M t blended.
+
+    Args:
+        points: (B, N, 3) skinned points.
+        weights: (B, N, J) or (N, J) their skinning weights.
+        transforms: (B, J, 4, 4) the transforms the points were skinned with.
+
+    Returns:
+        (B, N, 3).
+    """
+    blended = blend_transforms(weights, transforms)
+    lin = blended[..., :3, :3]
+    rhs = (points.expand(transforms.shape[0], -1, -1) - blended[..., :3, 3])[..., None]
+    return torch.linalg.solve(lin, rhs)[..., 0]
+
+
+def lbs_normals(normals: Tensor, weights: Tensor, transforms: Tensor) -> Tensor:
+    """Map unit normals with the blended linear block, then renormalise. Shapes as :func:`lbs`."""
+    blended = blend_transforms(weights, transforms)[..., :3, :3]
+    out = (blended @ normals.expand(transforms.shape[0], -1, -1)[..., None])[..., 0]
+    return torch.nn.functional.normalize(out, dim=-1)
+
+
+def inverse_lbs_normals(normals: Tensor, weights: Tensor, transforms: Tensor) -> Tensor:
+    """Map skinned unit normals back with the inverse blended linear block; renormalised."""
+    blended = blend_transforms(weights, transforms)[..., :3, :3]
+    rhs = normals.expand(transforms.shape[0], -1, -1)[..., None]
+    out = torch.linalg.solve(blended, rhs)[..., 0]
+    return torch.nn.functional.normalize(out, dim=-1)
+
+
+def remove_global(
+    points: Tensor, global_orient: Tensor, root_joint: Tensor, transl: Tensor
+) -> Tensor:
+    """World space -> posed space: undo the root rotation about the rest root joint and the
+    translation, x_p = R0^T (x - t - J0) + J0.
+
+    Args:
+        points: (B, N, 3) world points.
+        global_orient: (B, 3) axis-angle of joint 0.
+        root_joint: (B, 3) rest position of joint 0.
+        transl: (B, 3).
+
+    Returns:
+        (B, N, 3).
+    """
+    rot = axis_angle_to_matrix(global_orient)
+    centred = points - (transl + root_joint)[:, None]
+    return centred @ rot + root_joint[:, None]
+
+
+def apply_global(
+    points: Tensor, global_orient: Tensor, root_joint: Tensor, transl: Tensor
+) -> Tensor:
+    """Posed space -> world space, the inverse of :func:`remove_global`:
+    x = R0 (x_p - J0) + J0 + t. Shapes as :func:`remove_global`."""
+    rot = axis_angle_to_matrix(global_orient)
+    centred = points - root_joint[:, None]
+    return centred @ rot.transpose(-1, -2) + (root_joint + transl)[:, None]
+
+
+def rotate_directions(directions: Tensor, global_orient: Tensor, inverse: bool = False) -> Tensor:
+    """Rotate (B, N, 3) directions (normals) by the (B, 3) root rotation, or its inverse."""
+    rot = axis_angle_to_matrix(global_orient)
+    return directions @ rot if inverse else directions @ rot.transpose(-1, -2)
