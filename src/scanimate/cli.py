@@ -20,6 +20,7 @@ from scanimate.errors import ScanimateError
 COMMANDS: dict[str, tuple[str, str]] = {
     "synth": ("scanimate.synth.command", "synthesise a scanned subject with ground truth"),
     "info": ("scanimate.data.command", "summarise a subject directory"),
+    "demo": ("scanimate.demo", "run the main job on the built-in default subject"),
 }
 
 

@@ -57,10 +57,11 @@ def pose_to_matrices(pose: Tensor) -> Tensor:
 def forward_kinematics(
     rotations: Tensor, rest_joints: Tensor, parents: Sequence[int] | np.ndarray
 ) -> tuple[Tensor, Tensor]:
-    """World transforms of the joints for local rotations about the rest joint positions.
+    """Skinning transforms (rest -> posed) for local rotations about the rest joint positions.
 
-    The joint frames are aligned with the world at rest, so G_j = G_parent [R_j | J_j - J_parent]
-    and G_root = [R_root | J_root].
+    The joint frames are aligned with the world at rest, so each joint rotates its subtree about
+    its own rest position: A_j = A_parent [R_j | J_j - R_j J_j] and A_root = [R_root | J_0 - R J_0].
+    Composing in this form keeps the rest pose exact (A_j = I bit for bit when R_j = I).
 
     Args:
         rotations: (B, J, 3, 3) local rotation of each joint.
@@ -68,36 +69,21 @@ def forward_kinematics(
         parents: (J,) parent index per joint, -1 for the root; parents precede children.
 
     Returns:
-        world: (B, J, 4, 4) joint frames in posed space (translation = posed joint position).
-        posed_joints: (B, J, 3).
+        transforms: (B, J, 4, 4), A_j, carrying rest-space points to posed space.
+        posed_joints: (B, J, 3), A_j J_j.
     """
-    batch = rotations.shape[0]
-    rest_joints = rest_joints.expand(batch, -1, -1)
-    offsets = rest_joints.clone()
+    rest_joints = rest_joints.expand(rotations.shape[0], -1, -1)
     par = [int(p) for p in parents]
-    offsets[:, 1:] = rest_joints[:, 1:] - rest_joints[:, par[1:]]
-    local = make_transform(rotations, offsets)
+    about_joint = (rest_joints[..., None] - rotations @ rest_joints[..., None])[..., 0]
+    local = make_transform(rotations, about_joint)
     chain = [local[:, 0]]
     for j in range(1, len(par)):
         chain.append(chain[par[j]] @ local[:, j])
-    world = torch.stack(chain, dim=1)
-    return world, world[:, :, :3, 3]
-
-
-def skinning_transforms(world: Tensor, rest_joints: Tensor) -> Tensor:
-    """Transforms that carry rest-space points to posed space: A_j = G_j [I | -J_j].
-
-    Args:
-        world: (B, J, 4, 4) from :func:`forward_kinematics`.
-        rest_joints: (B, J, 3) or (J, 3).
-
-    Returns:
-        (B, J, 4, 4).
-    """
-    rest_joints = rest_joints.expand(world.shape[0], -1, -1)
-    rot = world[..., :3, :3]
-    trans = world[..., :3, 3] - (rot @ rest_joints[..., None])[..., 0]
-    return make_transform(rot, trans)
+    transforms = torch.stack(chain, dim=1)
+    posed_joints = (transforms[..., :3, :3] @ rest_joints[..., None])[..., 0] + transforms[
+        ..., :3, 3
+    ]
+    return transforms, posed_joints
 
 
 def pose_transforms(
@@ -114,8 +100,7 @@ def pose_transforms(
         transforms: (B, J, 4, 4), rest -> posed.
         posed_joints: (B, J, 3).
     """
-    world, posed_joints = forward_kinematics(pose_to_matrices(pose), rest_joints, parents)
-    return skinning_transforms(world, rest_joints), posed_joints
+    return forward_kinematics(pose_to_matrices(pose), rest_joints, parents)
 
 
 def bone_transforms(
@@ -167,6 +152,9 @@ def apply_transform(points: Tensor, transforms: Tensor) -> Tensor:
 def lbs(points: Tensor, weights: Tensor, transforms: Tensor) -> Tensor:
     """Linear blend skinning x' = (sum_j w_j T_j) x.
 
+    Evaluated as x + (sum_j w_j (T_j - I)) x, which equals the above for weights summing to 1
+    and returns the input bit for bit when every T_j is the identity (the rest pose).
+
     Args:
         points: (B, N, 3) or (N, 3) points in the space the transforms start from.
         weights: (B, N, J) or (N, J).
@@ -176,7 +164,8 @@ def lbs(points: Tensor, weights: Tensor, transforms: Tensor) -> Tensor:
         (B, N, 3).
     """
     points = points.expand(transforms.shape[0], -1, -1)
-    return apply_transform(points, blend_transforms(weights, transforms))
+    eye = torch.eye(4, dtype=transforms.dtype, device=transforms.device)
+    return points + apply_transform(points, blend_transforms(weights, transforms - eye))
 
 
 def inverse_lbs(points: Tensor, weights: Tensor, transforms: Tensor) -> Tensor:

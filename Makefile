@@ -1,0 +1,31 @@
+# Quick start: `make demo` (install + main job on the built-in default), `make test` (install + tests).
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+OUT ?= out/demo
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint install clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	# the CPU build of torch (a local wheel on these machines; never a CUDA build)
+	$(PY) -m pip install --quiet torch==2.13.0
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(PY) -m scanimate demo --out $(OUT)
+
+test: $(STAMP)
+	$(PY) -m ruff check src tests scripts
+	$(PY) -m pytest
+
+lint: $(STAMP)
+	$(PY) -m ruff check src tests scripts
+
+clean:
+	rm -rf $(VENV) out build *.egg-info
