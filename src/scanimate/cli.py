@@ -20,6 +20,7 @@ from scanimate.errors import ScanimateError
 COMMANDS: dict[str, tuple[str, str]] = {
     "synth": ("scanimate.synth.command", "synthesise a scanned subject with ground truth"),
     "info": ("scanimate.data.command", "summarise a subject directory"),
+    "train": ("scanimate.train.command", "train the avatar's stages on a subject"),
     "demo": ("scanimate.demo", "run the main job on the built-in default subject"),
 }
 
@@ -47,7 +48,13 @@ def _format_warning(message, category, filename, lineno, line=None) -> str:
 def main(argv: list[str] | None = None) -> int:
     warnings.formatwarning = _format_warning
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    # key=value overrides may come after options; argparse leaves those as extras
+    if extra and hasattr(args, "overrides") and all("=" in e and not e.startswith("-")
+                                                    for e in extra):
+        args.overrides = list(args.overrides or []) + extra
+    elif extra:
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(message)s",

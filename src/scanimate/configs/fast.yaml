@@ -1,0 +1,12 @@
+# Sized for 2 CPU cores: the skinning stages of the default synthetic subject in about 2 min.
+skinning:
+  net:
+    widths: [128, 128, 128]
+  batch_frames: 4
+  scan_points: 2000
+  body_points: 2000
+  smooth_triangles: 500
+  pretrain:
+    epochs: 10
+  joint:
+    epochs: 20

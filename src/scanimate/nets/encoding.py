@@ -1,0 +1,66 @@
+"""Input encodings: box normalisation and sinusoidal positional encoding."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor, nn
+
+
+def normalize_to_box(points: Tensor, box: Tensor) -> Tensor:
+    """Map points into [-1, 1]^3 by an axis-aligned box.
+
+    Args:
+        points: (B, N, 3) or (N, 3).
+        box: (2, 3) min/max corners, or (B, 2, 3) one box per batch item.
+
+    Returns:
+        Same shape as ``points``; inside the box -> [-1, 1].
+    """
+    if box.dim() == 2:
+        lo, hi = box[0], box[1]
+    else:
+        lo, hi = box[:, None, 0], box[:, None, 1]
+    return 2.0 * (points - lo) / (hi - lo) - 1.0
+
+
+def enlarge_box(box: Tensor, fraction: float) -> Tensor:
+    """Grow a (..., 2, 3) box by ``fraction`` of its size on each side."""
+    size = box[..., 1, :] - box[..., 0, :]
+    return torch.stack([box[..., 0, :] - fraction * size, box[..., 1, :] + fraction * size], -2)
+
+
+def points_box(points: Tensor) -> Tensor:
+    """Axis-aligned bounding box (B, 2, 3) of (B, N, 3) points (or (2, 3) of (N, 3))."""
+    return torch.stack([points.amin(dim=-2), points.amax(dim=-2)], dim=-2)
+
+
+class PositionalEncoding(nn.Module):
+    """gamma(x) = (x, sin(2^0 pi x), cos(2^0 pi x), ..., sin(2^(L-1) pi x), cos(2^(L-1) pi x)).
+
+    Args:
+        num_freqs: L, the number of octaves.
+        include_input: keep x itself in front.
+        in_dim: size of the last input dimension (3 for points).
+    """
+
+    def __init__(self, num_freqs: int, include_input: bool = True, in_dim: int = 3):
+        super().__init__()
+        self.num_freqs = num_freqs
+        self.include_input = include_input
+        self.in_dim = in_dim
+        self.register_buffer(
+            "freqs", math.pi * 2.0 ** torch.arange(num_freqs, dtype=torch.float32), persistent=False
+        )
+
+    @property
+    def out_dim(self) -> int:
+        return self.in_dim * (2 * self.num_freqs + int(self.include_input))
+
+    def forward(self, x: Tensor) -> Tensor:
+        """(..., D) -> (..., D * (2L + 1)) (or 2L without the input)."""
+        scaled = x[..., None, :] * self.freqs[:, None]  # (..., L, D)
+        parts = [torch.sin(scaled), torch.cos(scaled)]
+        enc = torch.stack(parts, dim=-2).flatten(-3)  # (..., L*2*D)
+        return torch.cat([x, enc], dim=-1) if self.include_input else enc

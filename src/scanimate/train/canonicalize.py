@@ -1,0 +1,110 @@
+"""Canonicalising the scans (METHOD.md section 3): inverse LBS of every scan vertex with g^s,
+then removal of the triangles the warp distorted.
+
+A triangle is dropped when any canonical edge is longer than ``stretch`` (4) times its posed
+length, shorter than ``shrink`` (0.1) times it, or when it touches a hole's boundary.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from scanimate.train.scan_data import PosedScan
+
+
+@dataclass
+class CanonicalScan:
+    """One scan carried to canonical space.
+
+    Attributes:
+        id: frame id.
+        vertices: (N, 3) canonical vertices.
+        faces: (F, 3) the scan's faces.
+        keep: (F,) bool, triangles kept after the distortion filter.
+        colors: (N, 3) or None.
+        weights: (N, 24) g^s weights used for the warp.
+    """
+
+    id: str
+    vertices: Tensor
+    faces: Tensor
+    keep: Tensor
+    colors: Tensor | None
+    weights: Tensor
+
+    @property
+    def kept_area_fraction(self) -> float:
+        return kept_area_fraction(self.vertices, self.faces, self.keep)
+
+
+def edge_lengths(vertices: Tensor, faces: Tensor) -> Tensor:
+    """(F, 3) lengths of edges (0-1, 1-2, 2-0) of each triangle."""
+    v = vertices[faces]
+    return torch.stack([(v[:, 1] - v[:, 0]).norm(dim=-1), (v[:, 2] - v[:, 1]).norm(dim=-1),
+                        (v[:, 0] - v[:, 2]).norm(dim=-1)], dim=1)
+
+
+def distortion_mask(
+    posed: Tensor, canonical: Tensor, faces: Tensor, boundary: Tensor | None = None,
+    stretch: float = 4.0, shrink: float = 0.1,
+) -> Tensor:
+    """(F,) bool, True for triangles to keep.
+
+    Args:
+        posed: (N, 3) vertices before the warp; canonical: (N, 3) after it.
+        faces: (F, 3).
+        boundary: (N,) bool, vertices on a hole's rim (their triangles are dropped), or None.
+        stretch / shrink: limits on the canonical / posed edge-length ratio.
+    """
+    before = edge_lengths(posed, faces)
+    after = edge_lengths(canonical, faces)
+    ratio = after / before.clamp_min(1e-12)
+    keep = ((ratio <= stretch) & (ratio >= shrink)).all(dim=1)
+    if boundary is not None:
+        keep &= ~boundary[faces].any(dim=1)
+    return keep
+
+
+def kept_area_fraction(vertices: Tensor, faces: Tensor, keep: Tensor) -> float:
+    v = vertices[faces]
+    area = 0.5 * torch.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0], dim=-1).norm(dim=-1)
+    return float(area[keep].sum() / area.sum().clamp_min(1e-12))
+
+
+@torch.no_grad()
+def canonicalize_scan(
+    scan: PosedScan, weights_fn, stretch: float = 4.0, shrink: float = 0.1,
+) -> CanonicalScan:
+    """Warp one scan to canonical space.
+
+    Args:
+        scan: the posed scan.
+        weights_fn: (1, N, 3) posed points -> (1, N, 24) weights (g^s with this scan's code,
+            or any other rule, e.g. the nearest-body baseline).
+    """
+    from scanimate.body import lbs
+
+    x = scan.vertices[None]
+    w = weights_fn(x)
+    canon = lbs.inverse_lbs(x, w, scan.transforms[None])[0]
+    keep = distortion_mask(scan.vertices, canon, scan.faces, scan.boundary_vertices,
+                           stretch, shrink)
+    return CanonicalScan(scan.id, canon, scan.faces, keep, scan.colors, w[0])
+
+
+def learned_weights_fn(model, scan: PosedScan):
+    """g^s of a trained :class:`~scanimate.train.skinning.SkinningModel` for one scan."""
+    index = torch.tensor([scan.index])
+    code = model.codes(index, scan.pose[None])
+    return lambda x: model.inverse_weights(x, scan.box[None], code)
+
+
+def nearest_body_weights_fn(body_weights: Tensor, scan: PosedScan):
+    """Baseline without learning: each point takes its nearest posed body vertex's weights."""
+    def fn(x: Tensor) -> Tensor:
+        idx = torch.as_tensor(scan.nearest_body(x[0].numpy()))
+        return body_weights[idx][None]
+    return fn

@@ -1,0 +1,57 @@
+"""``scanimate train SUBJECT_DIR --out RUN_DIR [--preset fast|paper] [--stages ...] [k=v ...]``."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from scanimate.errors import ConfigError, InputError
+from scanimate.train import config as C
+
+log = logging.getLogger(__name__)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("subject", type=Path, help="subject directory (scans + fits)")
+    parser.add_argument("--out", type=Path, required=True, help="run directory")
+    parser.add_argument("--preset", default="fast", help="fast (2 CPU cores) or paper")
+    parser.add_argument("--stages", default="skinning",
+                        help=f"comma-separated stages to run, from: {', '.join(C.STAGES)}")
+    parser.add_argument("--resume", action="store_true", help="continue an existing run")
+    parser.add_argument("--force", action="store_true", help="delete an existing run first")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument("overrides", nargs="*", metavar="key=value",
+                        help="config overrides, e.g. skinning.joint.epochs=5 seed=1")
+
+
+def run(args: argparse.Namespace) -> int:
+    from scanimate.train.run import Subject, prepare_run_dir, skinning_complete, train_skinning
+
+    stages = [s.strip() for s in args.stages.split(",") if s.strip()]
+    unknown = [s for s in stages if s not in C.STAGES]
+    if unknown:
+        raise ConfigError(f"unknown stage(s) {', '.join(unknown)}; choose from "
+                          f"{', '.join(C.STAGES)}")
+    if args.resume and args.force:
+        raise ConfigError("--resume and --force exclude each other")
+    for item in args.overrides:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r} is not key=value")
+    if not Path(args.subject).is_dir():
+        raise InputError("subject directory not found", args.subject)
+    cfg = C.load_config(args.preset, args.overrides)
+    run_dir = Path(args.out)
+    prepare_run_dir(run_dir, cfg, resume=args.resume, force=args.force)
+    subject = Subject.load(Path(args.subject), cfg)
+    if "skinning" in stages:
+        if args.resume and skinning_complete(run_dir):
+            print("skinning: already complete, skipped")
+        else:
+            summary = train_skinning(run_dir, subject, cfg, resume=args.resume,
+                                     progress=not args.quiet)
+            times = ", ".join(f"{k} {v:.1f} s" for k, v in summary["times"].items())
+            print(f"skinning done ({times}); kept scan area "
+                  f"{100 * summary['kept_area_fraction']:.1f} %; canonical scans in "
+                  f"{run_dir / 'canonical'}")
+    return 0

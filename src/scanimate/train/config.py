@@ -1,0 +1,59 @@
+"""The run configuration: typed dataclasses, YAML presets in ``scanimate/configs``, and
+``key=value`` overrides from the command line (omegaconf)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from scanimate.errors import ConfigError
+from scanimate.train.skinning import SkinningConfig
+
+PRESET_DIR = Path(__file__).resolve().parents[1] / "configs"
+STAGES = ("skinning",)
+
+
+@dataclass
+class RunConfig:
+    """Top-level settings of one training run."""
+
+    seed: int = 0
+    device: str = "auto"
+    """"auto" (CUDA when available), "cpu" or "cuda[:N]"."""
+    preset: str = "fast"
+    body_path: str = ""
+    """SMPL model file when the subject's body model is "smpl"."""
+    checkpoint_every: int = 200
+    skinning: SkinningConfig = field(default_factory=SkinningConfig)
+
+
+def presets() -> list[str]:
+    return sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
+
+
+def load_config(preset: str = "fast", overrides: list[str] | None = None) -> RunConfig:
+    """Defaults <- preset YAML <- ``key=value`` overrides; unknown keys are errors."""
+    path = PRESET_DIR / f"{preset}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"unknown preset {preset!r}; choose from {', '.join(presets())}")
+    base = OmegaConf.structured(RunConfig)
+    try:
+        merged = OmegaConf.merge(base, OmegaConf.load(path), {"preset": preset})
+        if overrides:
+            merged = OmegaConf.merge(merged, OmegaConf.from_dotlist(list(overrides)))
+    except OmegaConfBaseException as exc:
+        msg = str(exc).splitlines()[0]
+        raise ConfigError(f"bad configuration override: {msg}") from exc
+    return OmegaConf.to_object(merged)
+
+
+def to_yaml(cfg: RunConfig) -> str:
+    return OmegaConf.to_yaml(OmegaConf.structured(cfg))
+
+
+def from_yaml(text: str) -> RunConfig:
+    base = OmegaConf.structured(RunConfig)
+    return OmegaConf.to_object(OmegaConf.merge(base, OmegaConf.create(text)))

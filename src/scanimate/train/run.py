@@ -1,0 +1,182 @@
+"""A training run: the run directory, the stages in order, checkpoints and canonical scans.
+
+Run directory::
+
+    RUN_DIR/config.yaml                resolved configuration
+    RUN_DIR/checkpoints/skinning.pt    nets, latents, stage progress (resumable)
+    RUN_DIR/canonical/<id>.ply         canonicalised scans (all triangles, colours kept)
+    RUN_DIR/canonical/<id>.keep.npz    keep: (F,) bool, triangles kept by the distortion filter
+    RUN_DIR/skinning.json              losses and timings of the skinning stages
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from scanimate.body import BodyModel, load_body_model
+from scanimate.errors import InputError
+from scanimate.train import config as C
+from scanimate.train.canonicalize import CanonicalScan, canonicalize_scan, learned_weights_fn
+from scanimate.train.checkpoint import load_checkpoint, save_checkpoint
+from scanimate.train.scan_data import PosedScan, prepare_scans
+from scanimate.train.skinning import SkinningModel, train_stage
+from scanimate.utils.io import atomic_save_npz, atomic_write_json, atomic_write_text
+
+log = logging.getLogger(__name__)
+SKINNING_STAGES = ("pretrain", "joint")
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        return torch.device(name)
+    except RuntimeError as exc:
+        raise InputError(f"unknown device {name!r}") from exc
+
+
+@dataclass
+class Subject:
+    """What the stages read from a subject directory."""
+
+    root: Path
+    body: BodyModel
+    betas: np.ndarray
+    frames: list  # scanimate.data.dataset.Frame, train split
+
+    @classmethod
+    def load(cls, root: Path, cfg: C.RunConfig, split: str = "train") -> Subject:
+        from scanimate.data.dataset import SubjectDataset
+
+        ds = SubjectDataset(root, split=split)
+        ds.validate()
+        name = ds.meta.get("body_model", "anny24")
+        body = load_body_model(name, path=cfg.body_path or None)
+        frames = list(ds)
+        if not frames:
+            raise InputError(f"no frames in split {split!r}", root)
+        return cls(Path(root), body, np.asarray(frames[0].betas, dtype=np.float32), frames)
+
+
+def build_skinning_model(subject: Subject, cfg: C.RunConfig, num_scans: int) -> SkinningModel:
+    betas = torch.as_tensor(subject.betas) if subject.betas.size else None
+    canonical = subject.body.canonical(betas).vertices[0]
+    weights = subject.body.tensor("weights")
+    return SkinningModel(canonical, weights, num_scans, cfg.skinning.net)
+
+
+def skinning_checkpoint_path(run_dir: Path) -> Path:
+    return Path(run_dir) / "checkpoints" / "skinning.pt"
+
+
+def load_skinning(run_dir: Path, subject: Subject, cfg: C.RunConfig,
+                  device: torch.device | str = "cpu") -> tuple[SkinningModel, dict]:
+    """The trained skinning model of a run (and its checkpoint dict)."""
+    ckpt = load_checkpoint(skinning_checkpoint_path(run_dir))
+    model = build_skinning_model(subject, cfg, int(ckpt["num_scans"]))
+    try:
+        model.load_state_dict(ckpt["model"])
+    except RuntimeError as exc:
+        raise InputError("checkpoint does not match this configuration (net sizes differ)",
+                         skinning_checkpoint_path(run_dir)) from exc
+    return model.to(device), ckpt
+
+
+def train_skinning(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bool,
+                   progress: bool = True) -> dict:
+    """Stages 1 and 2, resuming from the checkpoint when asked; returns the summary."""
+    device = resolve_device(cfg.device)
+    scans = prepare_scans(subject.frames, subject.body, cfg.skinning.concave_threshold)
+    model = build_skinning_model(subject, cfg, len(scans)).to(device)
+    path = skinning_checkpoint_path(run_dir)
+    state = {"stage": 0, "iteration": 0, "optimizer": None, "times": {}}
+    if resume and path.is_file():
+        ckpt = load_checkpoint(path)
+        model.load_state_dict(ckpt["model"])
+        state.update({k: ckpt[k] for k in ("stage", "iteration", "optimizer", "times")})
+    summary: dict = {"losses": {}, "times": dict(state["times"])}
+    for s_idx, stage in enumerate(SKINNING_STAGES):
+        if s_idx < state["stage"]:
+            continue
+        start = state["iteration"] if s_idx == state["stage"] else 0
+        opt_state = state["optimizer"] if s_idx == state["stage"] else None
+        bar = tqdm(desc=f"skinning/{stage}", disable=not progress, unit="it", leave=True,
+                   mininterval=1.0)
+        t0 = time.perf_counter()
+
+        def on_step(it, total, losses, bar=bar):
+            bar.total = total
+            bar.set_postfix({k: f"{v:.4f}" for k, v in losses.items()
+                             if k in ("total", "body", "scan_prior", "position_cycle")},
+                            refresh=False)
+            bar.update(it - bar.n)
+
+        def checkpoint(it, opt, s_idx=s_idx):
+            save_checkpoint(path, {"model": model.state_dict(), "num_scans": len(scans),
+                                   "stage": s_idx, "iteration": it, "optimizer": opt,
+                                   "times": summary["times"], "complete": False})
+
+        last = train_stage(model, scans, stage, cfg.skinning, seed=cfg.seed + s_idx,
+                           start_iteration=start, optimizer_state=opt_state, on_step=on_step,
+                           checkpoint=checkpoint, checkpoint_every=cfg.checkpoint_every)
+        bar.close()
+        summary["times"][stage] = summary["times"].get(stage, 0.0) + time.perf_counter() - t0
+        summary["losses"][stage] = last
+        save_checkpoint(path, {"model": model.state_dict(), "num_scans": len(scans),
+                               "stage": s_idx + 1, "iteration": 0, "optimizer": None,
+                               "times": summary["times"], "complete": s_idx == 1})
+    t0 = time.perf_counter()
+    model.eval()
+    canon = write_canonical_scans(run_dir, model.cpu(), scans)
+    summary["times"]["canonicalize"] = time.perf_counter() - t0
+    summary["kept_area_fraction"] = float(np.mean([c.kept_area_fraction for c in canon]))
+    atomic_write_json(Path(run_dir) / "skinning.json", summary)
+    return summary
+
+
+def canonicalize_all(model: SkinningModel, scans: list[PosedScan]) -> list[CanonicalScan]:
+    return [canonicalize_scan(s, learned_weights_fn(model, s)) for s in scans]
+
+
+def write_canonical_scans(run_dir: Path, model: SkinningModel,
+                          scans: list[PosedScan]) -> list[CanonicalScan]:
+    from scanimate.data.meshio import Mesh, write_mesh
+
+    out = Path(run_dir) / "canonical"
+    out.mkdir(parents=True, exist_ok=True)
+    canon = canonicalize_all(model, scans)
+    for c in canon:
+        colors = None if c.colors is None else c.colors.numpy()
+        write_mesh(out / f"{c.id}.ply", Mesh(c.vertices.numpy().astype(np.float64),
+                                              c.faces.numpy(), colors))
+        atomic_save_npz(out / f"{c.id}.keep.npz", keep=c.keep.numpy())
+    return canon
+
+
+def skinning_complete(run_dir: Path) -> bool:
+    path = skinning_checkpoint_path(run_dir)
+    if not path.is_file():
+        return False
+    return bool(load_checkpoint(path).get("complete", False))
+
+
+def prepare_run_dir(run_dir: Path, cfg: C.RunConfig, resume: bool, force: bool) -> None:
+    """Create the run dir; an existing one needs ``resume`` or ``force``."""
+    import shutil
+
+    run_dir = Path(run_dir)
+    if run_dir.exists() and any(run_dir.iterdir()):
+        if force:
+            shutil.rmtree(run_dir)
+        elif not resume:
+            raise InputError("run directory exists; pass --resume to continue it or --force "
+                             "to start over", run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(run_dir / "config.yaml", C.to_yaml(cfg))

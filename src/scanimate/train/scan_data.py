@@ -1,0 +1,163 @@
+"""Scans in posed space, ready for the skinning stages: tensors, samplers, nearest-body priors.
+
+Posed space = world space with the fit's global rotation (about the rest root joint) and
+translation removed (METHOD.md section 1). Bone transforms map the canonical (Vitruvian) body to
+the posed body of each frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from pykdtree.kdtree import KDTree
+from torch import Tensor
+
+from scanimate.body import BodyModel, lbs, vitruvian_pose
+from scanimate.train.skinning_losses import concave_vertices
+
+
+@dataclass
+class PosedScan:
+    """One frame in posed space.
+
+    Attributes:
+        id: frame id.
+        index: row of the frame in the latent table.
+        vertices: (N, 3) float32 scan vertices, posed space.
+        faces: (F, 3) int64.
+        face_areas: (F,) float32, m^2.
+        concave_faces: (F,) bool, a corner in a concave region.
+        boundary_vertices: (N,) bool, on a hole's boundary.
+        pose: (72,) float32 with the root rotation kept (for the pose ablation / records).
+        transl: (3,) float32.
+        transforms: (24, 4, 4) float32 canonical -> posed bone transforms (root removed).
+        body_vertices: (V, 3) float32 posed body (root removed).
+        box: (2, 3) float32 posed body box.
+        colors: (N, 3) float32 or None.
+    """
+
+    id: str
+    index: int
+    vertices: Tensor
+    faces: Tensor
+    face_areas: Tensor
+    concave_faces: Tensor
+    boundary_vertices: Tensor
+    pose: Tensor
+    transl: Tensor
+    transforms: Tensor
+    body_vertices: Tensor
+    box: Tensor
+    colors: Tensor | None
+    _tree: KDTree | None = None
+
+    def nearest_body(self, points: np.ndarray) -> np.ndarray:
+        """Index (M,) of the nearest posed body vertex of (M, 3) points."""
+        if self._tree is None:
+            self._tree = KDTree(self.body_vertices.numpy().astype(np.float64))
+        _, idx = self._tree.query(np.asarray(points, dtype=np.float64), k=1)
+        return idx.astype(np.int64)
+
+
+def unique_edges(faces: Tensor) -> Tensor:
+    """(E, 2) unique undirected edges of (F, 3) triangles."""
+    e = torch.cat([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    e = torch.sort(e, dim=1).values
+    return torch.unique(e, dim=0)
+
+
+def boundary_vertex_mask(faces: Tensor, num_vertices: int) -> Tensor:
+    """(N,) bool: vertices on an edge used by exactly one triangle (a hole's rim)."""
+    e = torch.cat([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    e = torch.sort(e, dim=1).values
+    uniq, counts = torch.unique(e, dim=0, return_counts=True)
+    mask = torch.zeros(num_vertices, dtype=torch.bool)
+    border = uniq[counts == 1]
+    mask[border.flatten()] = True
+    return mask
+
+
+def vertex_normals(vertices: Tensor, faces: Tensor) -> Tensor:
+    """(N, 3) area-weighted unit vertex normals."""
+    v0, v1, v2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
+    fn = torch.cross(v1 - v0, v2 - v0, dim=-1)
+    normals = torch.zeros_like(vertices)
+    for k in range(3):
+        normals.index_add_(0, faces[:, k], fn)
+    return torch.nn.functional.normalize(normals, dim=-1)
+
+
+def face_areas(vertices: Tensor, faces: Tensor) -> Tensor:
+    v0, v1, v2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
+    return 0.5 * torch.cross(v1 - v0, v2 - v0, dim=-1).norm(dim=-1)
+
+
+def posed_body(
+    body: BodyModel, pose: Tensor, betas: Tensor | None, canonical_pose: Tensor
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Posed body (root rotation removed) and bone transforms relative to the canonical pose.
+
+    Args:
+        pose: (B, 72); betas: (K,) or None; canonical_pose: (72,).
+
+    Returns:
+        body_vertices (B, V, 3), transforms (B, 24, 4, 4) canonical -> posed, rest_joints (J, 3).
+    """
+    local = pose.clone()
+    local[:, :3] = 0.0
+    out = body.forward(local, betas)
+    rest_joints = out.rest_joints[0]
+    transforms = lbs.bone_transforms(local, rest_joints, body.parents, canonical_pose)
+    return out.vertices, transforms, rest_joints
+
+
+def prepare_scans(
+    frames, body: BodyModel, concave_threshold: float = 0.2,
+    canonical_pose: np.ndarray | None = None,
+) -> list[PosedScan]:
+    """Turn dataset frames (``scanimate.data.dataset.Frame``) into :class:`PosedScan` s."""
+    canon = torch.as_tensor(vitruvian_pose() if canonical_pose is None else canonical_pose,
+                            dtype=torch.float32)
+    scans = []
+    for i, frame in enumerate(frames):
+        pose = torch.as_tensor(frame.pose, dtype=torch.float32)[None]
+        transl = torch.as_tensor(frame.transl, dtype=torch.float32)[None]
+        betas = torch.as_tensor(frame.betas, dtype=torch.float32) if len(frame.betas) else None
+        body_v, transforms, rest_joints = posed_body(body, pose, betas, canon)
+        world = torch.as_tensor(frame.scan.vertices, dtype=torch.float32)[None]
+        verts = lbs.remove_global(world, pose[:, :3], rest_joints[None, 0], transl)[0]
+        faces = torch.as_tensor(frame.scan.faces, dtype=torch.int64)
+        normals = vertex_normals(verts, faces)
+        concave_v = concave_vertices(verts, normals, unique_edges(faces), concave_threshold)
+        colors = None
+        if frame.scan.colors is not None:
+            colors = torch.as_tensor(frame.scan.colors, dtype=torch.float32)
+        scans.append(PosedScan(
+            id=frame.id, index=i, vertices=verts, faces=faces,
+            face_areas=face_areas(verts, faces), concave_faces=concave_v[faces].any(dim=1),
+            boundary_vertices=boundary_vertex_mask(faces, verts.shape[0]),
+            pose=pose[0], transl=transl[0], transforms=transforms[0], body_vertices=body_v[0],
+            box=torch.stack([body_v[0].amin(0), body_v[0].amax(0)]), colors=colors,
+        ))
+    return scans
+
+
+def sample_surface(
+    scan: PosedScan, num_points: int, generator: torch.Generator
+) -> tuple[Tensor, Tensor]:
+    """Uniform area-weighted samples on a scan.
+
+    Returns:
+        points (num_points, 3) and their triangle indices (num_points,).
+    """
+    tri = torch.multinomial(scan.face_areas, num_points, replacement=True, generator=generator)
+    u = torch.rand(num_points, 2, generator=generator)
+    flip = u.sum(1) > 1
+    u[flip] = 1 - u[flip]
+    corners = scan.vertices[scan.faces[tri]]  # (n, 3, 3)
+    points = corners[:, 0] + u[:, :1] * (corners[:, 1] - corners[:, 0]) + u[:, 1:] * (
+        corners[:, 2] - corners[:, 0]
+    )
+    return points, tri

@@ -1,0 +1,257 @@
+"""Stages 1 and 2: learning the forward and inverse skinning fields (METHOD.md section 2).
+
+Stage 1 ("pretrain") fits both nets to the body model's weights and the nearest-body prior.
+Stage 2 ("joint") adds the cycle-consistency terms and smoothness, with lambda_C'' boosted in
+its second half. Each iteration takes a batch of frames, all (or a subset of) body vertices and
+``scan_points`` points sampled uniformly on each scan, resampled every iteration.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from scanimate.body import lbs
+from scanimate.nets.skinning import ForwardSkinningNet, InverseSkinningNet, SkinningNetConfig
+from scanimate.train import skinning_losses as L
+from scanimate.train.scan_data import PosedScan, sample_surface
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class SkinningStageConfig:
+    """One skinning stage: epochs, learning rate and loss weights."""
+
+    epochs: int = 80
+    lr: float = 0.004
+    body: float = 10.0
+    scan_prior: float = 1.0
+    weight_cycle: float = 0.0
+    position_cycle: float = 0.0
+    sparsity: float = 0.001
+    smoothness: float = 0.0
+    latent: float = 0.01
+    position_cycle_boost: float = 1.0
+    """Factor on lambda_C'' in the second half of the stage (10 in stage 2)."""
+    lr_milestones: tuple[float, ...] = (0.5, 0.75)
+    lr_gamma: float = 0.1
+
+    def loss_weights(self, progress: float) -> dict[str, float]:
+        w = {k: getattr(self, k) for k in ("body", "scan_prior", "weight_cycle",
+                                           "position_cycle", "sparsity", "smoothness", "latent")}
+        if progress >= 0.5:
+            w["position_cycle"] *= self.position_cycle_boost
+        return w
+
+
+def _joint_stage() -> SkinningStageConfig:
+    return SkinningStageConfig(epochs=200, lr=0.001, weight_cycle=1.0, position_cycle=1.0,
+                               smoothness=0.1, position_cycle_boost=10.0)
+
+
+@dataclass
+class SkinningConfig:
+    """Everything the skinning stages need (paper defaults)."""
+
+    net: SkinningNetConfig = field(default_factory=SkinningNetConfig)
+    pretrain: SkinningStageConfig = field(default_factory=SkinningStageConfig)
+    joint: SkinningStageConfig = field(default_factory=_joint_stage)
+    batch_frames: int = 4
+    scan_points: int = 8000
+    body_points: int = 0
+    """Body vertices per frame and iteration; 0 = all of them (paper)."""
+    smooth_triangles: int = 2000
+    """Scan triangles sampled per frame for E_Sm."""
+    concave_threshold: float = 0.2
+    concave_exclusion: bool = True
+    """Ablation switch: False applies E_Sm on concave triangles too."""
+    cycle: bool = True
+    """Ablation switch: False turns both cycle terms off in stage 2."""
+
+
+class SkinningModel(nn.Module):
+    """The two skinning nets of one subject plus the canonical body they are anchored to.
+
+    Args:
+        canonical_body: (V, 3) body vertices in the canonical pose.
+        body_weights: (V, 24) body-model skinning weights.
+        num_scans: rows of the latent table.
+        cfg: net sizes.
+    """
+
+    def __init__(self, canonical_body: Tensor, body_weights: Tensor, num_scans: int,
+                 cfg: SkinningNetConfig | None = None):
+        super().__init__()
+        cfg = cfg or SkinningNetConfig()
+        self.register_buffer("canonical_body", canonical_body.float())
+        self.register_buffer("body_weights", body_weights.float())
+        box = torch.stack([canonical_body.amin(0), canonical_body.amax(0)])
+        self.forward_net = ForwardSkinningNet(box, cfg)
+        self.inverse_net = InverseSkinningNet(num_scans, cfg)
+
+    def codes(self, index: Tensor, pose: Tensor) -> Tensor:
+        """(B,) scan rows and (B, 72) poses -> (B, D) codes (whichever the mode uses)."""
+        return self.inverse_net.codes(scan_index=index, pose=pose)
+
+    def inverse_weights(self, x: Tensor, box: Tensor, code: Tensor, chunk: int = 65536) -> Tensor:
+        """g^s at (B, N, 3) posed points, evaluated in chunks of points."""
+        parts = [self.inverse_net(x[:, s:s + chunk], box, code) for s in
+                 range(0, x.shape[1], chunk)]
+        return torch.cat(parts, dim=1)
+
+    def forward_weights(self, x: Tensor, chunk: int = 65536) -> Tensor:
+        """g^c at (B, N, 3) canonical points, evaluated in chunks."""
+        return torch.cat([self.forward_net(x[:, s:s + chunk]) for s in
+                          range(0, x.shape[1], chunk)], dim=1)
+
+    def canonicalize(self, x: Tensor, box: Tensor, code: Tensor, transforms: Tensor) -> Tensor:
+        """Posed points (B, N, 3) -> canonical points via inverse LBS with g^s."""
+        return lbs.inverse_lbs(x, self.inverse_weights(x, box, code), transforms)
+
+
+@dataclass
+class Batch:
+    """Tensors of one training iteration (B frames)."""
+
+    index: Tensor  # (B,)
+    pose: Tensor  # (B, 72)
+    box: Tensor  # (B, 2, 3)
+    transforms: Tensor  # (B, 24, 4, 4)
+    points: Tensor  # (B, N, 3) scan samples, posed space
+    nearest_weights: Tensor  # (B, N, 24)
+    body_idx: Tensor  # (Vb,) body vertices used
+    body_posed: Tensor  # (B, Vb, 3)
+    corners: Tensor  # (B, T, 3, 3)
+    keep: Tensor  # (B, T) smoothness mask
+
+    def to(self, device: torch.device) -> Batch:
+        return Batch(**{k: v.to(device) for k, v in self.__dict__.items()})
+
+
+def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig,
+               generator: torch.Generator) -> Batch:
+    weights = model.body_weights.cpu()
+    num_v = weights.shape[0]
+    if cfg.body_points and cfg.body_points < num_v:
+        body_idx = torch.randperm(num_v, generator=generator)[: cfg.body_points]
+    else:
+        body_idx = torch.arange(num_v)
+    pts, near, corners, keep = [], [], [], []
+    for s in scans:
+        p, _ = sample_surface(s, cfg.scan_points, generator)
+        pts.append(p)
+        near.append(weights[torch.as_tensor(s.nearest_body(p.numpy()))])
+        tri = torch.randint(0, s.faces.shape[0], (cfg.smooth_triangles,), generator=generator)
+        corners.append(s.vertices[s.faces[tri]])
+        keep.append(~s.concave_faces[tri] if cfg.concave_exclusion else
+                    torch.ones(cfg.smooth_triangles, dtype=torch.bool))
+    return Batch(
+        index=torch.tensor([s.index for s in scans]),
+        pose=torch.stack([s.pose for s in scans]),
+        box=torch.stack([s.box for s in scans]),
+        transforms=torch.stack([s.transforms for s in scans]),
+        points=torch.stack(pts), nearest_weights=torch.stack(near), body_idx=body_idx,
+        body_posed=torch.stack([s.body_vertices[body_idx] for s in scans]),
+        corners=torch.stack(corners), keep=torch.stack(keep),
+    )
+
+
+def loss_terms(model: SkinningModel, batch: Batch, stage: str, cfg: SkinningConfig
+               ) -> dict[str, Tensor]:
+    """All loss terms active in ``stage`` ("pretrain" or "joint") for one batch."""
+    code = model.codes(batch.index, batch.pose)
+    w_s = model.inverse_net(batch.points, batch.box, code)
+    w_body_s = model.inverse_net(batch.body_posed, batch.box, code)
+    canon_body = model.canonical_body[batch.body_idx][None]
+    w_body_c = model.forward_net(canon_body)
+    target = model.body_weights[batch.body_idx]
+    terms = {
+        "body": L.body_loss(w_body_s, target) + L.body_loss(w_body_c, target),
+        "scan_prior": L.scan_prior_loss(w_s, batch.nearest_weights),
+        "sparsity": L.sparsity_loss(w_s),
+        "latent": L.latent_loss(code),
+    }
+    if stage == "joint":
+        if cfg.cycle:
+            x_c = lbs.inverse_lbs(batch.points, w_s, batch.transforms)
+            w_c = model.forward_net(x_c)
+            reposed = lbs.lbs(x_c, w_c, batch.transforms)
+            terms["weight_cycle"] = L.weight_cycle_loss(w_c, w_s)
+            terms["position_cycle"] = L.position_cycle_loss(reposed, batch.points)
+            terms["sparsity"] = terms["sparsity"] + L.sparsity_loss(w_c)
+        b, t = batch.corners.shape[:2]
+        w_corners = model.inverse_net(batch.corners.reshape(b, t * 3, 3), batch.box, code)
+        terms["smoothness"] = L.smoothness_loss(w_corners.reshape(b, t, 3, -1), batch.keep)
+    return terms
+
+
+def stage_iterations(num_scans: int, stage: SkinningStageConfig, batch_frames: int) -> int:
+    return max(1, stage.epochs * math.ceil(num_scans / batch_frames))
+
+
+def make_optimizer(model: SkinningModel, stage: SkinningStageConfig, total: int):
+    opt = torch.optim.Adam(model.parameters(), lr=stage.lr)
+    milestones = sorted({max(1, int(m * total)) for m in stage.lr_milestones})
+    sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones, gamma=stage.lr_gamma)
+    return opt, sched
+
+
+def train_stage(
+    model: SkinningModel,
+    scans: list[PosedScan],
+    stage_name: str,
+    cfg: SkinningConfig,
+    seed: int = 0,
+    start_iteration: int = 0,
+    optimizer_state: dict | None = None,
+    on_step: Callable[[int, int, dict[str, float]], None] | None = None,
+    checkpoint: Callable[[int, dict], None] | None = None,
+    checkpoint_every: int = 0,
+) -> dict[str, float]:
+    """Run one stage; returns the last iteration's loss terms (floats).
+
+    ``on_step(iteration, total, losses)`` is called after each step (progress bar, logs);
+    ``checkpoint(iteration, state)`` every ``checkpoint_every`` steps with the optimiser state.
+    """
+    stage: SkinningStageConfig = getattr(cfg, stage_name)
+    total = stage_iterations(len(scans), stage, cfg.batch_frames)
+    opt, sched = make_optimizer(model, stage, total)
+    generator = torch.Generator().manual_seed(seed)
+    device = model.canonical_body.device
+    if optimizer_state is not None:
+        opt.load_state_dict(optimizer_state["optimizer"])
+        sched.load_state_dict(optimizer_state["scheduler"])
+        generator.set_state(optimizer_state["generator"])
+    per_epoch = math.ceil(len(scans) / cfg.batch_frames)
+    last: dict[str, float] = {}
+    model.train()
+    order, order_epoch = None, -1
+    for it in range(start_iteration, total):
+        epoch, step = divmod(it, per_epoch)
+        if epoch != order_epoch:  # a fixed shuffle per (seed, epoch): resumable
+            order, order_epoch = np.random.default_rng([seed, epoch]).permutation(len(scans)), epoch
+        rows = order[step * cfg.batch_frames:(step + 1) * cfg.batch_frames]
+        batch = make_batch([scans[r] for r in rows], model, cfg, generator).to(device)
+        weights = stage.loss_weights(it / total)
+        terms = loss_terms(model, batch, stage_name, cfg)
+        loss = L.total_loss(terms, weights)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        last = {k: float(v.detach()) for k, v in terms.items()}
+        last["total"] = float(loss.detach())
+        last["lr"] = float(opt.param_groups[0]["lr"])
+        if on_step is not None:
+            on_step(it + 1, total, last)
+        if checkpoint is not None and checkpoint_every and (it + 1) % checkpoint_every == 0:
+            checkpoint(it + 1, {"optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+                                "generator": generator.get_state()})
+    return last
