@@ -41,6 +41,7 @@ def run(args: argparse.Namespace) -> int:
     if not Path(args.subject).is_dir():
         raise InputError("subject directory not found", args.subject)
     cfg = C.load_config(args.preset, args.overrides)
+    cfg.subject = str(Path(args.subject).resolve())
     run_dir = Path(args.out)
     prepare_run_dir(run_dir, cfg, resume=args.resume, force=args.force)
     subject = Subject.load(Path(args.subject), cfg)

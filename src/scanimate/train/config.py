@@ -24,6 +24,8 @@ class RunConfig:
     device: str = "auto"
     """"auto" (CUDA when available), "cpu" or "cuda[:N]"."""
     preset: str = "fast"
+    subject: str = ""
+    """The subject directory the run was trained on (filled by ``scanimate train``)."""
     body_path: str = ""
     """SMPL model file when the subject's body model is "smpl"."""
     checkpoint_every: int = 200

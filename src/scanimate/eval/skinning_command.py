@@ -1,0 +1,67 @@
+"""``scanimate eval-skinning RUN_DIR [--data SUBJECT_DIR] [--json FILE] [--picture FILE]``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from scanimate.errors import InputError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("run", type=Path, help="run directory of `scanimate train`")
+    parser.add_argument("--data", type=Path, default=None,
+                        help="subject directory (default: the one the run was trained on)")
+    parser.add_argument("--json", type=Path, default=None, help="write the figures here")
+    parser.add_argument("--picture", type=Path, default=None,
+                        help="PNG of canonicalised scans coloured by error, next to the GT")
+
+
+def evaluate_run(run_dir: Path, data: Path | None = None) -> dict:
+    """Load a run and its subject, and compute the skinning figures."""
+    from scanimate.eval.skinning import evaluate_skinning, load_gt
+    from scanimate.train.config import from_yaml
+    from scanimate.train.run import Subject, load_skinning
+    from scanimate.train.scan_data import prepare_scans
+
+    cfg_path = Path(run_dir) / "config.yaml"
+    if not cfg_path.is_file():
+        raise InputError("not a run directory (no config.yaml)", run_dir)
+    cfg = from_yaml(cfg_path.read_text())
+    subject_dir = Path(data or cfg.subject)
+    subject = Subject.load(subject_dir, cfg)
+    model, _ = load_skinning(run_dir, subject, cfg)
+    scans = prepare_scans(subject.frames, subject.body, cfg.skinning.concave_threshold)
+    gt = load_gt(subject_dir, [s.id for s in scans])
+    if gt is None:
+        raise InputError("subject has no ground truth (gt/canonical.ply + gt/weights.npy)",
+                         subject_dir)
+    betas = subject.betas if subject.betas.size else None
+    canon_body = subject.body.canonical(betas).vertices[0].numpy()
+    _, rest_joints = subject.body.shape(betas)
+    results = evaluate_skinning(model, scans, gt[0], gt[1], gt[2],
+                                subject.body.tensor("weights"), canon_body, rest_joints[0, 0])
+    results["run"] = str(run_dir)
+    results["inverse_mode"] = cfg.skinning.net.inverse_mode
+    results["_scans"] = scans
+    results["_model"] = model
+    results["_gt"] = gt
+    return results
+
+
+def run(args: argparse.Namespace) -> int:
+    from scanimate.eval.skinning import format_table
+    from scanimate.utils.io import atomic_write_json
+
+    res = evaluate_run(args.run, args.data)
+    public = {k: v for k, v in res.items() if not k.startswith("_")}
+    print(format_table({"learned": public}))
+    print(f"cycle residual (m): {public['canonicalisation_energy']['learned']:.5f}")
+    if args.json:
+        atomic_write_json(args.json, public)
+    if args.picture:
+        from scanimate.eval.skinning_picture import error_picture
+
+        error_picture(args.picture, res["_model"], res["_scans"], res["_gt"][0])
+        print(f"picture: {args.picture}")
+    return 0

@@ -1,0 +1,74 @@
+import torch
+
+from scanimate.nets.encoding import PositionalEncoding, enlarge_box, normalize_to_box
+from scanimate.nets.mlp import SkipMLP
+from scanimate.nets.skinning import (
+    ForwardSkinningNet,
+    InverseSkinningNet,
+    SkinningNetConfig,
+    pose_features,
+)
+
+BOX = torch.tensor([[-1.0, -1.0, -0.3], [1.0, 1.0, 0.3]])
+
+
+def test_positional_encoding_values():
+    enc = PositionalEncoding(2)
+    x = torch.tensor([[0.5, 0.0, -0.25]])
+    out = enc(x)
+    assert out.shape == (1, 3 * 5) and enc.out_dim == 15
+    assert torch.equal(out[0, :3], x[0])
+    # first octave: sin(pi x) for the three coordinates
+    assert torch.allclose(out[0, 3:6], torch.sin(torch.pi * x[0]), atol=1e-6)
+    assert torch.allclose(out[0, 6:9], torch.cos(torch.pi * x[0]), atol=1e-6)
+    assert torch.allclose(out[0, 9:12], torch.sin(2 * torch.pi * x[0]), atol=1e-6)
+
+
+def test_box_normalisation():
+    x = torch.stack([BOX[0], BOX[1], BOX.mean(0)])
+    n = normalize_to_box(x, BOX)
+    assert torch.allclose(n, torch.tensor([[-1.0] * 3, [1.0] * 3, [0.0] * 3]))
+    big = enlarge_box(BOX, 0.2)
+    assert torch.allclose(big[1] - big[0], 1.4 * (BOX[1] - BOX[0]))
+
+
+def test_skip_mlp_concatenates_input():
+    mlp = SkipMLP(5, (7, 6, 3), skip_layer=1)
+    assert mlp.layers[1].in_features == 7 + 5
+    assert mlp(torch.randn(4, 5)).shape == (4, 3)
+
+
+def test_weights_are_softmax_and_paper_sizes():
+    cfg = SkinningNetConfig()
+    fwd = ForwardSkinningNet(BOX, cfg)
+    inv = InverseSkinningNet(3, cfg)
+    assert fwd.encoding.out_dim == 3 * 13 and inv.encoding.out_dim == 3 * 17
+    assert [m.out_features for m in fwd.mlp.layers] == [256, 256, 256, 24]
+    x = torch.randn(2, 50, 3) * 0.3
+    w = fwd(x)
+    assert torch.allclose(w.sum(-1), torch.ones(2, 50)) and (w >= 0).all()
+    code = inv.codes(torch.tensor([0, 2]))
+    assert code.shape == (2, 64)
+    assert abs(float(inv.latents.weight.detach().std()) - 1 / 8) < 0.03
+    ws = inv(x, BOX.expand(2, 2, 3), code)
+    assert ws.shape == (2, 50, 24)
+
+
+def test_gradients_reach_latents():
+    inv = InverseSkinningNet(4)
+    x = torch.randn(2, 30, 3) * 0.3
+    idx = torch.tensor([1, 3])
+    w = inv(x, BOX.expand(2, 2, 3), inv.codes(idx))
+    w[..., 0].sum().backward()
+    grad = inv.latents.weight.grad
+    assert grad[1].abs().sum() > 0 and grad[3].abs().sum() > 0
+    assert grad[0].abs().sum() == 0 and grad[2].abs().sum() == 0
+
+
+def test_pose_regression_mode():
+    inv = InverseSkinningNet(4, SkinningNetConfig(inverse_mode="pose"))
+    assert inv.latents is None
+    pose = torch.randn(3, 72) * 0.3
+    assert pose_features(torch.zeros(1, 72)).abs().max() == 0
+    code = inv.codes(pose=pose)
+    assert code.shape == (3, 64)

@@ -1,0 +1,38 @@
+import torch
+
+from scanimate.body import lbs, load_body_model, vitruvian_pose
+from scanimate.train.canonicalize import distortion_mask, kept_area_fraction
+
+
+def test_filter_removes_exactly_the_stretched_triangles():
+    # a strip of 4 triangles; move one vertex far so only its triangles stretch > 4x
+    posed = torch.tensor([[0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 0], [1, 1, 0], [2, 1, 0]],
+                         dtype=torch.float32)
+    faces = torch.tensor([[0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4]])
+    canon = posed.clone()
+    canon[2] = torch.tensor([9.0, 0.0, 0.0])  # vertex 2 is in triangle 2 only
+    keep = distortion_mask(posed, canon, faces)
+    assert keep.tolist() == [True, True, False, True]
+    shrunk = posed.clone()
+    shrunk[3] = posed[0] + torch.tensor([0.0, 0.05, 0.0])  # edge 0-3 shrinks to 0.05x
+    assert distortion_mask(posed, shrunk, faces).tolist() == [True, False, True, True]
+    boundary = torch.zeros(6, dtype=torch.bool)
+    boundary[5] = True
+    assert distortion_mask(posed, posed, faces, boundary).tolist() == [True, True, False, False]
+    assert abs(kept_area_fraction(posed, faces, torch.tensor([True, True, False, False])) - 0.5) \
+        < 1e-6
+
+
+def test_canonicalising_body_with_its_own_weights_is_exact():
+    body = load_body_model("anny24-small")
+    _, joints = body.shape()
+    canon_pose = torch.as_tensor(vitruvian_pose(), dtype=torch.float32)
+    pose = torch.randn(3, 72, generator=torch.Generator().manual_seed(0)) * 0.4
+    pose[:, :3] = 0
+    t = lbs.bone_transforms(pose, joints[0], body.parents, canon_pose)
+    canonical = body.canonical().vertices
+    w = body.tensor("weights")
+    posed = lbs.lbs(canonical, w, t)  # the canonical body skinned to the pose
+    assert (posed - canonical).abs().max() > 0.05
+    back = lbs.inverse_lbs(posed, w, t)
+    assert (back - canonical).abs().max() < 1e-5

@@ -1,0 +1,89 @@
+"""Each skinning loss on inputs where its value is known."""
+
+import torch
+
+from scanimate.body import lbs, load_body_model, vitruvian_pose
+from scanimate.train import skinning_losses as L
+
+
+def _onehot(n, j):
+    w = torch.zeros(1, n, 24)
+    w[..., j] = 1.0
+    return w
+
+
+def test_body_and_prior_losses():
+    a, b = _onehot(10, 0), _onehot(10, 1)
+    assert L.body_loss(a, a[0]) == 0
+    assert torch.isclose(L.body_loss(a, b[0]), torch.tensor(2.0))  # 1^2 + 1^2 per point
+    assert torch.isclose(L.scan_prior_loss(a, 0.5 * a + 0.5 * b), torch.tensor(0.5))
+
+
+def test_sparsity_is_one_for_one_hot_and_larger_when_spread():
+    assert torch.isclose(L.sparsity_loss(_onehot(5, 3)), torch.tensor(1.0))
+    uniform = torch.full((1, 5, 24), 1 / 24)
+    assert torch.isclose(L.sparsity_loss(uniform), torch.tensor(24 * (1 / 24) ** 0.8))
+
+
+def test_smoothness_and_concave_exclusion():
+    same = _onehot(6, 2).reshape(1, 2, 3, 24)
+    assert L.smoothness_loss(same) == 0
+    mixed = torch.cat([_onehot(1, 0), _onehot(1, 1), _onehot(1, 1)], 1).reshape(1, 1, 3, 24)
+    both = torch.cat([same[:, :1], mixed], dim=1)  # one smooth, one jumpy triangle
+    assert torch.isclose(L.smoothness_loss(mixed), torch.tensor(4.0))
+    keep = torch.tensor([[True, False]])
+    assert L.smoothness_loss(both, keep) == 0
+    assert torch.isclose(L.smoothness_loss(both), torch.tensor(2.0))
+
+
+def test_latent_loss():
+    assert torch.isclose(L.latent_loss(torch.tensor([[3.0, 4.0], [0.0, 0.0]])), torch.tensor(2.5))
+
+
+def test_cycle_terms_vanish_with_body_weights_for_rigid_pose():
+    """Both nets giving the body weights, any pose: the weight cycle vanishes wherever the
+    canonical point keeps its weights; for a rigid (root-only) pose both cycles vanish."""
+    body = load_body_model("anny24-small")
+    canon = torch.as_tensor(vitruvian_pose(), dtype=torch.float32)
+    _, joints = body.shape()
+    pose = torch.zeros(1, 72)
+    pose[0, :3] = torch.tensor([0.3, -0.5, 0.2])
+    t = lbs.bone_transforms(pose, joints[0], body.parents, canon)
+    w = body.tensor("weights")[None]
+    canonical_body = body.canonical().vertices
+    posed = lbs.lbs(canonical_body, w, t)
+    x_c = lbs.inverse_lbs(posed, w, t)
+    assert L.weight_cycle_loss(w, w) == 0
+    assert L.position_cycle_loss(lbs.lbs(x_c, w, t), posed) < 1e-6
+    assert (x_c - canonical_body).abs().max() < 1e-5
+
+
+def test_position_cycle_detects_wrong_weights():
+    body = load_body_model("anny24-small")
+    _, joints = body.shape()
+    pose = torch.zeros(1, 72)
+    pose[0, 18 * 3 + 1] = -1.2  # bend the left elbow
+    t = lbs.bone_transforms(pose, joints[0], body.parents)
+    x = torch.as_tensor(body.v_template)[None]
+    w = body.tensor("weights")[None]
+    x_c = lbs.inverse_lbs(x, w, t)
+    wrong = _onehot(x.shape[1], 0)
+    assert L.position_cycle_loss(lbs.lbs(x_c, w, t), x) < 1e-5
+    assert L.position_cycle_loss(lbs.lbs(x_c, wrong, t), x) > 1e-3
+
+
+def test_total_loss_skips_zero_weights():
+    terms = {"a": torch.tensor(2.0), "b": torch.tensor(3.0)}
+    assert L.total_loss(terms, {"a": 1.0, "b": 0.0}) == 2.0
+    assert L.total_loss(terms, {"a": 1.0, "b": 2.0}) == 8.0
+
+
+def test_concave_vertices_on_sphere_and_bowl():
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.05)
+    v = torch.as_tensor(sphere.vertices, dtype=torch.float32)
+    n = torch.as_tensor(sphere.vertex_normals, dtype=torch.float32)
+    edges = torch.as_tensor(sphere.edges_unique, dtype=torch.int64)
+    assert not L.concave_vertices(v, n, edges).any()  # convex: c = 1/r = 20 > 0
+    assert L.concave_vertices(v, -n, edges).all()  # inside-out: c = -20, H = -0.5

@@ -1,0 +1,77 @@
+"""Training the skinning fields on a tiny subject."""
+
+import numpy as np
+import pytest
+import torch
+
+from scanimate.cli import main
+from scanimate.train.config import load_config
+from scanimate.train.run import Subject, build_skinning_model
+from scanimate.train.scan_data import prepare_scans
+from scanimate.train.skinning import train_stage
+
+
+@pytest.fixture(scope="module")
+def tiny(body_subject):
+    cfg = load_config("fast", ["skinning.net.widths=[64,64,64]", "skinning.scan_points=500",
+                               "skinning.body_points=500", "skinning.smooth_triangles=200",
+                               "skinning.batch_frames=2"])
+    subject = Subject.load(body_subject, cfg)
+    scans = prepare_scans(subject.frames, subject.body)
+    return cfg, subject, scans
+
+
+def _run(stage, cfg, subject, scans, epochs, model=None):
+    torch.manual_seed(0)
+    getattr(cfg.skinning, stage).epochs = epochs
+    model = model or build_skinning_model(subject, cfg, len(scans))
+    history = []
+    train_stage(model, scans, stage, cfg.skinning, seed=0,
+                on_step=lambda it, total, losses: history.append(losses))
+    return model, history
+
+
+def _window_means(history, key, n=20):
+    vals = [h[key] for h in history]
+    return float(np.mean(vals[:n])), float(np.mean(vals[-n:]))
+
+
+def test_a_few_hundred_iterations_lower_every_active_loss(tiny):
+    cfg, subject, scans = tiny
+    model, pre = _run("pretrain", cfg, subject, scans, epochs=70)  # 210 iterations
+    assert len(pre) == 210
+    for key in ("body", "scan_prior", "total"):
+        first, last = _window_means(pre, key)
+        assert last < 0.8 * first, (key, first, last)
+    model, joint = _run("joint", cfg, subject, scans, epochs=70, model=model)
+    for key in ("weight_cycle", "position_cycle", "smoothness", "body", "scan_prior"):
+        first, last = _window_means(joint, key)
+        assert last < first, (key, first, last)
+    # learning rate decayed twice (x0.1 at 1/2 and 3/4)
+    assert joint[-1]["lr"] == pytest.approx(cfg.skinning.joint.lr * 0.01)
+
+
+def test_same_seed_same_result(tiny):
+    cfg, subject, scans = tiny
+    _, a = _run("pretrain", cfg, subject, scans, epochs=3)
+    _, b = _run("pretrain", cfg, subject, scans, epochs=3)
+    assert a[-1] == b[-1]
+
+
+def test_train_cli_writes_run_dir_and_refuses_overwrite(body_subject, tmp_path, capsys):
+    run = tmp_path / "run"
+    args = ["train", str(body_subject), "--out", str(run), "--quiet",
+            "skinning.pretrain.epochs=1", "skinning.joint.epochs=1",
+            "skinning.net.widths=[32,32,32]", "skinning.scan_points=300",
+            "skinning.body_points=300"]
+    assert main(args) == 0
+    assert (run / "config.yaml").is_file() and (run / "checkpoints" / "skinning.pt").is_file()
+    canon = sorted((run / "canonical").glob("*.ply"))
+    assert len(canon) == 6 and len(list((run / "canonical").glob("*.keep.npz"))) == 6
+    capsys.readouterr()
+    assert main(args) == 2  # exists, no --resume/--force
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--resume" in err[0]
+    assert main(args + ["--resume"]) == 0
+    assert "already complete" in capsys.readouterr().out
+    assert main(args + ["skinning.nope=3", "--force"]) == 2
