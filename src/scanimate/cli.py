@@ -21,11 +21,15 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "synth": ("scanimate.synth.command", "synthesise a scanned subject with ground truth"),
     "info": ("scanimate.data.command", "summarise a subject directory"),
     "train": ("scanimate.train.command", "train the avatar's stages on a subject"),
+    "eval-skinning": ("scanimate.eval.skinning_command",
+                      "skinning figures against ground truth"),
     "demo": ("scanimate.demo", "run the main job on the built-in default subject"),
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``only`` set, just that subcommand's module is imported (a light
+    start-up for ``scanimate info`` and friends)."""
     parser = argparse.ArgumentParser(
         prog="scanimate",
         description="Animatable clothed avatars from raw 3D scans (SCANimate).",
@@ -34,10 +38,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="more log output")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module_name, help_text) in COMMANDS.items():
-        module = importlib.import_module(module_name)
         p = sub.add_parser(name, help=help_text, description=help_text)
-        module.add_arguments(p)
-        p.set_defaults(_run=module.run)
+        if only is None or name == only:
+            module = importlib.import_module(module_name)
+            module.add_arguments(p)
+            p.set_defaults(_run=module.run)
     return parser
 
 
@@ -47,7 +52,9 @@ def _format_warning(message, category, filename, lineno, line=None) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     warnings.formatwarning = _format_warning
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    chosen = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(chosen if chosen in COMMANDS else None)
     args, extra = parser.parse_known_args(argv)
     # key=value overrides may come after options; argparse leaves those as extras
     if extra and hasattr(args, "overrides") and all("=" in e and not e.startswith("-")

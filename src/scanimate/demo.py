@@ -31,7 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from scanimate.data.command import summarize
+    from scanimate.data.command import summarise
+    from scanimate.data.dataset import SubjectDataset
     from scanimate.synth.subject import synthesize_subject
 
     out = Path(args.out)
@@ -44,7 +45,9 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     synthesize_subject(subject_dir, preset=args.preset, seed=args.seed, preview=True)
     elapsed = time.perf_counter() - t0
-    print(summarize(subject_dir))
+    rows = summarise(SubjectDataset(subject_dir))
+    width = max(len(label) for label, _ in rows)
+    print("\n".join(f"{label:<{width}}  {value}" for label, value in rows))
     print(f"synthesised the {args.preset} subject in {elapsed:.1f} s -> {subject_dir}")
     print(f"preview: {subject_dir / 'preview.png'}")
     print("not built yet (later stages of the pipeline): " + ", ".join(NOT_YET))

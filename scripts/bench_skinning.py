@@ -1,0 +1,71 @@
+"""Skinning figures against ground truth: learned fields vs the nearest-body baseline, and the
+ablations (pose-regression inverse net, no cycle losses, smoothness without concave exclusion).
+
+    python scripts/bench_skinning.py --subject out/bench/subject --out out/bench/skinning.json
+
+Synthesises the default subject first when ``--subject`` does not exist. Prints a markdown table
+and wall times, writes JSON and a PNG of canonicalisation errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from scanimate.cli import main as cli
+
+VARIANTS = {
+    "auto-decoding (ours)": [],
+    "pose regression": ["skinning.net.inverse_mode=pose"],
+    "no cycle losses": ["skinning.cycle=false"],
+    "no concave exclusion": ["skinning.concave_exclusion=false"],
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--subject", type=Path, default=Path("out/bench/subject"))
+    parser.add_argument("--runs", type=Path, default=Path("out/bench/runs"))
+    parser.add_argument("--out", type=Path, default=Path("out/bench/skinning.json"))
+    parser.add_argument("--preset", default="fast")
+    parser.add_argument("--only", default="", help="comma-separated variant names")
+    parser.add_argument("overrides", nargs="*")
+    args = parser.parse_args()
+    from scanimate.eval.skinning import format_table
+    from scanimate.eval.skinning_command import evaluate_run
+    from scanimate.eval.skinning_picture import error_picture
+
+    timings = {}
+    if not args.subject.exists():
+        t0 = time.perf_counter()
+        assert cli(["synth", "--out", str(args.subject), "--preset", "default"]) == 0
+        timings["synth"] = time.perf_counter() - t0
+    results = {}
+    chosen = [v for v in VARIANTS if not args.only or v in args.only.split(",")]
+    for name in chosen:
+        run = args.runs / name.split(" (")[0].replace(" ", "-")
+        t0 = time.perf_counter()
+        code = cli(["train", str(args.subject), "--out", str(run), "--preset", args.preset,
+                    "--force", "--quiet", *VARIANTS[name], *args.overrides])
+        assert code == 0, name
+        timings[name] = time.perf_counter() - t0
+        res = evaluate_run(run)
+        if name == chosen[0]:
+            error_picture(args.out.with_suffix(".png"), res["_model"], res["_scans"],
+                          res["_gt"][0])
+        results[name] = {k: v for k, v in res.items() if not k.startswith("_")}
+        results[name]["train_seconds"] = timings[name]
+        print(f"{name}: trained in {timings[name]:.1f} s", flush=True)
+    print(format_table(results))
+    for name, r in results.items():
+        print(f"{name}: cycle residual {1e3 * r['canonicalisation_energy']['learned']:.2f} mm, "
+              f"train {r['train_seconds']:.1f} s")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"results": results, "timings": timings}, indent=2))
+    print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,68 @@
+"""``scanimate info DIR``: check a subject directory and print a summary table."""
+
+from __future__ import annotations
+
+import argparse
+import warnings
+
+import numpy as np
+
+from scanimate.data.dataset import DataWarning, SubjectDataset
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``scanimate info``."""
+    parser.add_argument("dir", metavar="DIR", help="subject directory")
+    parser.add_argument(
+        "--split", default=None, help="summarise only this split (train, interp, extrap)"
+    )
+    parser.add_argument(
+        "--allow-pickle",
+        action="store_true",
+        help="read .pkl body fits (a pickle can run code: only for files you trust)",
+    )
+
+
+def summarise(dataset: SubjectDataset) -> list[tuple[str, str]]:
+    """(label, value) rows describing ``dataset``; every frame must be loadable."""
+    stats = dataset.stats()
+    verts = np.array([s.n_vertices for s in stats])
+    faces = np.array([s.n_faces for s in stats])
+    holes = np.array([s.n_holes for s in stats])
+    n_mm = sum(s.units == "mm" for s in stats)
+    per_split = ", ".join(f"{name} {len(ids)}" for name, ids in dataset.splits.items())
+    frames = f"{per_split} ({len(dataset.all_ids)} in total)"
+    if dataset.split is not None:
+        frames += f"; summarising {dataset.split!r}: {len(dataset)}"
+    n_gt = sum(dataset.gt_path(i) is not None for i in dataset.ids)
+    canonical = dataset.gt_canonical()
+    if canonical is None:
+        canon = "no"
+    else:
+        canon = "yes, with weights" if canonical[1] is not None else "yes, no weights"
+    units = "m" if not n_mm else f"mm -> m ({n_mm} of {len(stats)} scans converted)"
+    return [
+        ("subject", str(dataset.meta["name"])),
+        ("directory", str(dataset.root)),
+        ("body model", str(dataset.meta["body_model"])),
+        ("frames", frames),
+        ("vertices/scan", f"mean {verts.mean():.0f}, min {verts.min()}, max {verts.max()}"),
+        ("faces/scan", f"mean {faces.mean():.0f}, min {faces.min()}, max {faces.max()}"),
+        ("holes/scan", f"mean {holes.mean():.1f}, min {holes.min()}, max {holes.max()}"),
+        ("units", units),
+        ("minimal body", "yes" if dataset.minimal_body() is not None else "no"),
+        ("GT posed meshes", f"{n_gt} of {len(dataset)}" if n_gt else "no"),
+        ("GT canonical", canon),
+    ]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Validate the subject directory, print the summary, return 0 (InputError otherwise)."""
+    dataset = SubjectDataset(args.dir, split=args.split, allow_pickle=args.allow_pickle)
+    for message in dataset.validate():
+        warnings.warn(message, DataWarning, stacklevel=2)
+    rows = summarise(dataset)
+    width = max(len(label) for label, _ in rows)
+    for label, value in rows:
+        print(f"{label:<{width}}  {value}")
+    return 0

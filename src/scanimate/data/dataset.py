@@ -1,0 +1,400 @@
+"""A subject directory: raw scans, their body fits, splits and optional ground truth.
+
+Layout (CAPE-like, as written by ``scanimate synth``)::
+
+    <subject>/subject.json        name, body_model, betas, units, fps, split {train, interp, extrap}
+    <subject>/minimal_body.ply    rest-pose unclothed body of this subject (optional)
+    <subject>/frames/<id>.ply     raw scan in world space (or .obj), optional vertex colours
+    <subject>/frames/<id>.npz     pose (72,) axis-angle, transl (3,) metres, betas (K,)
+    <subject>/gt/<id>.ply         clean posed clothed mesh (optional)
+    <subject>/gt/canonical.ply    clean canonical clothed mesh, gt/weights.npy (V, 24) (optional)
+
+``<id>`` is ``<seq>_<frame:04d>``. A folder without ``subject.json`` (plain CAPE scans + fits,
+in ``frames/`` or the folder itself) has every frame in "train". CAPE's ``trans`` is read as
+``transl``; ``.pkl`` fits need ``allow_pickle=True``. Problems are one-line InputErrors.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import re
+import warnings
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from scanimate.data.meshio import MESH_SUFFIXES, Mesh, read_mesh
+from scanimate.errors import InputError
+
+SPLITS = ("train", "interp", "extrap")
+# Keep in sync with scanimate.body.loaders.BODY_NAMES (not imported: that pulls in torch).
+BODY_MODELS = ("anny24", "anny24-small", "smpl")
+POSE_SUFFIXES = (".npz", ".pkl")
+MM_DIAGONAL = 20.0  # a bounding-box diagonal above this many "metres" is a person in mm
+NUM_POSE = 72  # 24 joints x 3 axis-angle values
+_ID_RE = re.compile(r"^(?P<seq>.+)[_.](?P<index>\d+)$")
+
+
+class DataWarning(UserWarning):
+    """Something odd but usable in a subject directory (e.g. millimetre units)."""
+
+
+@dataclass
+class Frame:
+    """One scan with its body fit.
+
+    ``id`` is ``<seq>_<frame:04d>`` (sequence name, frame number ``index``); ``scan`` is the
+    raw scan in world space, metres; ``pose`` (72,) float64 axis-angle per joint (radians, root
+    first); ``transl`` (3,) float64 metres; ``betas`` (K,) float64 (K may be 0: template shape);
+    ``gt_path`` the clean posed mesh if any; ``units`` of the scan file as found ("m", or "mm"
+    when it was converted).
+    """
+
+    id: str
+    seq: str
+    index: int
+    scan: Mesh
+    pose: np.ndarray
+    transl: np.ndarray
+    betas: np.ndarray
+    gt_path: Path | None
+    scan_path: Path | None = None
+    pose_path: Path | None = None
+    units: str = "m"
+
+
+@dataclass
+class ScanStats:
+    """Per-scan numbers for ``scanimate info``; ``diagonal`` is in metres."""
+
+    id: str
+    n_vertices: int
+    n_faces: int
+    n_holes: int
+    units: str
+    diagonal: float
+
+
+# Hook: callables run by SubjectDataset.validate() on every frame (e.g. "scan far from its
+# body fit"); each returns warning strings (or None) and may raise InputError.
+FRAME_CHECKS: list[Callable[[Frame], Iterable[str] | None]] = []
+
+
+def register_frame_check(check: Callable[[Frame], Iterable[str] | None]) -> None:
+    """Add a per-frame check to :data:`FRAME_CHECKS` (once)."""
+    if check not in FRAME_CHECKS:
+        FRAME_CHECKS.append(check)
+
+
+def parse_frame_id(frame_id: str) -> tuple[str, int]:
+    """``"walk_0012"`` (or CAPE's ``"walk.000012"``) -> ``("walk", 12)``; else ``(id, 0)``."""
+    match = _ID_RE.match(frame_id)
+    return (match["seq"], int(match["index"])) if match else (frame_id, 0)
+
+
+def check_scan(mesh: Mesh, path: Path) -> None:
+    """Raise InputError for non-finite, empty or degenerate meshes."""
+    if not np.all(np.isfinite(mesh.vertices)):
+        raise InputError("vertices contain NaN or inf", path)
+    if mesh.n_vertices == 0 or mesh.n_faces == 0:
+        raise InputError(f"empty mesh ({mesh.n_vertices} vertices, {mesh.n_faces} faces)", path)
+    if mesh.n_vertices < 4:
+        raise InputError(f"degenerate mesh (only {mesh.n_vertices} vertices)", path)
+    if mesh.face_areas().max() <= 1e-12 * max(mesh.diagonal() ** 2, 1e-300):
+        raise InputError("degenerate mesh (every face has zero area)", path)
+
+
+def _finite_array(data: dict, keys: tuple[str, ...], path: Path) -> np.ndarray | None:
+    """The first of ``keys`` in ``data`` as a finite float64 array, None if none is present."""
+    for key in keys:
+        if key in data and data[key] is not None:
+            try:
+                arr = np.asarray(data[key], dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise InputError(f"'{key}' is not numeric", path) from exc
+            if not np.all(np.isfinite(arr)):
+                raise InputError(f"'{key}' contains NaN or inf", path)
+            return arr
+    return None
+
+
+def read_fit(path: str | Path, allow_pickle: bool = False,
+             default_betas: Iterable[float] | None = None) -> tuple[np.ndarray, ...]:
+    """A body fit: ``.npz`` (``.pkl`` with ``allow_pickle``) with ``pose``, ``transl`` (or
+    CAPE's ``trans``), optional ``betas`` (else ``default_betas``, else none). Returns pose (72,)
+    float64 axis-angle radians, transl (3,) float64 in file units, betas (K,) float64."""
+    path = Path(path)
+    if path.suffix.lower() == ".pkl":
+        if not allow_pickle:
+            raise InputError("pose file is a pickle, which can run code; pass --allow-pickle "
+                             "(allow_pickle=True) to load it if you trust it", path)
+        try:
+            with open(path, "rb") as handle:
+                data = pickle.load(handle, encoding="latin1")
+        except Exception as exc:
+            raise InputError(f"unreadable pickle ({type(exc).__name__})", path) from exc
+    else:
+        try:
+            with np.load(path, allow_pickle=False) as archive:
+                data = {key: archive[key] for key in archive.files}
+        except Exception as exc:
+            detail = " ".join(str(exc).split())[:120] or type(exc).__name__
+            raise InputError(f"corrupt or unreadable .npz ({detail})", path) from exc
+    if not isinstance(data, dict):
+        raise InputError("pose file does not hold named arrays", path)
+    pose = _finite_array(data, ("pose",), path)
+    if pose is None:
+        raise InputError("pose file has no 'pose' array", path)
+    if pose.shape not in ((NUM_POSE,), (NUM_POSE // 3, 3)):
+        raise InputError(f"'pose' has shape {pose.shape}, expected (72,) or (24, 3)", path)
+    transl = _finite_array(data, ("transl", "trans"), path)
+    if transl is None:
+        raise InputError("pose file has no 'transl' (or 'trans') array", path)
+    if transl.shape not in ((3,), (1, 3)):
+        raise InputError(f"'transl' has shape {transl.shape}, expected (3,)", path)
+    betas = _finite_array(data, ("betas",), path)
+    if betas is None:
+        betas = np.asarray(list(default_betas or []), dtype=np.float64)
+    if betas.ndim > 2 or (betas.ndim == 2 and betas.shape[0] != 1):
+        raise InputError(f"'betas' has shape {betas.shape}, expected (K,)", path)
+    return pose.reshape(NUM_POSE), transl.reshape(3), betas.reshape(-1)
+
+
+class SubjectDataset:
+    """Frames of one subject, loaded on demand.
+
+    Args:
+        root: the subject directory.
+        split: None (all frames), "train", "interp", "extrap" or another split of subject.json.
+        allow_pickle: allow ``.pkl`` fits (a pickle can run code: only for trusted files).
+        lazy: load frames on access (True) or all up-front (False, kept in memory).
+        body_model: override subject.json's body model (default "anny24").
+
+    Raises InputError (one line, naming the file) for a missing directory, bad subject.json,
+    unpaired files, unknown or empty split; frame contents are checked when loaded.
+    """
+
+    def __init__(self, root: str | Path, split: str | None = None, allow_pickle: bool = False,
+                 lazy: bool = True, body_model: str | None = None) -> None:
+        self.root = Path(root)
+        if not self.root.exists():
+            raise InputError("subject directory not found", self.root)
+        if not self.root.is_dir():
+            raise InputError("not a directory (expected a subject directory)", self.root)
+        self.allow_pickle = allow_pickle
+        self.meta_path = self.root / "subject.json"
+        self.meta: dict[str, Any] = self._read_meta(body_model)
+        frames_dir = self.root / "frames"
+        self.frames_dir = frames_dir if frames_dir.is_dir() else self.root
+        self._scans, self._poses = self._discover()
+        if not self._scans:
+            msg = "no frames found (expected <id>.ply scans with <id>.npz fits)"
+            raise InputError(msg, self.frames_dir)
+        self.all_ids = sorted(self._scans, key=lambda i: (*parse_frame_id(i), i))
+        self.splits: dict[str, list[str]] = self._read_splits()
+        self.split = split
+        if split is None:
+            self.ids = list(self.all_ids)
+        elif split not in self.splits:
+            msg = f"unknown split {split!r}; choose from {', '.join(self.splits)}"
+            raise InputError(msg, self._meta_ref())
+        else:
+            self.ids = list(self.splits[split])
+            if not self.ids:
+                raise InputError(f"split {split!r} has no frames", self._meta_ref())
+        self._stats: dict[str, ScanStats] = {}
+        self._frames = None if lazy else [self._load(i) for i in self.ids]
+
+    def _meta_ref(self) -> Path:
+        return self.meta_path if self.meta_path.is_file() else self.root
+
+    def _read_meta(self, body_model: str | None) -> dict[str, Any]:
+        meta: dict[str, Any] = {}
+        path = self.meta_path
+        if path.is_file():
+            try:
+                meta = json.loads(path.read_text(encoding="utf-8"))
+            except json.JSONDecodeError as exc:
+                where = f"line {exc.lineno} column {exc.colno}"
+                raise InputError(f"not valid JSON ({exc.msg} at {where})", path) from exc
+            except (OSError, UnicodeDecodeError) as exc:
+                raise InputError(f"cannot read subject.json ({exc})", path) from exc
+            if not isinstance(meta, dict):
+                raise InputError("subject.json must hold a JSON object", path)
+        meta.setdefault("name", self.root.resolve().name)
+        if body_model is not None:
+            meta["body_model"] = body_model
+        meta.setdefault("body_model", "anny24")
+        meta.setdefault("units", "m")
+        if meta["body_model"] not in BODY_MODELS:
+            known = ", ".join(BODY_MODELS)
+            raise InputError(f"unknown body_model {meta['body_model']!r}; use {known}", path)
+        if meta["units"] not in ("m", "mm"):
+            raise InputError(f"units must be 'm' or 'mm', got {meta['units']!r}", path)
+        if "betas" in meta:
+            betas = _finite_array(meta, ("betas",), path)
+            if betas is None or betas.ndim != 1:
+                raise InputError("'betas' must be a list of numbers", path)
+            meta["betas"] = betas.tolist()
+        if meta["units"] == "mm":
+            msg = f"{path}: units are 'mm'; scans and translations are converted to metres"
+            warnings.warn(msg, DataWarning, stacklevel=3)
+        return meta
+
+    def _discover(self) -> tuple[dict[str, Path], dict[str, Path]]:
+        scans, poses = {}, {}  # stem -> path
+        skip = {"minimal_body", "subject"} if self.frames_dir == self.root else set()
+        for path in sorted(self.frames_dir.iterdir()):
+            suffix, stem = path.suffix.lower(), path.stem
+            if stem.startswith(".") or stem in skip or not path.is_file():
+                continue
+            if suffix in MESH_SUFFIXES:
+                if stem in scans:
+                    raise InputError(f"two scans for frame {stem!r} ({scans[stem].name})", path)
+                scans[stem] = path
+            elif suffix in POSE_SUFFIXES and (stem not in poses or suffix == ".npz"):
+                poses[stem] = path  # prefer .npz over .pkl
+        for stem, path in scans.items():
+            if stem not in poses:
+                raise InputError(f"scan has no pose file ({stem}.npz)", path)
+        for stem, path in poses.items():
+            if stem not in scans:
+                raise InputError(f"pose file has no scan ({stem}.ply)", path)
+        return scans, poses
+
+    def _read_splits(self) -> dict[str, list[str]]:
+        raw = self.meta.get("split")
+        if raw is None:
+            return {"train": list(self.all_ids), "interp": [], "extrap": []}
+        if not isinstance(raw, dict):
+            raise InputError("'split' must map split names to lists of frame ids", self.meta_path)
+        splits = {name: [] for name in SPLITS}
+        for name, ids in raw.items():
+            if not isinstance(ids, list) or not all(isinstance(i, str) for i in ids):
+                raise InputError(f"split {name!r} must be a list of frame ids", self.meta_path)
+            missing = [i for i in ids if i not in self._scans]
+            if missing:
+                shown = ", ".join(missing[:3]) + (", ..." if len(missing) > 3 else "")
+                msg = f"split {name!r} lists {len(missing)} frame(s) that do not exist: {shown}"
+                raise InputError(msg, self.meta_path)
+            splits[str(name)] = list(ids)
+        return splits
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def __getitem__(self, item: int | str) -> Frame:
+        """The frame at position ``item`` (or with id ``item``), loaded from disk if lazy."""
+        if isinstance(item, str):
+            if item not in self.ids:
+                raise KeyError(item)
+            item = self.ids.index(item)
+        if not -len(self) <= item < len(self):
+            raise IndexError(f"frame index {item} out of range for {len(self)} frames")
+        if self._frames is not None:
+            return self._frames[item]
+        return self._load(self.ids[item])
+
+    def __iter__(self) -> Iterator[Frame]:
+        for i in range(len(self)):
+            yield self[i]
+
+    def gt_path(self, frame_id: str) -> Path | None:
+        """The clean posed mesh of ``frame_id``, or None."""
+        paths = (self.root / "gt" / f"{frame_id}{suffix}" for suffix in MESH_SUFFIXES)
+        return next((path for path in paths if path.is_file()), None)
+
+    def _to_metres(self, mesh: Mesh, path: Path) -> tuple[Mesh, str]:
+        """Convert a millimetre mesh to metres (declared in subject.json, or detected)."""
+        diagonal = mesh.diagonal()
+        if self.meta["units"] == "mm":
+            return mesh.scaled(1e-3), "mm"
+        if diagonal > MM_DIAGONAL:
+            msg = f"{path}: looks like millimetres (bounding-box diagonal {diagonal:.0f})"
+            warnings.warn(msg + "; converted to metres", DataWarning, stacklevel=4)
+            return mesh.scaled(1e-3), "mm"
+        return mesh, "m"
+
+    def _load(self, frame_id: str) -> Frame:
+        scan_path, pose_path = self._scans[frame_id], self._poses[frame_id]
+        pose, transl, betas = read_fit(pose_path, self.allow_pickle, self.meta.get("betas"))
+        scan = read_mesh(scan_path)
+        check_scan(scan, scan_path)
+        scan, units = self._to_metres(scan, scan_path)
+        transl = transl * (1e-3 if units == "mm" else 1.0)
+        seq, index = parse_frame_id(frame_id)
+        frame = Frame(frame_id, seq, index, scan, pose, transl, betas, self.gt_path(frame_id),
+                      scan_path, pose_path, units)
+        self._stats[frame_id] = ScanStats(
+            frame_id, scan.n_vertices, scan.n_faces, scan.boundary_loops(), units, scan.diagonal()
+        )
+        return frame
+
+    def minimal_body(self) -> Mesh | None:
+        """The subject's rest-pose unclothed body (metres), or None if there is none."""
+        paths = (self.root / f"minimal_body{suffix}" for suffix in MESH_SUFFIXES)
+        path = next((path for path in paths if path.is_file()), None)
+        return None if path is None else self._read_extra(path)
+
+    def _read_extra(self, path: Path) -> Mesh:
+        mesh = read_mesh(path)
+        check_scan(mesh, path)
+        return self._to_metres(mesh, path)[0]
+
+    def gt_canonical(self) -> tuple[Mesh, np.ndarray | None] | None:
+        """``gt/canonical.ply`` (metres) and ``gt/weights.npy`` (V, 24) float32 skinning
+        weights; None without the mesh, weights None without the .npy."""
+        path = self.root / "gt" / "canonical.ply"
+        if not path.is_file():
+            return None
+        mesh = self._read_extra(path)
+        wpath = self.root / "gt" / "weights.npy"
+        if not wpath.is_file():
+            return mesh, None
+        try:
+            weights = np.load(wpath, allow_pickle=False)
+        except Exception as exc:
+            raise InputError(f"corrupt or unreadable .npy ({type(exc).__name__})", wpath) from exc
+        if not isinstance(weights, np.ndarray) or weights.shape != (mesh.n_vertices, 24):
+            shape = getattr(weights, "shape", None)
+            raise InputError(f"weights have shape {shape}, expected ({mesh.n_vertices}, 24)", wpath)
+        weights = _finite_array({"weights": weights}, ("weights",), wpath)
+        return mesh, weights.astype(np.float32)
+
+    def validate(self) -> list[str]:
+        """Load and check every frame (and the optional extras) now; InputError on the first
+        problem. Returns one-line warnings (mm scans converted, frames in no split, missing GT).
+        """
+        messages: list[str] = []
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            for frame_id in self.ids:
+                frame = self._load(frame_id)
+                for check in FRAME_CHECKS:
+                    messages.extend(check(frame) or [])
+            self.minimal_body()
+            self.gt_canonical()
+        messages = [str(w.message) for w in caught] + messages
+        in_split = {i for ids in self.splits.values() for i in ids}
+        orphans = [i for i in self.all_ids if i not in in_split]
+        if orphans and self.split is None:
+            messages.append(f"{self._meta_ref()}: {len(orphans)} frame(s) are in no split")
+        with_gt = [i for i in self.ids if self.gt_path(i) is not None]
+        if with_gt and len(with_gt) < len(self.ids):
+            n = len(self.ids) - len(with_gt)
+            messages.append(f"{self.root / 'gt'}: {n} frame(s) have no GT mesh")
+        return messages
+
+    def scan_stats(self, frame_id: str) -> ScanStats:
+        """Vertex / face / hole counts of one scan (loads it if not yet seen)."""
+        if frame_id not in self._stats:
+            self._load(frame_id)
+        return self._stats[frame_id]
+
+    def stats(self) -> list[ScanStats]:
+        """:class:`ScanStats` of every frame of this dataset, in order."""
+        return [self.scan_stats(i) for i in self.ids]
