@@ -43,12 +43,20 @@ def test_a_few_hundred_iterations_lower_every_active_loss(tiny):
     for key in ("body", "scan_prior", "total"):
         first, last = _window_means(pre, key)
         assert last < 0.8 * first, (key, first, last)
+    state = {k: v.clone() for k, v in model.state_dict().items()}
     model, joint = _run("joint", cfg, subject, scans, epochs=70, model=model)
-    for key in ("weight_cycle", "position_cycle", "smoothness", "body", "scan_prior"):
+    for key in ("weight_cycle", "position_cycle", "body", "scan_prior"):
         first, last = _window_means(joint, key)
         assert last < first, (key, first, last)
     # learning rate decayed twice (x0.1 at 1/2 and 3/4)
     assert joint[-1]["lr"] == pytest.approx(cfg.skinning.joint.lr * 0.01)
+    # E_Sm starts near its floor after pretraining (the nets are smooth), so check that it acts:
+    # the same stage without it ends less smooth
+    model.load_state_dict(state)
+    cfg.skinning.joint.smoothness = 0.0
+    _, unsmoothed = _run("joint", cfg, subject, scans, epochs=70, model=model)
+    cfg.skinning.joint.smoothness = 0.1
+    assert _window_means(joint, "smoothness")[1] < _window_means(unsmoothed, "smoothness")[1]
 
 
 def test_same_seed_same_result(tiny):

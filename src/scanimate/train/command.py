@@ -26,6 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from scanimate.train.logger import RunLogger
     from scanimate.train.run import Subject, prepare_run_dir, skinning_complete, train_skinning
 
     stages = [s.strip() for s in args.stages.split(",") if s.strip()]
@@ -43,14 +44,24 @@ def run(args: argparse.Namespace) -> int:
     cfg = C.load_config(args.preset, args.overrides)
     cfg.subject = str(Path(args.subject).resolve())
     run_dir = Path(args.out)
-    prepare_run_dir(run_dir, cfg, resume=args.resume, force=args.force)
+    from scanimate.train import distributed as D
+    from scanimate.train.run import resolve_device
+
+    D.init_from_env(resolve_device(cfg.device))
+    if D.is_main():
+        prepare_run_dir(run_dir, cfg, resume=args.resume, force=args.force)
+    D.barrier()
     subject = Subject.load(Path(args.subject), cfg)
     if "skinning" in stages:
         if args.resume and skinning_complete(run_dir):
             print("skinning: already complete, skipped")
         else:
+            logger = RunLogger(run_dir / "logs", every=cfg.log_every, enabled=D.is_main())
             summary = train_skinning(run_dir, subject, cfg, resume=args.resume,
-                                     progress=not args.quiet)
+                                     progress=not args.quiet, logger=logger)
+            logger.close()
+            if not D.is_main():
+                return 0
             times = ", ".join(f"{k} {v:.1f} s" for k, v in summary["times"].items())
             print(f"skinning done ({times}); kept scan area "
                   f"{100 * summary['kept_area_fraction']:.1f} %; canonical scans in "

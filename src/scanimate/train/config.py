@@ -29,6 +29,8 @@ class RunConfig:
     body_path: str = ""
     """SMPL model file when the subject's body model is "smpl"."""
     checkpoint_every: int = 200
+    log_every: int = 10
+    """TensorBoard scalars every this many iterations."""
     skinning: SkinningConfig = field(default_factory=SkinningConfig)
 
 

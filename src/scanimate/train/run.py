@@ -7,11 +7,13 @@ Run directory::
     RUN_DIR/canonical/<id>.ply         canonicalised scans (all triangles, colours kept)
     RUN_DIR/canonical/<id>.keep.npz    keep: (F,) bool, triangles kept by the distortion filter
     RUN_DIR/skinning.json              losses and timings of the skinning stages
+    RUN_DIR/logs/                      TensorBoard event files (every loss and learning rate)
 """
 
 from __future__ import annotations
 
 import logging
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,8 +25,10 @@ from tqdm import tqdm
 from scanimate.body import BodyModel, load_body_model
 from scanimate.errors import InputError
 from scanimate.train import config as C
+from scanimate.train import distributed as D
 from scanimate.train.canonicalize import CanonicalScan, canonicalize_scan, learned_weights_fn
 from scanimate.train.checkpoint import load_checkpoint, save_checkpoint
+from scanimate.train.logger import RunLogger
 from scanimate.train.scan_data import PosedScan, prepare_scans
 from scanimate.train.skinning import SkinningModel, train_stage
 from scanimate.utils.io import atomic_save_npz, atomic_write_json, atomic_write_text
@@ -34,8 +38,11 @@ SKINNING_STAGES = ("pretrain", "joint")
 
 
 def resolve_device(name: str) -> torch.device:
+    """"auto" -> CUDA when available (this rank's GPU under torchrun), else the CPU."""
     if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        if torch.cuda.is_available():
+            return torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
+        return torch.device("cpu")
     try:
         return torch.device(name)
     except RuntimeError as exc:
@@ -90,8 +97,10 @@ def load_skinning(run_dir: Path, subject: Subject, cfg: C.RunConfig,
 
 
 def train_skinning(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bool,
-                   progress: bool = True) -> dict:
+                   progress: bool = True, logger: RunLogger | None = None) -> dict:
     """Stages 1 and 2, resuming from the checkpoint when asked; returns the summary."""
+    logger = logger or RunLogger(Path(run_dir) / "logs", enabled=False)
+    main = D.is_main()  # only rank 0 writes
     device = resolve_device(cfg.device)
     scans = prepare_scans(subject.frames, subject.body, cfg.skinning.concave_threshold)
     model = build_skinning_model(subject, cfg, len(scans)).to(device)
@@ -107,11 +116,13 @@ def train_skinning(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bo
             continue
         start = state["iteration"] if s_idx == state["stage"] else 0
         opt_state = state["optimizer"] if s_idx == state["stage"] else None
-        bar = tqdm(desc=f"skinning/{stage}", disable=not progress, unit="it", leave=True,
+        bar = tqdm(desc=f"skinning/{stage}", disable=not (progress and main), unit="it",
+                   leave=True,
                    mininterval=1.0)
         t0 = time.perf_counter()
 
-        def on_step(it, total, losses, bar=bar):
+        def on_step(it, total, losses, bar=bar, stage=stage):
+            logger.scalars(f"skinning/{stage}", losses, it, last=it == total)
             bar.total = total
             bar.set_postfix({k: f"{v:.4f}" for k, v in losses.items()
                              if k in ("total", "body", "scan_prior", "position_cycle")},
@@ -119,9 +130,10 @@ def train_skinning(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bo
             bar.update(it - bar.n)
 
         def checkpoint(it, opt, s_idx=s_idx):
-            save_checkpoint(path, {"model": model.state_dict(), "num_scans": len(scans),
-                                   "stage": s_idx, "iteration": it, "optimizer": opt,
-                                   "times": summary["times"], "complete": False})
+            if main:
+                save_checkpoint(path, {"model": model.state_dict(), "num_scans": len(scans),
+                                       "stage": s_idx, "iteration": it, "optimizer": opt,
+                                       "times": summary["times"], "complete": False})
 
         last = train_stage(model, scans, stage, cfg.skinning, seed=cfg.seed + s_idx,
                            start_iteration=start, optimizer_state=opt_state, on_step=on_step,
@@ -129,15 +141,21 @@ def train_skinning(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bo
         bar.close()
         summary["times"][stage] = summary["times"].get(stage, 0.0) + time.perf_counter() - t0
         summary["losses"][stage] = last
+        if not main:
+            continue
         save_checkpoint(path, {"model": model.state_dict(), "num_scans": len(scans),
                                "stage": s_idx + 1, "iteration": 0, "optimizer": None,
                                "times": summary["times"], "complete": s_idx == 1})
+    if not main:
+        D.barrier()
+        return summary
     t0 = time.perf_counter()
     model.eval()
     canon = write_canonical_scans(run_dir, model.cpu(), scans)
     summary["times"]["canonicalize"] = time.perf_counter() - t0
     summary["kept_area_fraction"] = float(np.mean([c.kept_area_fraction for c in canon]))
     atomic_write_json(Path(run_dir) / "skinning.json", summary)
+    D.barrier()
     return summary
 
 

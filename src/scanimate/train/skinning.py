@@ -19,6 +19,7 @@ from torch import Tensor, nn
 
 from scanimate.body import lbs
 from scanimate.nets.skinning import ForwardSkinningNet, InverseSkinningNet, SkinningNetConfig
+from scanimate.train import distributed as D
 from scanimate.train import skinning_losses as L
 from scanimate.train.scan_data import PosedScan, sample_surface
 
@@ -135,16 +136,25 @@ class Batch:
         return Batch(**{k: v.to(device) for k, v in self.__dict__.items()})
 
 
+def _generator(*keys: int) -> torch.Generator:
+    """A generator seeded by a tuple of integers (e.g. seed, iteration, frame)."""
+    state = np.random.SeedSequence([int(k) for k in keys]).generate_state(2, dtype=np.uint32)
+    return torch.Generator().manual_seed(int(state[0]) << 32 | int(state[1]))
+
+
 def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig,
-               generator: torch.Generator) -> Batch:
+               seed: int, iteration: int) -> Batch:
+    """Samples of one iteration. Each frame's samples depend only on (seed, iteration, frame),
+    so a resumed or multi-process run draws exactly the same points."""
     weights = model.body_weights.cpu()
     num_v = weights.shape[0]
     if cfg.body_points and cfg.body_points < num_v:
-        body_idx = torch.randperm(num_v, generator=generator)[: cfg.body_points]
+        body_idx = torch.randperm(num_v, generator=_generator(seed, iteration))[: cfg.body_points]
     else:
         body_idx = torch.arange(num_v)
     pts, near, corners, keep = [], [], [], []
     for s in scans:
+        generator = _generator(seed, iteration, s.index, 1)
         p, _ = sample_surface(s, cfg.scan_points, generator)
         pts.append(p)
         near.append(weights[torch.as_tensor(s.nearest_body(p.numpy()))])
@@ -223,12 +233,11 @@ def train_stage(
     stage: SkinningStageConfig = getattr(cfg, stage_name)
     total = stage_iterations(len(scans), stage, cfg.batch_frames)
     opt, sched = make_optimizer(model, stage, total)
-    generator = torch.Generator().manual_seed(seed)
     device = model.canonical_body.device
+    rank, size = D.world()
     if optimizer_state is not None:
         opt.load_state_dict(optimizer_state["optimizer"])
         sched.load_state_dict(optimizer_state["scheduler"])
-        generator.set_state(optimizer_state["generator"])
     per_epoch = math.ceil(len(scans) / cfg.batch_frames)
     last: dict[str, float] = {}
     model.train()
@@ -238,20 +247,22 @@ def train_stage(
         if epoch != order_epoch:  # a fixed shuffle per (seed, epoch): resumable
             order, order_epoch = np.random.default_rng([seed, epoch]).permutation(len(scans)), epoch
         rows = order[step * cfg.batch_frames:(step + 1) * cfg.batch_frames]
-        batch = make_batch([scans[r] for r in rows], model, cfg, generator).to(device)
+        rows = D.shard(rows, rank, size)
+        batch = make_batch([scans[r] for r in rows], model, cfg, seed, it).to(device)
         weights = stage.loss_weights(it / total)
         terms = loss_terms(model, batch, stage_name, cfg)
         loss = L.total_loss(terms, weights)
         opt.zero_grad(set_to_none=True)
         loss.backward()
+        D.average_gradients(model)
         opt.step()
         sched.step()
         last = {k: float(v.detach()) for k, v in terms.items()}
         last["total"] = float(loss.detach())
+        last = D.average_scalars(last)
         last["lr"] = float(opt.param_groups[0]["lr"])
         if on_step is not None:
             on_step(it + 1, total, last)
         if checkpoint is not None and checkpoint_every and (it + 1) % checkpoint_every == 0:
-            checkpoint(it + 1, {"optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                                "generator": generator.get_state()})
+            checkpoint(it + 1, {"optimizer": opt.state_dict(), "scheduler": sched.state_dict()})
     return last
