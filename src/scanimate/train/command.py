@@ -16,7 +16,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("subject", type=Path, help="subject directory (scans + fits)")
     parser.add_argument("--out", type=Path, required=True, help="run directory")
     parser.add_argument("--preset", default="fast", help="fast (2 CPU cores) or paper")
-    parser.add_argument("--stages", default="skinning",
+    parser.add_argument("--stages", default=",".join(C.STAGES),
                         help=f"comma-separated stages to run, from: {', '.join(C.STAGES)}")
     parser.add_argument("--resume", action="store_true", help="continue an existing run")
     parser.add_argument("--force", action="store_true", help="delete an existing run first")
@@ -25,9 +25,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="config overrides, e.g. skinning.joint.epochs=5 seed=1")
 
 
+def stage_report(stage: str, summary: dict, run_dir: Path) -> str:
+    """One line per finished stage: its time and main figures."""
+    if stage == "skinning":
+        times = ", ".join(f"{k} {v:.1f} s" for k, v in summary["times"].items())
+        return (f"skinning done ({times}); kept scan area "
+                f"{100 * summary['kept_area_fraction']:.1f} %; canonical scans in "
+                f"{run_dir / 'canonical'}")
+    losses = ", ".join(f"{k} {v:.4f}" for k, v in summary["losses"].items() if k != "lr")
+    return f"{stage} done ({summary['seconds']:.1f} s); last losses: {losses}"
+
+
 def run(args: argparse.Namespace) -> int:
     from scanimate.train.logger import RunLogger
-    from scanimate.train.run import Subject, prepare_run_dir, skinning_complete, train_skinning
+    from scanimate.train.run import (
+        Subject,
+        prepare_run_dir,
+        stage_complete,
+        train_geometry_stage,
+        train_skinning,
+    )
 
     stages = [s.strip() for s in args.stages.split(",") if s.strip()]
     unknown = [s for s in stages if s not in C.STAGES]
@@ -52,18 +69,18 @@ def run(args: argparse.Namespace) -> int:
         prepare_run_dir(run_dir, cfg, resume=args.resume, force=args.force)
     D.barrier()
     subject = Subject.load(Path(args.subject), cfg)
-    if "skinning" in stages:
-        if args.resume and skinning_complete(run_dir):
-            print("skinning: already complete, skipped")
-        else:
-            logger = RunLogger(run_dir / "logs", every=cfg.log_every, enabled=D.is_main())
-            summary = train_skinning(run_dir, subject, cfg, resume=args.resume,
-                                     progress=not args.quiet, logger=logger)
-            logger.close()
-            if not D.is_main():
-                return 0
-            times = ", ".join(f"{k} {v:.1f} s" for k, v in summary["times"].items())
-            print(f"skinning done ({times}); kept scan area "
-                  f"{100 * summary['kept_area_fraction']:.1f} %; canonical scans in "
-                  f"{run_dir / 'canonical'}")
+    runners = {"skinning": train_skinning, "geometry": train_geometry_stage}
+    for stage in C.STAGES:
+        if stage not in stages:
+            continue
+        if args.resume and stage_complete(run_dir, stage):
+            if D.is_main():
+                print(f"{stage}: already complete, skipped")
+            continue
+        logger = RunLogger(run_dir / "logs", every=cfg.log_every, enabled=D.is_main())
+        summary = runners[stage](run_dir, subject, cfg, resume=args.resume,
+                                 progress=not args.quiet, logger=logger)
+        logger.close()
+        if D.is_main():
+            print(stage_report(stage, summary, run_dir))
     return 0

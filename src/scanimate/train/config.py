@@ -10,10 +10,11 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from scanimate.errors import ConfigError
+from scanimate.train.geometry import GeometryConfig
 from scanimate.train.skinning import SkinningConfig
 
 PRESET_DIR = Path(__file__).resolve().parents[1] / "configs"
-STAGES = ("skinning",)
+STAGES = ("skinning", "geometry")
 
 
 @dataclass
@@ -32,6 +33,7 @@ class RunConfig:
     log_every: int = 10
     """TensorBoard scalars every this many iterations."""
     skinning: SkinningConfig = field(default_factory=SkinningConfig)
+    geometry: GeometryConfig = field(default_factory=GeometryConfig)
 
 
 def presets() -> list[str]:

@@ -198,3 +198,98 @@ def prepare_run_dir(run_dir: Path, cfg: C.RunConfig, resume: bool, force: bool) 
                              "to start over", run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(run_dir / "config.yaml", C.to_yaml(cfg))
+
+
+def geometry_checkpoint_path(run_dir: Path) -> Path:
+    return Path(run_dir) / "checkpoints" / "geometry.pt"
+
+
+def read_canonical_scans(run_dir: Path, subject: Subject):
+    """Canonical scans written by the skinning stage, as geometry samples (train split order)."""
+    from scanimate.data.meshio import read_mesh
+    from scanimate.train.geometry import canonical_samples
+
+    out = []
+    for frame in subject.frames:
+        mesh_path = Path(run_dir) / "canonical" / f"{frame.id}.ply"
+        keep_path = Path(run_dir) / "canonical" / f"{frame.id}.keep.npz"
+        if not mesh_path.is_file() or not keep_path.is_file():
+            raise InputError("canonical scan missing; run the skinning stage first", mesh_path)
+        mesh = read_mesh(mesh_path)
+        with np.load(keep_path) as data:
+            keep = torch.as_tensor(data["keep"])
+        out.append(canonical_samples(torch.as_tensor(mesh.vertices, dtype=torch.float32),
+                                     torch.as_tensor(mesh.faces), keep,
+                                     torch.as_tensor(frame.pose, dtype=torch.float32)))
+    return out
+
+
+def build_geometry_model(subject: Subject, cfg: C.RunConfig):
+    from scanimate.train.geometry import GeometryModel
+
+    betas = torch.as_tensor(subject.betas) if subject.betas.size else None
+    return GeometryModel(subject.body.canonical(betas).vertices[0], cfg.geometry)
+
+
+def body_samples(subject: Subject):
+    from scanimate.train.geometry import canonical_samples
+
+    betas = torch.as_tensor(subject.betas) if subject.betas.size else None
+    canon = subject.body.canonical(betas).vertices[0]
+    faces = torch.as_tensor(subject.body.faces)
+    return canonical_samples(canon, faces, torch.ones(len(faces), dtype=torch.bool),
+                             torch.zeros(72))
+
+
+def train_geometry_stage(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bool,
+                         progress: bool = True, logger: RunLogger | None = None) -> dict:
+    """Stage 3 with the skinning nets frozen; resumable; returns the summary."""
+    from scanimate.train.geometry import train_geometry
+
+    logger = logger or RunLogger(Path(run_dir) / "logs", enabled=False)
+    main = D.is_main()
+    device = resolve_device(cfg.device)
+    skin, _ = load_skinning(run_dir, subject, cfg, device)
+    scans = read_canonical_scans(run_dir, subject)
+    model = build_geometry_model(subject, cfg).to(device)
+    path = geometry_checkpoint_path(run_dir)
+    start, opt_state, elapsed = 0, None, 0.0
+    if resume and path.is_file():
+        ckpt = load_checkpoint(path)
+        model.load_state_dict(ckpt["model"])
+        start, opt_state, elapsed = int(ckpt["iteration"]), ckpt["optimizer"], ckpt["seconds"]
+    bar = tqdm(desc="geometry", disable=not (progress and main), unit="it", mininterval=1.0)
+    t0 = time.perf_counter()
+
+    def on_step(it, total, losses):
+        logger.scalars("geometry", losses, it, last=it == total)
+        bar.total = total
+        bar.set_postfix({k: f"{v:.4f}" for k, v in losses.items()
+                         if k in ("total", "surface", "normal", "eikonal")}, refresh=False)
+        bar.update(it - bar.n)
+
+    def state(it, opt, complete=False):
+        return {"model": model.state_dict(), "iteration": it, "optimizer": opt,
+                "seconds": elapsed + time.perf_counter() - t0, "complete": complete}
+
+    def checkpoint(it, opt):
+        if main:
+            save_checkpoint(path, state(it, opt))
+
+    last = train_geometry(model, skin.forward_net, scans, body_samples(subject), cfg.geometry,
+                          seed=cfg.seed + 2, start_iteration=start, optimizer_state=opt_state,
+                          on_step=on_step, checkpoint=checkpoint,
+                          checkpoint_every=cfg.checkpoint_every)
+    bar.close()
+    summary = {"losses": last, "seconds": elapsed + time.perf_counter() - t0}
+    if main:
+        save_checkpoint(path, state(cfg.geometry.iterations, None, complete=True))
+        atomic_write_json(Path(run_dir) / "geometry.json", summary)
+    D.barrier()
+    return summary
+
+
+def stage_complete(run_dir: Path, stage: str) -> bool:
+    path = {"skinning": skinning_checkpoint_path,
+            "geometry": geometry_checkpoint_path}[stage](run_dir)
+    return path.is_file() and bool(load_checkpoint(path).get("complete", False))

@@ -1,0 +1,191 @@
+"""Surface metrics of METHOD.md 7: point-to-surface distance, normal error, Chamfer distance.
+
+Units: every function takes and returns **metres** (the project's unit); only the report
+helpers (:func:`surface_report`, :class:`SurfaceReport`) convert distances to millimetres.
+Normals are unit vectors; a mesh's face normal follows its winding (counter-clockwise seen from
+outside = outward). ``D_n = 1 - cos`` is 0 for equal normals and 2 for opposite ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import igl
+import numpy as np
+
+MM_PER_M = 1000.0
+
+
+def _as_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(V, 3) float64 C-contiguous vertices and (F, 3) int64 faces, as libigl wants them."""
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    f = np.ascontiguousarray(faces, dtype=np.int64)
+    if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
+        raise ValueError(f"expected (V, 3) vertices and (F>0, 3) faces, got {v.shape}, {f.shape}")
+    if f.min() < 0 or f.max() >= len(v):
+        raise ValueError("face indices out of range")
+    return v, f
+
+
+def _as_points(points: np.ndarray, name: str = "points") -> np.ndarray:
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"{name} must be (N, 3), got {p.shape}")
+    return p
+
+
+def face_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit face normals (F, 3) (zero for degenerate faces) and face areas (F,) in m^2."""
+    v, f = _as_mesh(vertices, faces)
+    cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    norm = np.linalg.norm(cross, axis=1)
+    normals = np.divide(cross, norm[:, None], out=np.zeros_like(cross), where=norm[:, None] > 0)
+    return normals, 0.5 * norm
+
+
+def sample_surface(
+    vertices: np.ndarray, faces: np.ndarray, n: int, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Points uniformly distributed over the surface (area-weighted) and their face normals.
+
+    Args:
+        vertices: (V, 3) metres.
+        faces: (F, 3) vertex indices.
+        n: number of points.
+        seed: numpy random seed.
+
+    Returns:
+        points (n, 3) float64 metres, normals (n, 3) unit face normals of the sampled faces.
+    """
+    normals, areas = face_normals(vertices, faces)
+    v, f = _as_mesh(vertices, faces)
+    if areas.sum() <= 0:
+        raise ValueError("the mesh has zero area")
+    rng = np.random.default_rng(seed)
+    face = rng.choice(len(f), size=n, p=areas / areas.sum())
+    u, w = rng.random(n), rng.random(n)
+    su = np.sqrt(u)  # uniform barycentrics: (1 - sqrt(u), sqrt(u) (1 - w), sqrt(u) w)
+    bary = np.stack([1.0 - su, su * (1.0 - w), su * w], axis=1)
+    points = np.einsum("nk,nkd->nd", bary, v[f[face]])
+    return points, normals[face]
+
+
+def closest_points(
+    points: np.ndarray, vertices: np.ndarray, faces: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Closest surface points by libigl.
+
+    Returns:
+        distances (N,) metres (unsigned), face indices (N,), closest points (N, 3).
+    """
+    p = _as_points(points)
+    v, f = _as_mesh(vertices, faces)
+    sq, face, closest = igl.point_mesh_squared_distance(p, v, f)
+    return np.sqrt(np.maximum(sq, 0.0)), np.asarray(face, dtype=np.int64), closest
+
+
+def s2m_distance(
+    ref_points: np.ndarray, pred_vertices: np.ndarray, pred_faces: np.ndarray
+) -> np.ndarray:
+    """D_s2m per point: distance (metres) from each reference point to the predicted mesh.
+
+    Args:
+        ref_points: (N, 3) points sampled on the reference surface, metres.
+        pred_vertices: (V, 3) predicted mesh vertices, metres.
+        pred_faces: (F, 3) predicted faces.
+
+    Returns:
+        (N,) unsigned distances, metres; D_s2m is their mean.
+    """
+    return closest_points(ref_points, pred_vertices, pred_faces)[0]
+
+
+def normal_error(
+    ref_normals: np.ndarray,
+    ref_points: np.ndarray,
+    pred_vertices: np.ndarray,
+    pred_faces: np.ndarray,
+) -> tuple[float, np.ndarray]:
+    """D_n: 1 - cos between each reference normal and the predicted face normal at the closest
+    point of the predicted mesh.
+
+    Args:
+        ref_normals: (N, 3) reference normals (normalised here).
+        ref_points: (N, 3) reference points, metres.
+        pred_vertices, pred_faces: the predicted mesh.
+
+    Returns:
+        mean D_n (float, in [0, 2]) and the per-point values (N,).
+    """
+    n_ref = _as_points(ref_normals, "ref_normals")
+    if len(n_ref) != len(ref_points):
+        raise ValueError(f"{len(n_ref)} normals for {len(ref_points)} points")
+    n_ref = n_ref / np.maximum(np.linalg.norm(n_ref, axis=1, keepdims=True), 1e-12)
+    _, face, _ = closest_points(ref_points, pred_vertices, pred_faces)
+    n_pred, _ = face_normals(pred_vertices, pred_faces)
+    per_point = 1.0 - np.einsum("nd,nd->n", n_ref, n_pred[face])
+    per_point = np.clip(per_point, 0.0, 2.0)
+    return float(per_point.mean()), per_point
+
+
+def chamfer(
+    a_vertices: np.ndarray,
+    a_faces: np.ndarray,
+    b_vertices: np.ndarray,
+    b_faces: np.ndarray,
+    n: int = 100_000,
+    seed: int = 0,
+) -> float:
+    """Two-way point-to-surface Chamfer distance, metres.
+
+    ``n`` points are sampled on each mesh; the result is the mean of the mean a->b and the mean
+    b->a point-to-mesh distances (not squared).
+    """
+    pa, _ = sample_surface(a_vertices, a_faces, n, seed)
+    pb, _ = sample_surface(b_vertices, b_faces, n, seed + 1)
+    a_to_b = s2m_distance(pa, b_vertices, b_faces).mean()
+    b_to_a = s2m_distance(pb, a_vertices, a_faces).mean()
+    return float(0.5 * (a_to_b + b_to_a))
+
+
+@dataclass
+class SurfaceReport:
+    """Errors of a predicted mesh against a reference mesh, distances in millimetres."""
+
+    s2m_mm: float
+    """Mean distance from reference samples to the predicted mesh (D_s2m)."""
+    normal_error: float
+    """Mean 1 - cos between reference and predicted normals (D_n), dimensionless."""
+    chamfer_mm: float
+    """Two-way Chamfer distance."""
+    num_points: int
+    """Points sampled per mesh."""
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def surface_report(
+    ref_vertices: np.ndarray,
+    ref_faces: np.ndarray,
+    pred_vertices: np.ndarray,
+    pred_faces: np.ndarray,
+    n: int = 100_000,
+    seed: int = 0,
+) -> SurfaceReport:
+    """D_s2m, D_n and Chamfer of a predicted mesh against a reference, in mm (meshes in metres).
+
+    The reference samples of D_s2m and D_n are the same ``n`` points (seeded); Chamfer adds
+    ``n`` samples on the prediction.
+    """
+    points, normals = sample_surface(ref_vertices, ref_faces, n, seed)
+    s2m = s2m_distance(points, pred_vertices, pred_faces)
+    d_n, _ = normal_error(normals, points, pred_vertices, pred_faces)
+    pred_points, _ = sample_surface(pred_vertices, pred_faces, n, seed + 1)
+    back = s2m_distance(pred_points, ref_vertices, ref_faces)
+    return SurfaceReport(
+        s2m_mm=float(s2m.mean() * MM_PER_M),
+        normal_error=d_n,
+        chamfer_mm=float(0.5 * (s2m.mean() + back.mean()) * MM_PER_M),
+        num_points=n,
+    )

@@ -1,0 +1,245 @@
+"""Zero level set extraction: coarse-to-fine (octree-like) and dense marching cubes.
+
+Grid convention: ``resolution`` is the number of *cells* per side; the grid has
+``resolution + 1`` nodes per side spanning the box exactly, node ``i`` at
+``box[0] + i * (box[1] - box[0]) / resolution``. The SDF is negative inside; the mesh is
+oriented with normals pointing outwards (towards increasing values), vertices in the box's
+(world) units.
+
+Coarse-to-fine: evaluate the coarse grid, keep the cells that may contain the surface (a sign
+change at their corners, or a corner with ``|f - level| <= margin * half the cell diagonal``:
+every point of a cell lies within half a diagonal of some corner, so for a true distance function
+and ``margin = 1`` no cell the surface passes through is dropped), split each kept cell into 8
+and evaluate only the new nodes of the kept cells, and repeat until the full resolution. Nodes
+never evaluated get trilinear values from the coarser level, so far from the surface the signs
+stay right without any evaluation there. With a 1-Lipschitz ``f`` the result equals dense
+marching cubes exactly.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from skimage import measure
+
+SDFFunction = Callable[[np.ndarray | torch.Tensor], np.ndarray | torch.Tensor]
+"""``points (M, 3) float32 -> values (M,)``; numpy in and out, or torch with ``torch_input``."""
+
+_CORNERS = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.int64)
+_SUBNODES = np.array([[i, j, k] for i in range(3) for j in range(3) for k in range(3)], np.int64)
+
+
+@dataclass
+class ExtractStats:
+    """What an extraction cost."""
+
+    evaluations: int
+    """Number of points passed to the SDF function."""
+    seconds: float
+    """Wall time of the whole extraction, marching cubes included."""
+    resolution: int
+    """Cells per side of the final grid."""
+    evaluations_per_level: list[int] = field(default_factory=list)
+    """Points evaluated at each grid level, coarsest first."""
+    active_cells_per_level: list[int] = field(default_factory=list)
+    """Cells kept for refinement at each level but the last."""
+
+    @property
+    def dense_evaluations(self) -> int:
+        """Evaluations of a dense grid at the same resolution."""
+        return (self.resolution + 1) ** 3
+
+    @property
+    def fraction(self) -> float:
+        """evaluations / dense evaluations."""
+        return self.evaluations / self.dense_evaluations
+
+
+def _check_box(box: np.ndarray | torch.Tensor) -> np.ndarray:
+    if isinstance(box, torch.Tensor):
+        box = box.detach().cpu().numpy()
+    box = np.asarray(box, dtype=np.float64)
+    if box.shape != (2, 3) or not (box[1] > box[0]).all():
+        raise ValueError(f"box must be (2, 3) with max > min, got {box.tolist()}")
+    return box
+
+
+def _evaluate(sdf_fn: SDFFunction, points: np.ndarray, chunk: int, torch_input: bool) -> np.ndarray:
+    """Call ``sdf_fn`` on (M, 3) float32 points in chunks -> (M,) float32."""
+    out = np.empty(len(points), dtype=np.float32)
+    for start in range(0, len(points), chunk):
+        part = points[start : start + chunk]
+        if torch_input:
+            with torch.no_grad():
+                values = sdf_fn(torch.from_numpy(part))
+        else:
+            values = sdf_fn(part)
+        if isinstance(values, torch.Tensor):
+            values = values.detach().cpu().numpy()
+        values = np.asarray(values, dtype=np.float32).reshape(-1)
+        if len(values) != len(part):
+            raise ValueError(f"sdf_fn returned {len(values)} values for {len(part)} points")
+        out[start : start + len(part)] = values
+    return out
+
+
+def _evaluate_nodes(
+    sdf_fn: SDFFunction,
+    flat_index: np.ndarray,
+    resolution: int,
+    box: np.ndarray,
+    chunk: int,
+    torch_input: bool,
+) -> np.ndarray:
+    """SDF at grid nodes given by flat indices into the (R+1)^3 grid, chunked -> (M,)."""
+    shape = (resolution + 1,) * 3
+    step = (box[1] - box[0]) / resolution
+    out = np.empty(len(flat_index), dtype=np.float32)
+    for start in range(0, len(flat_index), chunk):
+        ijk = np.stack(np.unravel_index(flat_index[start : start + chunk], shape), axis=-1)
+        points = (box[0] + ijk * step).astype(np.float32)
+        out[start : start + len(points)] = _evaluate(sdf_fn, points, chunk, torch_input)
+    return out
+
+
+def _upsample(values: np.ndarray) -> np.ndarray:
+    """Trilinear refinement of an (R+1)^3 node grid to (2R+1)^3 (separable, exact at nodes)."""
+    out = values
+    for axis in range(3):
+        a = np.moveaxis(out, axis, 0)
+        fine = np.empty((2 * a.shape[0] - 1, *a.shape[1:]), dtype=a.dtype)
+        fine[0::2] = a
+        fine[1::2] = 0.5 * (a[:-1] + a[1:])
+        out = np.moveaxis(fine, 0, axis)
+    return np.ascontiguousarray(out)
+
+
+def _keep_cells(
+    values: np.ndarray, cells: np.ndarray, level: float, threshold: float
+) -> np.ndarray:
+    """(K, 3) cell indices -> (K,) bool: a sign change, or a corner within ``threshold``."""
+    corners = values[tuple((cells[:, None, :] + _CORNERS).transpose(2, 0, 1))] - level  # (K, 8)
+    lo, hi = corners.min(1), corners.max(1)
+    sign_change = (lo <= 0) & (hi >= 0)
+    return sign_change | (np.abs(corners).min(1) <= threshold)
+
+
+def _all_cells(resolution: int) -> np.ndarray:
+    """Every cell of an R^3 grid as (R^3, 3) int64 indices."""
+    return np.stack(np.indices((resolution,) * 3).reshape(3, -1), axis=-1).astype(np.int64)
+
+
+def marching_cubes(
+    values: np.ndarray, box: np.ndarray, level: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mesh the ``level`` set of an (R+1)^3 node grid spanning ``box``.
+
+    Returns:
+        vertices (V, 3) float64 in box units and faces (F, 3) int64, oriented outwards
+        (towards increasing values: outside for an SDF negative inside). Empty arrays when the
+        level is not crossed.
+    """
+    box = _check_box(box)
+    if not values.min() < level < values.max():
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+    step = (box[1] - box[0]) / (np.array(values.shape) - 1)
+    verts, faces, _, _ = measure.marching_cubes(
+        values, level=level, spacing=tuple(step), gradient_direction="descent"
+    )
+    return box[0] + verts.astype(np.float64), faces.astype(np.int64)
+
+
+def extract_mesh(
+    sdf_fn: SDFFunction,
+    box: np.ndarray | torch.Tensor,
+    resolution: int = 256,
+    coarse: int = 32,
+    chunk: int = 65536,
+    level: float = 0.0,
+    margin: float = 1.0,
+    torch_input: bool = False,
+) -> tuple[np.ndarray, np.ndarray, ExtractStats]:
+    """Coarse-to-fine marching cubes of the ``level`` set of ``sdf_fn`` in ``box``.
+
+    Args:
+        sdf_fn: ``points (M, 3) float32 -> (M,)`` values, negative inside (``M <= chunk``).
+        box: (2, 3) min/max corners, in the units of the points ``sdf_fn`` takes.
+        resolution: cells per side of the final grid; ``resolution / coarse`` a power of 2.
+        coarse: cells per side of the first, fully evaluated grid.
+        chunk: most points per ``sdf_fn`` call.
+        level: iso-value.
+        margin: a cell is refined when a corner has ``|f - level| <= margin * diagonal / 2``
+            (or its corners change sign); 1 is exact for a true SDF, more is safer for a
+            learned one whose values may overestimate the distance (|grad f| > 1).
+        torch_input: pass (M, 3) float32 CPU tensors (under ``torch.no_grad``) instead of
+            numpy arrays.
+
+    Returns:
+        vertices (V, 3) float64, faces (F, 3) int64 (see :func:`marching_cubes`), and stats.
+    """
+    t0 = time.perf_counter()
+    box = _check_box(box)
+    ratio = resolution // coarse
+    if coarse < 1 or resolution % coarse or ratio & (ratio - 1):
+        raise ValueError(f"resolution / coarse must be a power of 2, got {resolution}/{coarse}")
+    res = coarse
+    stats = ExtractStats(evaluations=0, seconds=0.0, resolution=resolution)
+    flat = np.arange((res + 1) ** 3, dtype=np.int64)
+    values = _evaluate_nodes(sdf_fn, flat, res, box, chunk, torch_input).reshape((res + 1,) * 3)
+    stats.evaluations_per_level.append(len(flat))
+    known = np.ones(values.shape, dtype=bool)
+    cells = _all_cells(res)
+    while res < resolution:
+        half_diagonal = 0.5 * float(np.linalg.norm((box[1] - box[0]) / res))
+        cells = cells[_keep_cells(values, cells, level, margin * half_diagonal)]
+        stats.active_cells_per_level.append(len(cells))
+        # children of the kept cells and their nodes on the grid twice as fine
+        res *= 2
+        values = _upsample(values)
+        was_known = known
+        known = np.zeros(values.shape, dtype=bool)
+        known[::2, ::2, ::2] = was_known
+        need = np.zeros(values.shape, dtype=bool)
+        nodes = (2 * cells[:, None, :] + _SUBNODES).reshape(-1, 3)  # 27 per kept cell
+        need[tuple(nodes.T)] = True
+        cells = (2 * cells[:, None, :] + _CORNERS).reshape(-1, 3)
+        need &= ~known
+        flat = np.flatnonzero(need)
+        values.reshape(-1)[flat] = _evaluate_nodes(sdf_fn, flat, res, box, chunk, torch_input)
+        known.reshape(-1)[flat] = True
+        stats.evaluations_per_level.append(len(flat))
+    stats.evaluations = int(sum(stats.evaluations_per_level))
+    vertices, faces = marching_cubes(values, box, level)
+    stats.seconds = time.perf_counter() - t0
+    return vertices, faces, stats
+
+
+def extract_mesh_dense(
+    sdf_fn: SDFFunction,
+    box: np.ndarray | torch.Tensor,
+    resolution: int = 256,
+    chunk: int = 65536,
+    level: float = 0.0,
+    torch_input: bool = False,
+) -> tuple[np.ndarray, np.ndarray, ExtractStats]:
+    """Reference: evaluate every node of the (resolution + 1)^3 grid, then marching cubes.
+
+    Same arguments and returns as :func:`extract_mesh`.
+    """
+    t0 = time.perf_counter()
+    box = _check_box(box)
+    flat = np.arange((resolution + 1) ** 3, dtype=np.int64)
+    values = _evaluate_nodes(sdf_fn, flat, resolution, box, chunk, torch_input)
+    values = values.reshape((resolution + 1,) * 3)
+    vertices, faces = marching_cubes(values, box, level)
+    stats = ExtractStats(
+        evaluations=len(flat),
+        seconds=time.perf_counter() - t0,
+        resolution=resolution,
+        evaluations_per_level=[len(flat)],
+    )
+    return vertices, faces, stats

@@ -1,0 +1,219 @@
+"""The pose-conditioned implicit surface f(x, p(x)) of stage 3 (METHOD.md 4).
+
+Conventions: ``x`` are canonical points already normalised to the canonical box (about
+[-1, 1]^3, see :func:`scanimate.nets.encoding.normalize_to_box`); ``f`` is a signed distance in
+those normalised units, **negative inside**, positive outside. Gradients are with respect to the
+normalised coordinates; multiply by ``2 / (box_max - box_min)`` (per axis) for world units.
+
+Accuracy of the initial sphere (measured, paper sizes, r = 1, 10 seeds): the random hidden
+layers and the softplus offset (log 2 / beta per unit, not small against the ~0.03 pre-activations
+of 512-wide layers) make f deviate from |x| - r by 5-18 % of r on average over [-1, 1]^3; the zero
+level set lies at 0.64-1.33 r along rays (mean 0.87-1.07 r), the sign is right for > 98 % of the
+points farther than 0.3 r from the sphere, and mean |grad f| is 0.83-1.03. Smaller r shrinks the
+initial sphere more (the offset is roughly additive).
+
+Architecture (paper): hidden widths (512, 512, 512, 343, 512, 512), one output, the network input
+concatenated again to a hidden activation, softplus(beta=100) after every layer but the last,
+weight normalisation, geometric initialisation so that f starts as a sphere (IGR, Gropp et al.
+2020; SAL, Atzmon & Lipman 2020). The input is ``(gamma(x), cond)``: the positional encoding of x
+(L octaves, x itself kept in front) followed by the conditioning vector (the 92-d pose encoding).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+from torch.nn.utils.parametrizations import weight_norm
+
+from scanimate.nets.encoding import PositionalEncoding
+
+
+@dataclass
+class SDFNetConfig:
+    """Sizes and initialisation of :class:`SDFNet` (paper defaults).
+
+    Skip design: ``skip_layer`` is the index (0-based) of the linear layer whose *input* is
+    ``cat(h, input) / sqrt(2)``, with ``h`` the previous activation. The paper's widths put 343
+    before the skip so that 343 + its input size (169) = 512; hence the default ``skip_layer=4``
+    (the layer after the 343-wide 4th layer, i.e. the input is concatenated to the 4th hidden
+    activation). With ``skip_reduce=True`` that pre-skip width is not taken from ``widths`` but
+    computed as ``widths[skip_layer] - in_dim`` (the IGR/DeepSDF rule), so the concatenation is
+    exactly as wide as the layer it feeds for any input size; the 343 entry then only records
+    the paper's value. With ``skip_reduce=False`` all widths are used literally and the skip
+    layer has ``widths[skip_layer - 1] + in_dim`` inputs.
+    """
+
+    widths: tuple[int, ...] = (512, 512, 512, 343, 512, 512)
+    """Output widths of the hidden layers; a final layer with one output is added."""
+    skip_layer: int | None = 4
+    """Index of the linear layer whose input gets the network input concatenated; None: no skip.
+    Must be a hidden layer, 1..len(widths) - 1."""
+    skip_reduce: bool = True
+    """Replace the pre-skip width by ``widths[skip_layer] - in_dim`` (see the class docstring)."""
+    num_freqs: int = 8
+    """Positional-encoding octaves L of the normalised point (0: xyz only)."""
+    cond_dim: int = 92
+    """Size of the conditioning vector (the pose encoding); 0 for none."""
+    beta: float = 100.0
+    """Softplus sharpness."""
+    init_radius: float = 1.0
+    """Radius r of the initial sphere, normalised units: f(x) ~ |x| - r at initialisation
+    (1 = the sphere inscribed in the box, as in IGR and the authors' code)."""
+    geometric_init: bool = True
+    """IGR/SAL sphere initialisation; False keeps PyTorch's default init."""
+    use_weight_norm: bool = True
+    """Weight-normalise every linear layer (after the initialisation)."""
+
+
+def _init_hidden(layer: nn.Linear, active_inputs: slice | None = None) -> None:
+    """He-normal weights ``N(0, 2 / fan_out)``, zero bias; inputs outside ``active_inputs`` get
+    zero weights (so they do not perturb the initial sphere)."""
+    std = math.sqrt(2.0 / layer.out_features)
+    with torch.no_grad():
+        layer.bias.zero_()
+        if active_inputs is None:
+            nn.init.normal_(layer.weight, 0.0, std)
+        else:
+            layer.weight.zero_()
+            nn.init.normal_(layer.weight[:, active_inputs], 0.0, std)
+
+
+def _init_last(layer: nn.Linear, radius: float) -> None:
+    """Weights ``N(sqrt(pi / fan_in), 1e-4)``, bias ``-radius``: with ReLU-like hidden layers
+    and He init, ``E[f(x)] = |x| - radius``."""
+    with torch.no_grad():
+        nn.init.normal_(layer.weight, math.sqrt(math.pi / layer.in_features), 1e-4)
+        layer.bias.fill_(-radius)
+
+
+class SDFNet(nn.Module):
+    """f(x, c): signed distance (negative inside) and a feature for the colour net.
+
+    Args:
+        cfg: sizes; see :class:`SDFNetConfig`.
+    """
+
+    def __init__(self, cfg: SDFNetConfig | None = None):
+        super().__init__()
+        cfg = cfg or SDFNetConfig()
+        self.cfg = cfg
+        self.encoding = PositionalEncoding(cfg.num_freqs)
+        self.in_dim = self.encoding.out_dim + cfg.cond_dim
+        widths = self._layer_widths(cfg, self.in_dim)
+        self.skip_layer = cfg.skip_layer
+        layers = []
+        prev = self.in_dim
+        for i, width in enumerate(widths):
+            fan_in = prev + (self.in_dim if i == self.skip_layer else 0)
+            layers.append(nn.Linear(fan_in, width))
+            prev = width
+        if cfg.geometric_init:
+            self._geometric_init(layers, cfg.init_radius)
+        if cfg.use_weight_norm:
+            layers = [weight_norm(layer) for layer in layers]
+        self.layers = nn.ModuleList(layers)
+        self.activation = nn.Softplus(beta=cfg.beta)
+
+    @staticmethod
+    def _layer_widths(cfg: SDFNetConfig, in_dim: int) -> list[int]:
+        """Output width of every linear layer, the last one being 1."""
+        widths = [*cfg.widths, 1]
+        skip = cfg.skip_layer
+        if skip is not None:
+            if not 1 <= skip < len(widths) - 1:
+                raise ValueError(f"skip_layer must be in 1..{len(widths) - 2}, got {skip}")
+            if cfg.skip_reduce:
+                reduced = widths[skip] - in_dim
+                if reduced <= 0:
+                    raise ValueError(
+                        f"skip_reduce: widths[{skip}] = {widths[skip]} must exceed the input "
+                        f"size {in_dim}"
+                    )
+                widths[skip - 1] = reduced
+        return widths
+
+    def _geometric_init(self, layers: list[nn.Linear], radius: float) -> None:
+        """IGR init; only the xyz inputs get non-zero weights in the first and skip layers."""
+        xyz = slice(0, 3)
+        for i, layer in enumerate(layers):
+            if i == len(layers) - 1:
+                _init_last(layer, radius)
+            elif i == 0:
+                _init_hidden(layer, xyz)
+            elif i == self.skip_layer:
+                h_dim = layer.in_features - self.in_dim
+                _init_hidden(layer, slice(0, h_dim + 3))  # h and the xyz of the input
+            else:
+                _init_hidden(layer)
+
+    @property
+    def feature_dim(self) -> int:
+        """Size H of the feature returned by :meth:`forward` (the last hidden width)."""
+        return self.layers[-1].in_features
+
+    def net_input(self, x: Tensor, cond: Tensor | None) -> Tensor:
+        """(B, N, 3) normalised points and (B, N, C) conditioning -> (B, N, in_dim)."""
+        if x.shape[-1] != 3:
+            raise ValueError(f"x must be (..., 3), got {tuple(x.shape)}")
+        h = self.encoding(x)
+        if self.cfg.cond_dim == 0:
+            if cond is not None and cond.shape[-1] != 0:
+                raise ValueError("this SDFNet has cond_dim = 0 but got a conditioning input")
+            return h
+        if cond is None or cond.shape[-1] != self.cfg.cond_dim:
+            got = None if cond is None else tuple(cond.shape)
+            raise ValueError(f"cond must be (..., {self.cfg.cond_dim}), got {got}")
+        if cond.shape[:-1] != x.shape[:-1]:
+            raise ValueError(f"cond {tuple(cond.shape)} does not match x {tuple(x.shape)}")
+        return torch.cat([h, cond.to(h.dtype)], dim=-1)
+
+    def forward(self, x: Tensor, cond: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """Signed distance and feature.
+
+        Args:
+            x: (B, N, 3) (or any (..., 3)) canonical points normalised to the box.
+            cond: (B, N, C) conditioning (the pose encoding), or None when ``cond_dim == 0``.
+
+        Returns:
+            sdf (B, N, 1), negative inside; feature (B, N, H): the activation feeding the last
+            layer (the second-to-last layer's output, after softplus).
+        """
+        inp = self.net_input(x, cond)
+        h = inp
+        for i, layer in enumerate(self.layers):
+            if i == self.skip_layer:
+                h = torch.cat([h, inp], dim=-1) / math.sqrt(2.0)
+            if i == len(self.layers) - 1:
+                return layer(h), h
+            h = self.activation(layer(h))
+        raise AssertionError("unreachable")
+
+    def sdf(self, x: Tensor, cond: Tensor | None = None) -> Tensor:
+        """(..., 3) normalised points -> (...,) signed distances (negative inside)."""
+        return self.forward(x, cond)[0][..., 0]
+
+    def gradient(
+        self, x: Tensor, cond: Tensor | None = None, create_graph: bool = True
+    ) -> tuple[Tensor, Tensor]:
+        """Signed distance and its spatial gradient by autograd.
+
+        If ``x`` already requires grad and ``cond`` was computed from it, the gradient is the
+        total derivative through ``cond`` too; otherwise ``cond`` is held fixed.
+
+        Args:
+            x: (B, N, 3) normalised points.
+            cond: (B, N, C) or None.
+            create_graph: keep the graph of the gradient (needed for the eikonal loss).
+
+        Returns:
+            sdf (B, N, 1); grad (B, N, 3) = df/dx in normalised units.
+        """
+        with torch.enable_grad():
+            if not x.requires_grad:
+                x = x.detach().requires_grad_(True)
+            sdf, _ = self.forward(x, cond)
+            (grad,) = torch.autograd.grad(sdf, x, torch.ones_like(sdf), create_graph=create_graph)
+        return sdf, grad

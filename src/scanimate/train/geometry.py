@@ -1,0 +1,245 @@
+"""Stage 3: the pose-conditioned implicit surface f(x, p(x)) in canonical space
+(METHOD.md section 4). The skinning nets are frozen; only kept triangles of the canonical scans
+are sampled.
+
+Units: the SDF works in normalised coordinates x_n = (x - centre) / scale with one isotropic
+``scale`` (so distances stay distances): f in metres = scale * f_n. Negative inside.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from scanimate.nets.pose_encoding import (
+    GlobalPoseEncoding,
+    LocalPoseEncoding,
+    joint_rotation_features,
+)
+from scanimate.nets.sdf import SDFNet, SDFNetConfig
+from scanimate.train import distributed as D
+from scanimate.train.scan_data import face_areas
+
+
+@dataclass
+class GeometryConfig:
+    """Geometry stage settings (paper defaults unless marked)."""
+
+    net: SDFNetConfig = field(default_factory=SDFNetConfig)
+    pose_encoding: str = "local"
+    """"local" (masked by M^T g^c(x)) or "global" (the full 92-vector; ablation)."""
+    iterations: int = 10000
+    """Not stated in the paper; our default for the paper preset."""
+    batch_frames: int = 4
+    surface_points: int = 5000
+    box_points: int = 2000
+    perturbed_points: int = 10000
+    perturb_sigma: float = 0.1
+    """Std of the perturbation around the surface, metres."""
+    normal_weight: float = 1.0
+    """Weight of the normal term inside E_LS."""
+    igr: float = 1.0
+    offsurface: float = 0.1
+    offsurface_alpha: float = 100.0
+    """E_O = exp(-alpha |f_n|) on the box points."""
+    lr: float = 0.001
+    lr_milestones: tuple[float, ...] = (0.5, 0.75)
+    lr_gamma: float = 0.1
+    box_margin: float = 0.15
+    """The canonical box is the canonical body's box grown by this fraction per side."""
+
+
+@dataclass
+class CanonicalSamples:
+    """Kept triangles of one canonical scan, ready for area-weighted sampling.
+
+    Attributes:
+        corners: (F, 3, 3) triangle corners, canonical space.
+        normals: (F, 3) unit face normals.
+        areas: (F,) areas (m^2).
+        features: (23, 4) pose features of the scan's pose.
+    """
+
+    corners: Tensor
+    normals: Tensor
+    areas: Tensor
+    features: Tensor
+
+
+def canonical_samples(vertices: Tensor, faces: Tensor, keep: Tensor, pose: Tensor
+                      ) -> CanonicalSamples:
+    """Prepare one canonical scan (vertices (N,3), faces (F,3), keep (F,), pose (72,))."""
+    f = faces[keep]
+    corners = vertices[f]
+    n = torch.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0], dim=-1)
+    return CanonicalSamples(corners, torch.nn.functional.normalize(n, dim=-1),
+                            face_areas(vertices, f),
+                            joint_rotation_features(pose[None].float())[0])
+
+
+def sample_triangles(s: CanonicalSamples, n: int, g: torch.Generator) -> tuple[Tensor, Tensor]:
+    """(n, 3) points uniformly on the kept surface and their (n, 3) face normals."""
+    tri = torch.multinomial(s.areas, n, replacement=True, generator=g)
+    u = torch.rand(n, 2, generator=g)
+    flip = u.sum(1) > 1
+    u[flip] = 1 - u[flip]
+    c = s.corners[tri]
+    p = c[:, 0] + u[:, :1] * (c[:, 1] - c[:, 0]) + u[:, 1:] * (c[:, 2] - c[:, 0])
+    return p, s.normals[tri]
+
+
+class GeometryModel(nn.Module):
+    """f(x, p(x)) with its normalisation box and pose encoding; g^c is passed in, frozen.
+
+    Args:
+        canonical_body: (V, 3) canonical body (defines the box).
+        cfg: settings.
+    """
+
+    def __init__(self, canonical_body: Tensor, cfg: GeometryConfig | None = None):
+        super().__init__()
+        cfg = cfg or GeometryConfig()
+        self.cfg = cfg
+        lo, hi = canonical_body.amin(0), canonical_body.amax(0)
+        size = hi - lo
+        lo, hi = lo - cfg.box_margin * size, hi + cfg.box_margin * size
+        self.register_buffer("box", torch.stack([lo, hi]).float())
+        self.register_buffer("centre", (0.5 * (lo + hi)).float())
+        self.register_buffer("scale", (0.5 * (hi - lo)).max().float())
+        if cfg.pose_encoding == "local":
+            self.pose_encoding = LocalPoseEncoding()
+        elif cfg.pose_encoding == "global":
+            self.pose_encoding = GlobalPoseEncoding()
+        else:
+            raise ValueError(f"pose_encoding must be 'local' or 'global', "
+                             f"got {cfg.pose_encoding!r}")
+        self.sdf_net = SDFNet(cfg.net)
+
+    def normalize(self, x: Tensor) -> Tensor:
+        return (x - self.centre) / self.scale
+
+    def condition(self, x: Tensor, features: Tensor, forward_net: nn.Module) -> Tensor:
+        """(B, N, 92) pose encoding of canonical points (B, N, 3) for (B, 23, 4) features."""
+        with torch.no_grad():
+            w = forward_net(x)
+        return self.pose_encoding(w, features)
+
+    def sdf(self, x: Tensor, features: Tensor, forward_net: nn.Module) -> Tensor:
+        """Signed distance in metres at (B, N, 3) canonical points -> (B, N)."""
+        cond = self.condition(x, features, forward_net)
+        return self.sdf_net.sdf(self.normalize(x), cond) * self.scale
+
+    def sdf_with_feature(self, x: Tensor, features: Tensor, forward_net: nn.Module
+                         ) -> tuple[Tensor, Tensor]:
+        """(B, N) metres and the (B, N, H) second-to-last activation (for the colour net)."""
+        cond = self.condition(x, features, forward_net)
+        f, h = self.sdf_net(self.normalize(x), cond)
+        return f[..., 0] * self.scale, h
+
+
+def geometry_losses(model: GeometryModel, forward_net: nn.Module, surface: Tensor,
+                    normals: Tensor, box_pts: Tensor, perturbed: Tensor, features: Tensor
+                    ) -> dict[str, Tensor]:
+    """E_LS (value + normal), E_IGR (eikonal) and E_O for one batch, normalised units.
+
+    Args:
+        surface, normals: (B, Ns, 3) canonical scan points and their unit normals.
+        box_pts: (B, Nb, 3) uniform in the box; perturbed: (B, Np, 3) near the surface.
+        features: (B, 23, 4) pose features of each frame.
+    """
+    cfg = model.cfg
+    pts = torch.cat([surface, box_pts, perturbed], dim=1)
+    cond = model.condition(pts, features, forward_net)  # held fixed: partial derivative in x
+    f, grad = model.sdf_net.gradient(model.normalize(pts), cond, create_graph=True)
+    f = f[..., 0]
+    ns, nb = surface.shape[1], box_pts.shape[1]
+    f_s, g_s = f[:, :ns], grad[:, :ns]
+    terms = {
+        "surface": f_s.abs().mean(),
+        "normal": (g_s - normals).norm(dim=-1).mean(),
+        "eikonal": (grad[:, ns:].norm(dim=-1) - 1.0).pow(2).mean(),
+        "offsurface": torch.exp(-cfg.offsurface_alpha * f[:, ns:ns + nb].abs()).mean(),
+    }
+    return terms
+
+
+def total_geometry_loss(terms: dict[str, Tensor], cfg: GeometryConfig) -> Tensor:
+    return (terms["surface"] + cfg.normal_weight * terms["normal"] + cfg.igr * terms["eikonal"]
+            + cfg.offsurface * terms["offsurface"])
+
+
+def _generator(*keys: int) -> torch.Generator:
+    state = np.random.SeedSequence([int(k) for k in keys]).generate_state(2, dtype=np.uint32)
+    return torch.Generator().manual_seed(int(state[0]) << 32 | int(state[1]))
+
+
+def make_geometry_batch(scans: list[CanonicalSamples], body_corners: CanonicalSamples,
+                        box: Tensor, cfg: GeometryConfig, seed: int, iteration: int,
+                        rows: np.ndarray) -> tuple[Tensor, ...]:
+    """Samples of one iteration; each frame's depend only on (seed, iteration, frame)."""
+    surf, nrm, boxp, pert, feats = [], [], [], [], []
+    half = cfg.perturbed_points // 2
+    for r in rows:
+        g = _generator(seed, iteration, int(r))
+        s = scans[int(r)]
+        p, n = sample_triangles(s, cfg.surface_points, g)
+        surf.append(p)
+        nrm.append(n)
+        boxp.append(box[0] + torch.rand(cfg.box_points, 3, generator=g) * (box[1] - box[0]))
+        near_scan, _ = sample_triangles(s, half, g)
+        near_body, _ = sample_triangles(body_corners, cfg.perturbed_points - half, g)
+        near = torch.cat([near_scan, near_body])
+        pert.append(near + cfg.perturb_sigma * torch.randn(near.shape, generator=g))
+        feats.append(s.features)
+    return tuple(torch.stack(x) for x in (surf, nrm, boxp, pert, feats))
+
+
+def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[CanonicalSamples],
+                   body: CanonicalSamples, cfg: GeometryConfig, seed: int = 0,
+                   start_iteration: int = 0, optimizer_state: dict | None = None,
+                   on_step: Callable[[int, int, dict[str, float]], None] | None = None,
+                   checkpoint: Callable[[int, dict], None] | None = None,
+                   checkpoint_every: int = 0) -> dict[str, float]:
+    """Train f with g^c frozen; returns the last iteration's loss terms."""
+    device = model.box.device
+    forward_net.requires_grad_(False)
+    opt = torch.optim.Adam(model.sdf_net.parameters(), lr=cfg.lr)
+    total = max(1, cfg.iterations)
+    milestones = sorted({max(1, int(m * total)) for m in cfg.lr_milestones})
+    sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones, gamma=cfg.lr_gamma)
+    if optimizer_state is not None:
+        opt.load_state_dict(optimizer_state["optimizer"])
+        sched.load_state_dict(optimizer_state["scheduler"])
+    rank, size = D.world()
+    per_epoch = math.ceil(len(scans) / cfg.batch_frames)
+    box = model.box.cpu()
+    last: dict[str, float] = {}
+    order, order_epoch = None, -1
+    for it in range(start_iteration, total):
+        epoch, step = divmod(it, per_epoch)
+        if epoch != order_epoch:
+            order, order_epoch = np.random.default_rng([seed, epoch]).permutation(len(scans)), epoch
+        rows = D.shard(order[step * cfg.batch_frames:(step + 1) * cfg.batch_frames], rank, size)
+        batch = [t.to(device) for t in
+                 make_geometry_batch(scans, body, box, cfg, seed, it, rows)]
+        terms = geometry_losses(model, forward_net, *batch)
+        loss = total_geometry_loss(terms, cfg)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        D.average_gradients(model.sdf_net)
+        opt.step()
+        sched.step()
+        last = {k: float(v.detach()) for k, v in terms.items()}
+        last["total"] = float(loss.detach())
+        last = D.average_scalars(last)
+        last["lr"] = float(opt.param_groups[0]["lr"])
+        if on_step is not None:
+            on_step(it + 1, total, last)
+        if checkpoint is not None and checkpoint_every and (it + 1) % checkpoint_every == 0:
+            checkpoint(it + 1, {"optimizer": opt.state_dict(), "scheduler": sched.state_dict()})
+    return last

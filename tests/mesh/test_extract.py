@@ -1,0 +1,107 @@
+import numpy as np
+import pytest
+import torch
+import trimesh
+from pykdtree.kdtree import KDTree
+
+from scanimate.mesh.extract import extract_mesh, extract_mesh_dense, marching_cubes
+
+BOX = np.array([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]])
+RES = 128
+VOXEL = 2.0 / RES
+
+
+def sphere(points: np.ndarray, center=(0.1, 0.0, 0.05), radius: float = 0.6) -> np.ndarray:
+    return np.linalg.norm(points - np.asarray(center), axis=1) - radius
+
+
+def torus(points: np.ndarray, major: float = 0.5, minor: float = 0.2) -> np.ndarray:
+    ring = np.linalg.norm(points[:, [0, 2]], axis=1) - major
+    return np.hypot(ring, points[:, 1]) - minor
+
+
+def two_spheres(points: np.ndarray) -> np.ndarray:
+    a = sphere(points, (-0.5, 0.0, 0.0), 0.3)
+    b = sphere(points, (0.5, 0.1, 0.0), 0.2)
+    return np.minimum(a, b)
+
+
+def tiny_and_big(points: np.ndarray) -> np.ndarray:
+    """A sphere smaller than a coarse cell, centred between coarse nodes, and a big one."""
+    c = 1.0 / 32.0 * np.array([1.0, 1.0, 1.0]) - 0.5  # the centre of a 32^3 cell
+    return np.minimum(sphere(points, c, 0.02), sphere(points, (0.4, 0.4, 0.4), 0.3))
+
+
+def hausdorff(a: np.ndarray, b: np.ndarray) -> float:
+    d_ab, _ = KDTree(b).query(a)
+    d_ba, _ = KDTree(a).query(b)
+    return float(max(d_ab.max(), d_ba.max()))
+
+
+class Counter:
+    def __init__(self, fn):
+        self.fn, self.calls, self.points = fn, 0, 0
+
+    def __call__(self, points):
+        self.calls += 1
+        self.points += len(points)
+        return self.fn(points)
+
+
+@pytest.mark.parametrize("fn", [sphere, torus, two_spheres, tiny_and_big])
+def test_coarse_to_fine_matches_dense(fn):
+    counter = Counter(fn)
+    v, f, stats = extract_mesh(counter, BOX, resolution=RES, coarse=32, chunk=50000)
+    vd, fd, dense = extract_mesh_dense(fn, BOX, resolution=RES)
+    assert counter.points == stats.evaluations and dense.evaluations == (RES + 1) ** 3
+    assert stats.evaluations <= dense.evaluations / 10
+    assert len(v) > 1000 and hausdorff(v, vd) <= VOXEL
+    assert abs(len(f) - len(fd)) <= 0.01 * len(fd)
+    mesh = trimesh.Trimesh(v, f, process=False)
+    assert mesh.is_watertight and mesh.volume > 0  # closed, normals outwards
+    n_parts = {sphere: 1, torus: 1, two_spheres: 2, tiny_and_big: 2}[fn]
+    assert len(mesh.split(only_watertight=False)) == n_parts
+
+
+def test_surface_is_where_the_sdf_is_zero():
+    v, f, _ = extract_mesh(torus, BOX, resolution=RES, coarse=16)
+    assert np.abs(torus(v)).max() < 0.5 * VOXEL
+    mesh = trimesh.Trimesh(v, f, process=False)
+    assert abs(mesh.volume - 2 * np.pi**2 * 0.5 * 0.2**2) < 0.01 * mesh.volume
+    assert mesh.euler_number == 0  # genus 1
+
+
+def test_world_coordinates_and_level():
+    box = np.array([[1.0, 2.0, 3.0], [1.5, 2.6, 3.8]])
+    center = box.mean(0)
+
+    def fn(p):
+        return np.linalg.norm(p - center, axis=1) - 0.1
+
+    v, _, _ = extract_mesh(fn, box, resolution=64, coarse=16, level=0.05)
+    radii = np.linalg.norm(v - center, axis=1)
+    assert np.allclose(radii, 0.15, atol=0.005)
+
+
+def test_torch_input_and_tensor_output():
+    def fn(points: torch.Tensor) -> torch.Tensor:
+        assert isinstance(points, torch.Tensor) and points.dtype == torch.float32
+        return points.norm(dim=-1) - 0.5
+
+    v, f, stats = extract_mesh(fn, torch.tensor(BOX), resolution=64, coarse=16, torch_input=True)
+    assert len(f) > 0 and np.allclose(np.linalg.norm(v, axis=1), 0.5, atol=0.01)
+    assert stats.fraction < 0.25 and stats.seconds > 0
+
+
+def test_no_surface_gives_empty_mesh_and_bad_arguments_raise():
+    v, f, stats = extract_mesh(lambda p: np.ones(len(p)), BOX, resolution=64, coarse=16)
+    assert v.shape == (0, 3) and f.shape == (0, 3)
+    assert stats.evaluations == 17**3  # nothing is refined
+    with pytest.raises(ValueError):
+        extract_mesh(sphere, BOX, resolution=96, coarse=32)
+    with pytest.raises(ValueError):
+        extract_mesh(sphere, BOX[::-1], resolution=64, coarse=16)
+    with pytest.raises(ValueError):
+        extract_mesh(lambda p: np.zeros(3), BOX, resolution=64, coarse=16)
+    empty_v, _ = marching_cubes(np.zeros((4, 4, 4)), BOX)
+    assert empty_v.shape == (0, 3)
