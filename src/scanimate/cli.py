@@ -23,6 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("scanimate.train.command", "train the avatar's stages on a subject"),
     "eval-skinning": ("scanimate.eval.skinning_command",
                       "skinning figures against ground truth"),
+    "animate": ("scanimate.animate.command", "pose a trained avatar with a motion"),
     "demo": ("scanimate.demo", "run the main job on the built-in default subject"),
 }
 

@@ -1,6 +1,7 @@
 """Two processes (gloo, CPU) give the same losses and weights as one process with the same
 global batch of frames."""
 
+import datetime
 import os
 import socket
 
@@ -35,7 +36,8 @@ def _train(subject_dir):
 
 def _worker(rank, size, port, subject_dir, queue):
     os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port))
-    dist.init_process_group("gloo", rank=rank, world_size=size)
+    dist.init_process_group("gloo", rank=rank, world_size=size,
+                            timeout=datetime.timedelta(seconds=120))
     torch.set_num_threads(1)
     try:
         out = _train(subject_dir)

@@ -68,7 +68,7 @@ def test_same_seed_same_result(tiny):
 
 def test_train_cli_writes_run_dir_and_refuses_overwrite(body_subject, tmp_path, capsys):
     run = tmp_path / "run"
-    args = ["train", str(body_subject), "--out", str(run), "--quiet",
+    args = ["train", str(body_subject), "--out", str(run), "--quiet", "--stages", "skinning",
             "skinning.pretrain.epochs=1", "skinning.joint.epochs=1",
             "skinning.net.widths=[32,32,32]", "skinning.scan_points=300",
             "skinning.body_points=300"]

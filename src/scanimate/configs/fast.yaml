@@ -10,3 +10,15 @@ skinning:
     epochs: 10
   joint:
     epochs: 20
+geometry:
+  net:
+    widths: [128, 128, 128, 128, 128]
+    skip_layer: 3
+    skip_reduce: false
+    num_freqs: 6
+    init_radius: 0.5
+  iterations: 1000
+  batch_frames: 2
+  surface_points: 2000
+  box_points: 500
+  perturbed_points: 2000

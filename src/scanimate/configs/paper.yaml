@@ -11,3 +11,9 @@ skinning:
   joint:
     epochs: 200
     lr: 0.001
+geometry:
+  iterations: 10000
+  batch_frames: 4
+  surface_points: 5000
+  box_points: 2000
+  perturbed_points: 10000

@@ -1,0 +1,1 @@
+"""Animation: posing a trained avatar with new motions."""

@@ -1,0 +1,129 @@
+"""A trained avatar: extract the canonical surface for a pose, skin it with g^c, place it.
+
+For a pose theta (METHOD.md section 6): set the pose encoding for theta, extract the zero level
+set of f in the canonical box (coarse-to-fine marching cubes), forward-skin the vertices with
+g^c and T(theta) (root rotation removed), then re-apply the global rotation and translation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from scanimate.body import lbs, vitruvian_pose
+from scanimate.errors import InputError
+from scanimate.mesh.extract import ExtractStats, extract_mesh
+from scanimate.nets.pose_encoding import joint_rotation_features
+
+
+@dataclass
+class PosedMesh:
+    """A mesh of the avatar in one pose (world space, metres)."""
+
+    vertices: np.ndarray  # (V, 3)
+    faces: np.ndarray  # (F, 3)
+    canonical_vertices: np.ndarray  # (V, 3)
+    colors: np.ndarray | None  # (V, 3) in [0, 1]
+    stats: ExtractStats
+
+
+class Avatar:
+    """Everything needed to pose a trained run (CPU or GPU).
+
+    Args:
+        run_dir: a run directory with complete skinning and geometry stages.
+        device: torch device for the nets.
+    """
+
+    def __init__(self, run_dir: str | Path, device: str | torch.device = "cpu",
+                 subject_dir: str | Path | None = None):
+        from scanimate.train.checkpoint import load_checkpoint
+        from scanimate.train.config import from_yaml
+        from scanimate.train.run import (
+            Subject,
+            build_geometry_model,
+            geometry_checkpoint_path,
+            load_skinning,
+        )
+
+        run_dir = Path(run_dir)
+        cfg_path = run_dir / "config.yaml"
+        if not cfg_path.is_file():
+            raise InputError("not a run directory (no config.yaml)", run_dir)
+        self.cfg = from_yaml(cfg_path.read_text())
+        self.subject = Subject.load(Path(subject_dir or self.cfg.subject), self.cfg)
+        self.device = torch.device(device)
+        skin, _ = load_skinning(run_dir, self.subject, self.cfg, self.device)
+        self.forward_net = skin.forward_net.eval()
+        self.geometry = build_geometry_model(self.subject, self.cfg).to(self.device)
+        ckpt = load_checkpoint(geometry_checkpoint_path(run_dir), map_location=self.device)
+        try:
+            self.geometry.load_state_dict(ckpt["model"])
+        except RuntimeError as exc:
+            raise InputError("geometry checkpoint does not match this configuration",
+                             geometry_checkpoint_path(run_dir)) from exc
+        self.geometry.eval()
+        self.texture = None
+        betas = self.subject.betas if self.subject.betas.size else None
+        _, rest = self.subject.body.shape(betas)
+        self.rest_joints = rest[0]
+        self.canonical_pose = torch.as_tensor(vitruvian_pose(), dtype=torch.float32)
+
+    @property
+    def box(self) -> np.ndarray:
+        return self.geometry.box.cpu().numpy()
+
+    @torch.no_grad()
+    def sdf_function(self, pose: np.ndarray):
+        """points (M, 3) canonical -> (M,) signed distance (m) for a (72,) pose."""
+        feats = joint_rotation_features(torch.as_tensor(pose, dtype=torch.float32)[None])
+        feats = feats.to(self.device)
+
+        def fn(points: torch.Tensor) -> torch.Tensor:
+            x = points.to(self.device, torch.float32)[None]
+            return self.geometry.sdf(x, feats, self.forward_net)[0].cpu()
+
+        return fn
+
+    @torch.no_grad()
+    def canonical_mesh(self, pose: np.ndarray, resolution: int = 128, coarse: int = 32):
+        """Zero level set of f(., p(theta)) in the canonical box: (V,3), (F,3), stats."""
+        verts, faces, stats = extract_mesh(self.sdf_function(pose), self.box,
+                                           resolution=resolution, coarse=coarse,
+                                           torch_input=True)
+        return verts, faces, stats
+
+    @torch.no_grad()
+    def skin(self, canonical_vertices: np.ndarray, pose: np.ndarray, transl: np.ndarray
+             ) -> np.ndarray:
+        """Forward-skin canonical vertices with g^c to the pose, then place them in the world."""
+        x = torch.as_tensor(canonical_vertices, dtype=torch.float32, device=self.device)[None]
+        w = torch.cat([self.forward_net(x[:, s:s + 65536]) for s in range(0, x.shape[1], 65536)],
+                      dim=1).cpu()
+        pose_t = torch.as_tensor(pose, dtype=torch.float32)[None]
+        local = pose_t.clone()
+        local[:, :3] = 0
+        t = lbs.bone_transforms(local, self.rest_joints, self.subject.body.parents,
+                                self.canonical_pose)
+        posed = lbs.lbs(x.cpu(), w, t)
+        world = lbs.apply_global(posed, pose_t[:, :3], self.rest_joints[None, 0],
+                                 torch.as_tensor(transl, dtype=torch.float32)[None])
+        return world[0].numpy().astype(np.float64)
+
+    def colors(self, canonical_vertices: np.ndarray, pose: np.ndarray) -> np.ndarray | None:
+        """Vertex colours from the texture field, when the run has one."""
+        if self.texture is None:
+            return None
+        return self.texture(canonical_vertices, pose)
+
+    def pose_mesh(self, pose: np.ndarray, transl: np.ndarray, resolution: int = 128,
+                  coarse: int = 32) -> PosedMesh:
+        """The clothed avatar in one pose."""
+        verts, faces, stats = self.canonical_mesh(pose, resolution, coarse)
+        if len(faces) == 0:
+            raise InputError("the avatar's surface is empty for this pose (untrained geometry?)")
+        world = self.skin(verts, pose, transl)
+        return PosedMesh(world, faces, verts, self.colors(verts, pose), stats)

@@ -1,0 +1,81 @@
+"""``scanimate animate RUN_DIR --motion FILE --out DIR [--stride N] [--frames A:B] [--res R]``."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from scanimate.errors import ConfigError, InputError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("run", type=Path, help="run directory of `scanimate train`")
+    parser.add_argument("--motion", required=True,
+                        help="motion file (.bvh, AMASS .npz, CAPE frame folder) or a built-in "
+                             "name (cmu_01_01, cmu_01_03)")
+    parser.add_argument("--out", type=Path, required=True, help="output folder for the meshes")
+    parser.add_argument("--stride", type=int, default=1, help="take every N-th frame")
+    parser.add_argument("--frames", default=None, help="frame range A:B of the motion")
+    parser.add_argument("--fps", type=float, default=None, help="resample the motion first")
+    parser.add_argument("--res", type=int, default=128, help="marching-cubes cells per side")
+    parser.add_argument("--format", choices=("ply", "obj"), default="ply")
+    parser.add_argument("--device", default="auto")
+    parser.add_argument("--quiet", action="store_true")
+
+
+def parse_range(text: str | None, n: int) -> tuple[int, int]:
+    if text is None:
+        return 0, n
+    try:
+        a, b = text.split(":")
+        start = int(a) if a else 0
+        stop = int(b) if b else n
+    except ValueError as exc:
+        raise ConfigError(f"--frames must look like A:B, got {text!r}") from exc
+    start, stop = max(0, start), min(n, stop)
+    if start >= stop:
+        raise ConfigError(f"--frames {text} selects no frame of a {n}-frame motion")
+    return start, stop
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from scanimate.animate.avatar import Avatar
+    from scanimate.data.meshio import Mesh, write_mesh
+    from scanimate.data.motion import load_motion, resample
+    from scanimate.train.run import resolve_device
+    from scanimate.utils.io import atomic_write_json
+
+    if args.stride < 1:
+        raise ConfigError("--stride must be >= 1")
+    if args.res < 16:
+        raise ConfigError("--res must be >= 16")
+    avatar = Avatar(args.run, resolve_device(args.device))
+    motion = load_motion(args.motion, body=avatar.subject.body)
+    if args.fps:
+        motion = resample(motion, args.fps)
+    if len(motion) == 0:
+        raise InputError("motion has no frames", args.motion)
+    start, stop = parse_range(args.frames, len(motion))
+    motion = motion.slice(start, stop, args.stride)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    evals = []
+    for i in tqdm(range(len(motion)), desc="animate", disable=args.quiet, mininterval=1.0):
+        posed = avatar.pose_mesh(motion.poses[i], motion.trans[i], resolution=args.res)
+        evals.append(posed.stats.evaluations)
+        write_mesh(out / f"frame_{i:05d}.{args.format}",
+                   Mesh(posed.vertices, posed.faces, posed.colors))
+    seconds = time.perf_counter() - t0
+    atomic_write_json(out / "motion.json", {
+        "fps": motion.fps, "frames": len(motion), "source": str(args.motion),
+        "first_frame": start, "stride": args.stride, "resolution": args.res,
+        "seconds_per_frame": seconds / len(motion),
+        "sdf_evaluations_per_frame": float(sum(evals) / len(evals)),
+    })
+    print(f"wrote {len(motion)} meshes to {out} ({seconds / len(motion):.2f} s per frame at "
+          f"{args.res}^3, {motion.fps:g} fps)")
+    return 0
