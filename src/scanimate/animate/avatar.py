@@ -67,6 +67,18 @@ class Avatar:
                              geometry_checkpoint_path(run_dir)) from exc
         self.geometry.eval()
         self.texture = None
+        texture_path = run_dir / "checkpoints" / "texture.pt"
+        if texture_path.is_file():
+            from scanimate.train.texture import TextureModel
+
+            tex = TextureModel(self.geometry, self.cfg.texture).to(self.device)
+            state = load_checkpoint(texture_path, map_location=self.device)
+            try:
+                tex.load_state_dict(state["model"])
+            except RuntimeError as exc:
+                raise InputError("texture checkpoint does not match this configuration",
+                                 texture_path) from exc
+            self.texture = tex.eval()
         betas = self.subject.betas if self.subject.betas.size else None
         _, rest = self.subject.body.shape(betas)
         self.rest_joints = rest[0]
@@ -113,11 +125,17 @@ class Avatar:
                                  torch.as_tensor(transl, dtype=torch.float32)[None])
         return world[0].numpy().astype(np.float64)
 
+    @torch.no_grad()
     def colors(self, canonical_vertices: np.ndarray, pose: np.ndarray) -> np.ndarray | None:
-        """Vertex colours from the texture field, when the run has one."""
+        """(V, 3) vertex colours in [0, 1] from the texture field (None without one)."""
         if self.texture is None:
             return None
-        return self.texture(canonical_vertices, pose)
+        feats = joint_rotation_features(torch.as_tensor(pose, dtype=torch.float32)[None])
+        feats = feats.to(self.device)
+        x = torch.as_tensor(canonical_vertices, dtype=torch.float32, device=self.device)[None]
+        out = [self.texture(self.geometry, self.forward_net, x[:, s:s + 65536], feats)
+               for s in range(0, x.shape[1], 65536)]
+        return torch.cat(out, dim=1)[0].cpu().numpy().astype(np.float32)
 
     def pose_mesh(self, pose: np.ndarray, transl: np.ndarray, resolution: int = 128,
                   coarse: int = 32) -> PosedMesh:

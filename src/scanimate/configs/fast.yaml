@@ -22,3 +22,9 @@ geometry:
   surface_points: 2000
   box_points: 500
   perturbed_points: 2000
+texture:
+  widths: [128, 128, 128, 128]
+  skip_layer: 2
+  iterations: 500
+  batch_frames: 2
+  surface_points: 2000

@@ -17,3 +17,6 @@ geometry:
   surface_points: 5000
   box_points: 2000
   perturbed_points: 10000
+texture:
+  iterations: 5000
+  surface_points: 5000

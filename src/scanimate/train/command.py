@@ -44,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
         stage_complete,
         train_geometry_stage,
         train_skinning,
+        train_texture_stage,
     )
 
     stages = [s.strip() for s in args.stages.split(",") if s.strip()]
@@ -69,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
         prepare_run_dir(run_dir, cfg, resume=args.resume, force=args.force)
     D.barrier()
     subject = Subject.load(Path(args.subject), cfg)
-    runners = {"skinning": train_skinning, "geometry": train_geometry_stage}
+    runners = {"skinning": train_skinning, "geometry": train_geometry_stage,
+               "texture": train_texture_stage}
     for stage in C.STAGES:
         if stage not in stages:
             continue

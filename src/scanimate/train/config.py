@@ -12,9 +12,10 @@ from omegaconf.errors import OmegaConfBaseException
 from scanimate.errors import ConfigError
 from scanimate.train.geometry import GeometryConfig
 from scanimate.train.skinning import SkinningConfig
+from scanimate.train.texture import TextureConfig
 
 PRESET_DIR = Path(__file__).resolve().parents[1] / "configs"
-STAGES = ("skinning", "geometry")
+STAGES = ("skinning", "geometry", "texture")
 
 
 @dataclass
@@ -34,6 +35,7 @@ class RunConfig:
     """TensorBoard scalars every this many iterations."""
     skinning: SkinningConfig = field(default_factory=SkinningConfig)
     geometry: GeometryConfig = field(default_factory=GeometryConfig)
+    texture: TextureConfig = field(default_factory=TextureConfig)
 
 
 def presets() -> list[str]:

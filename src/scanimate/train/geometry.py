@@ -63,34 +63,52 @@ class CanonicalSamples:
         normals: (F, 3) unit face normals.
         areas: (F,) areas (m^2).
         features: (23, 4) pose features of the scan's pose.
+        corner_colors: (F, 3, 3) RGB in [0, 1] at the corners, or None.
     """
 
     corners: Tensor
     normals: Tensor
     areas: Tensor
     features: Tensor
+    corner_colors: Tensor | None = None
 
 
-def canonical_samples(vertices: Tensor, faces: Tensor, keep: Tensor, pose: Tensor
-                      ) -> CanonicalSamples:
-    """Prepare one canonical scan (vertices (N,3), faces (F,3), keep (F,), pose (72,))."""
+def canonical_samples(vertices: Tensor, faces: Tensor, keep: Tensor, pose: Tensor,
+                      colors: Tensor | None = None) -> CanonicalSamples:
+    """Prepare one canonical scan (vertices (N,3), faces (F,3), keep (F,), pose (72,),
+    optional per-vertex colours (N,3))."""
     f = faces[keep]
     corners = vertices[f]
     n = torch.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0], dim=-1)
     return CanonicalSamples(corners, torch.nn.functional.normalize(n, dim=-1),
                             face_areas(vertices, f),
-                            joint_rotation_features(pose[None].float())[0])
+                            joint_rotation_features(pose[None].float())[0],
+                            None if colors is None else colors[f])
 
 
-def sample_triangles(s: CanonicalSamples, n: int, g: torch.Generator) -> tuple[Tensor, Tensor]:
-    """(n, 3) points uniformly on the kept surface and their (n, 3) face normals."""
+def _barycentric_samples(s: CanonicalSamples, n: int, g: torch.Generator
+                         ) -> tuple[Tensor, Tensor]:
+    """Area-weighted triangle indices (n,) and barycentric weights (n, 3)."""
     tri = torch.multinomial(s.areas, n, replacement=True, generator=g)
     u = torch.rand(n, 2, generator=g)
     flip = u.sum(1) > 1
     u[flip] = 1 - u[flip]
-    c = s.corners[tri]
-    p = c[:, 0] + u[:, :1] * (c[:, 1] - c[:, 0]) + u[:, 1:] * (c[:, 2] - c[:, 0])
-    return p, s.normals[tri]
+    return tri, torch.stack([1 - u[:, 0] - u[:, 1], u[:, 0], u[:, 1]], dim=1)
+
+
+def sample_triangles(s: CanonicalSamples, n: int, g: torch.Generator) -> tuple[Tensor, Tensor]:
+    """(n, 3) points uniformly on the kept surface and their (n, 3) face normals."""
+    tri, bary = _barycentric_samples(s, n, g)
+    return (s.corners[tri] * bary[..., None]).sum(1), s.normals[tri]
+
+
+def sample_colored(s: CanonicalSamples, n: int, g: torch.Generator) -> tuple[Tensor, Tensor]:
+    """(n, 3) points on the kept surface and their (n, 3) interpolated scan colours."""
+    if s.corner_colors is None:
+        raise ValueError("this scan has no colours")
+    tri, bary = _barycentric_samples(s, n, g)
+    return (s.corners[tri] * bary[..., None]).sum(1), (s.corner_colors[tri] *
+                                                        bary[..., None]).sum(1)
 
 
 class GeometryModel(nn.Module):

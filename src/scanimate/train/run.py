@@ -6,7 +6,9 @@ Run directory::
     RUN_DIR/checkpoints/skinning.pt    nets, latents, stage progress (resumable)
     RUN_DIR/canonical/<id>.ply         canonicalised scans (all triangles, colours kept)
     RUN_DIR/canonical/<id>.keep.npz    keep: (F,) bool, triangles kept by the distortion filter
-    RUN_DIR/skinning.json              losses and timings of the skinning stages
+    RUN_DIR/checkpoints/geometry.pt    SDF net (stage 3), RUN_DIR/checkpoints/texture.pt (stage 4)
+    RUN_DIR/skinning.json              losses and timings of the skinning stages (and
+                                       geometry.json, texture.json)
     RUN_DIR/logs/                      TensorBoard event files (every loss and learning rate)
 """
 
@@ -218,9 +220,10 @@ def read_canonical_scans(run_dir: Path, subject: Subject):
         mesh = read_mesh(mesh_path)
         with np.load(keep_path) as data:
             keep = torch.as_tensor(data["keep"])
+        colors = None if mesh.colors is None else torch.as_tensor(mesh.colors)
         out.append(canonical_samples(torch.as_tensor(mesh.vertices, dtype=torch.float32),
                                      torch.as_tensor(mesh.faces), keep,
-                                     torch.as_tensor(frame.pose, dtype=torch.float32)))
+                                     torch.as_tensor(frame.pose, dtype=torch.float32), colors))
     return out
 
 
@@ -241,31 +244,30 @@ def body_samples(subject: Subject):
                              torch.zeros(72))
 
 
-def train_geometry_stage(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bool,
-                         progress: bool = True, logger: RunLogger | None = None) -> dict:
-    """Stage 3 with the skinning nets frozen; resumable; returns the summary."""
-    from scanimate.train.geometry import train_geometry
+def _resumable_stage(run_dir: Path, name: str, model: torch.nn.Module, train_fn, iterations: int,
+                     cfg: C.RunConfig, resume: bool, progress: bool, logger: RunLogger | None,
+                     shown: tuple[str, ...]) -> dict:
+    """Shared driver of the geometry and texture stages: resume, progress bar, TensorBoard,
+    periodic atomic checkpoints (rank 0 only), final checkpoint + ``<name>.json``.
 
+    ``train_fn(start_iteration, optimizer_state, on_step, checkpoint, checkpoint_every)``
+    runs the stage's loop and returns its last losses.
+    """
     logger = logger or RunLogger(Path(run_dir) / "logs", enabled=False)
     main = D.is_main()
-    device = resolve_device(cfg.device)
-    skin, _ = load_skinning(run_dir, subject, cfg, device)
-    scans = read_canonical_scans(run_dir, subject)
-    model = build_geometry_model(subject, cfg).to(device)
-    path = geometry_checkpoint_path(run_dir)
+    path = Path(run_dir) / "checkpoints" / f"{name}.pt"
     start, opt_state, elapsed = 0, None, 0.0
     if resume and path.is_file():
         ckpt = load_checkpoint(path)
         model.load_state_dict(ckpt["model"])
         start, opt_state, elapsed = int(ckpt["iteration"]), ckpt["optimizer"], ckpt["seconds"]
-    bar = tqdm(desc="geometry", disable=not (progress and main), unit="it", mininterval=1.0)
+    bar = tqdm(desc=name, disable=not (progress and main), unit="it", mininterval=1.0)
     t0 = time.perf_counter()
 
     def on_step(it, total, losses):
-        logger.scalars("geometry", losses, it, last=it == total)
+        logger.scalars(name, losses, it, last=it == total)
         bar.total = total
-        bar.set_postfix({k: f"{v:.4f}" for k, v in losses.items()
-                         if k in ("total", "surface", "normal", "eikonal")}, refresh=False)
+        bar.set_postfix({k: f"{v:.4f}" for k, v in losses.items() if k in shown}, refresh=False)
         bar.update(it - bar.n)
 
     def state(it, opt, complete=False):
@@ -276,20 +278,74 @@ def train_geometry_stage(run_dir: Path, subject: Subject, cfg: C.RunConfig, resu
         if main:
             save_checkpoint(path, state(it, opt))
 
-    last = train_geometry(model, skin.forward_net, scans, body_samples(subject), cfg.geometry,
-                          seed=cfg.seed + 2, start_iteration=start, optimizer_state=opt_state,
-                          on_step=on_step, checkpoint=checkpoint,
-                          checkpoint_every=cfg.checkpoint_every)
+    last = train_fn(start, opt_state, on_step, checkpoint, cfg.checkpoint_every)
     bar.close()
     summary = {"losses": last, "seconds": elapsed + time.perf_counter() - t0}
     if main:
-        save_checkpoint(path, state(cfg.geometry.iterations, None, complete=True))
-        atomic_write_json(Path(run_dir) / "geometry.json", summary)
+        save_checkpoint(path, state(iterations, None, complete=True))
+        atomic_write_json(Path(run_dir) / f"{name}.json", summary)
     D.barrier()
     return summary
 
 
+def train_geometry_stage(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bool,
+                         progress: bool = True, logger: RunLogger | None = None) -> dict:
+    """Stage 3 with the skinning nets frozen; resumable; returns the summary."""
+    from scanimate.train.geometry import train_geometry
+
+    device = resolve_device(cfg.device)
+    skin, _ = load_skinning(run_dir, subject, cfg, device)
+    scans = read_canonical_scans(run_dir, subject)
+    model = build_geometry_model(subject, cfg).to(device)
+    body = body_samples(subject)
+
+    def train_fn(start, opt_state, on_step, checkpoint, every):
+        return train_geometry(model, skin.forward_net, scans, body, cfg.geometry,
+                              seed=cfg.seed + 2, start_iteration=start,
+                              optimizer_state=opt_state, on_step=on_step,
+                              checkpoint=checkpoint, checkpoint_every=every)
+
+    return _resumable_stage(run_dir, "geometry", model, train_fn, cfg.geometry.iterations, cfg,
+                            resume, progress, logger, ("total", "surface", "normal", "eikonal"))
+
+
+def load_geometry(run_dir: Path, subject: Subject, cfg: C.RunConfig,
+                  device: torch.device | str = "cpu"):
+    """The trained geometry model of a run."""
+    path = geometry_checkpoint_path(run_dir)
+    ckpt = load_checkpoint(path, map_location=device)
+    model = build_geometry_model(subject, cfg).to(device)
+    try:
+        model.load_state_dict(ckpt["model"])
+    except RuntimeError as exc:
+        raise InputError("checkpoint does not match this configuration", path) from exc
+    return model.eval()
+
+
+def train_texture_stage(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bool,
+                        progress: bool = True, logger: RunLogger | None = None) -> dict:
+    """Stage 4 with skinning and geometry frozen; resumable; returns the summary."""
+    from scanimate.train.texture import TextureModel, train_texture
+
+    device = resolve_device(cfg.device)
+    skin, _ = load_skinning(run_dir, subject, cfg, device)
+    geometry = load_geometry(run_dir, subject, cfg, device)
+    scans = read_canonical_scans(run_dir, subject)
+    if all(s.corner_colors is None for s in scans):
+        raise InputError("the scans have no vertex colours; leave out the texture stage",
+                         subject.root)
+    model = TextureModel(geometry, cfg.texture).to(device)
+
+    def train_fn(start, opt_state, on_step, checkpoint, every):
+        return train_texture(model, geometry, skin.forward_net, scans, cfg.texture,
+                             seed=cfg.seed + 3, start_iteration=start,
+                             optimizer_state=opt_state, on_step=on_step,
+                             checkpoint=checkpoint, checkpoint_every=every)
+
+    return _resumable_stage(run_dir, "texture", model, train_fn, cfg.texture.iterations, cfg,
+                            resume, progress, logger, ("color_l1",))
+
+
 def stage_complete(run_dir: Path, stage: str) -> bool:
-    path = {"skinning": skinning_checkpoint_path,
-            "geometry": geometry_checkpoint_path}[stage](run_dir)
+    path = Path(run_dir) / "checkpoints" / f"{stage}.pt"
     return path.is_file() and bool(load_checkpoint(path).get("complete", False))
