@@ -105,14 +105,16 @@ def train_skinning(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bo
     main = D.is_main()  # only rank 0 writes
     device = resolve_device(cfg.device)
     scans = prepare_scans(subject.frames, subject.body, cfg.skinning.concave_threshold)
+    torch.manual_seed(cfg.seed)  # same seed -> same initial nets (and so the same run)
     model = build_skinning_model(subject, cfg, len(scans)).to(device)
     path = skinning_checkpoint_path(run_dir)
-    state = {"stage": 0, "iteration": 0, "optimizer": None, "times": {}}
+    state = {"stage": 0, "iteration": 0, "optimizer": None, "times": {}, "losses": {}}
     if resume and path.is_file():
         ckpt = load_checkpoint(path)
         model.load_state_dict(ckpt["model"])
-        state.update({k: ckpt[k] for k in ("stage", "iteration", "optimizer", "times")})
-    summary: dict = {"losses": {}, "times": dict(state["times"])}
+        state.update({k: ckpt[k] for k in ("stage", "iteration", "optimizer", "times",
+                                           "losses")})
+    summary: dict = {"losses": dict(state["losses"]), "times": dict(state["times"])}
     for s_idx, stage in enumerate(SKINNING_STAGES):
         if s_idx < state["stage"]:
             continue
@@ -135,7 +137,8 @@ def train_skinning(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bo
             if main:
                 save_checkpoint(path, {"model": model.state_dict(), "num_scans": len(scans),
                                        "stage": s_idx, "iteration": it, "optimizer": opt,
-                                       "times": summary["times"], "complete": False})
+                                       "times": summary["times"],
+                                       "losses": summary["losses"], "complete": False})
 
         last = train_stage(model, scans, stage, cfg.skinning, seed=cfg.seed + s_idx,
                            start_iteration=start, optimizer_state=opt_state, on_step=on_step,
@@ -147,7 +150,8 @@ def train_skinning(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bo
             continue
         save_checkpoint(path, {"model": model.state_dict(), "num_scans": len(scans),
                                "stage": s_idx + 1, "iteration": 0, "optimizer": None,
-                               "times": summary["times"], "complete": s_idx == 1})
+                               "times": summary["times"], "losses": summary["losses"],
+                               "complete": s_idx == 1})
     if not main:
         D.barrier()
         return summary
@@ -296,6 +300,7 @@ def train_geometry_stage(run_dir: Path, subject: Subject, cfg: C.RunConfig, resu
     device = resolve_device(cfg.device)
     skin, _ = load_skinning(run_dir, subject, cfg, device)
     scans = read_canonical_scans(run_dir, subject)
+    torch.manual_seed(cfg.seed + 2)
     model = build_geometry_model(subject, cfg).to(device)
     body = body_samples(subject)
 
@@ -334,6 +339,7 @@ def train_texture_stage(run_dir: Path, subject: Subject, cfg: C.RunConfig, resum
     if all(s.corner_colors is None for s in scans):
         raise InputError("the scans have no vertex colours; leave out the texture stage",
                          subject.root)
+    torch.manual_seed(cfg.seed + 3)
     model = TextureModel(geometry, cfg.texture).to(device)
 
     def train_fn(start, opt_state, on_step, checkpoint, every):
