@@ -13,6 +13,12 @@ $(STAMP): pyproject.toml
 	# the CPU build of torch (a local wheel on these machines; never a CUDA build)
 	$(PY) -m pip install --quiet torch==2.13.0
 	$(PY) -m pip install --quiet -e '.[test]'
+	# headless rendering: pyrender over EGL/OSMesa (it pins PyOpenGL 3.1.0, with which OSMesa
+	# fails, hence the upgrade); without these libraries scanimate falls back to its own
+	# numpy rasteriser
+	ldconfig -p | grep -q libOSMesa || { apt-get update -qq && apt-get install -y -qq \
+		libegl1 libgl1 libosmesa6; } || echo "warning: could not install EGL/OSMesa"
+	$(PY) -m pip install --quiet pyrender && $(PY) -m pip install --quiet -U 'pyopengl>=3.1.10'
 	touch $(STAMP)
 
 install: $(STAMP)

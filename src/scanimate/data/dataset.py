@@ -365,16 +365,19 @@ class SubjectDataset:
         weights = _finite_array({"weights": weights}, ("weights",), wpath)
         return mesh, weights.astype(np.float32)
 
-    def validate(self) -> list[str]:
+    def validate(self, checks: Iterable[Callable[[Frame], Iterable[str] | None]] = ()
+                 ) -> list[str]:
         """Load and check every frame (and the optional extras) now; InputError on the first
         problem. Returns one-line warnings (mm scans converted, frames in no split, missing GT).
+        ``checks`` are extra per-frame checks (e.g. :func:`scanimate.data.fitcheck.fit_check`).
         """
+        checks = [*FRAME_CHECKS, *checks]
         messages: list[str] = []
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             for frame_id in self.ids:
                 frame = self._load(frame_id)
-                for check in FRAME_CHECKS:
+                for check in checks:
                     messages.extend(check(frame) or [])
             self.minimal_body()
             self.gt_canonical()

@@ -63,14 +63,18 @@ class Subject:
     @classmethod
     def load(cls, root: Path, cfg: C.RunConfig, split: str = "train") -> Subject:
         from scanimate.data.dataset import SubjectDataset
+        from scanimate.data.fitcheck import fit_check
 
         ds = SubjectDataset(root, split=split)
-        ds.validate()
         name = ds.meta.get("body_model", "anny24")
         body = load_body_model(name, path=cfg.body_path or None)
-        frames = list(ds)
+        frames = list(ds)  # reads and checks every frame (one-line InputError on bad input)
         if not frames:
             raise InputError(f"no frames in split {split!r}", root)
+        check = fit_check(body)
+        for frame in frames:
+            for message in check(frame):
+                log.warning(message)
         return cls(Path(root), body, np.asarray(frames[0].betas, dtype=np.float32), frames)
 
 

@@ -1,0 +1,1 @@
+"""Export of meshes, mesh sequences and skinned avatars (GLB for Blender and web viewers)."""

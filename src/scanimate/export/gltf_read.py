@@ -1,0 +1,104 @@
+"""Readers for the GLB files of :mod:`scanimate.export.gltf` (meshes and skinned avatars)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from scanimate.export.glb import linear_to_srgb, read_glb
+
+MeshTuple = tuple[np.ndarray, np.ndarray, "np.ndarray | None"]
+
+
+def read_glb_mesh(path: str | Path, mesh: int = 0, srgb: bool = True) -> MeshTuple:
+    """(vertices (V, 3) float64, faces (F, 3) int64, colors (V, 3) or None) of one mesh's first
+    primitive, colours converted back to sRGB when ``srgb``."""
+    glb = read_glb(path)
+    prim = glb.gltf["meshes"][mesh]["primitives"][0]
+    attrs = prim["attributes"]
+    vertices = glb.accessor(attrs["POSITION"]).astype(np.float64)
+    faces = glb.accessor(prim["indices"]).astype(np.int64).reshape(-1, 3)
+    colors = None
+    if "COLOR_0" in attrs:
+        colors = glb.accessor(attrs["COLOR_0"])[:, :3].astype(np.float64)
+        colors = linear_to_srgb(colors) if srgb else colors
+    return vertices, faces, colors
+
+
+@dataclass
+class RiggedGlb:
+    """What :func:`read_rigged_glb` finds in a skinned GLB (arrays as float64 / int64).
+
+    Attributes:
+        vertices (V, 3), faces (F, 3), colors (V, 3) sRGB or None;
+        joint_indices (V, 4), joint_weights (V, 4), weights (V, J) dense;
+        joint_names (J,), parents (J,) (-1 for the root), translations (J, 3) node offsets,
+        rest_joints (J, 3) world joint positions at rest, inverse_bind (J, 4, 4) row-major;
+        times (N,) seconds, rotations (N, J, 4) quaternions (x, y, z, w) and root_translation
+        (N, 3) (the root node's translation keys: rest root joint + trans) of the first
+        animation, or None where absent.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    colors: np.ndarray | None
+    joint_indices: np.ndarray
+    joint_weights: np.ndarray
+    weights: np.ndarray
+    joint_names: list[str]
+    parents: np.ndarray
+    translations: np.ndarray
+    rest_joints: np.ndarray
+    inverse_bind: np.ndarray
+    times: np.ndarray | None = None
+    rotations: np.ndarray | None = None
+    root_translation: np.ndarray | None = None
+
+
+def read_rigged_glb(path: str | Path) -> RiggedGlb:
+    """Read the first skinned mesh, its skeleton and its first animation from a GLB."""
+    glb = read_glb(path)
+    gltf = glb.gltf
+    mesh_node = next(n for n in gltf["nodes"] if "skin" in n)
+    skin = gltf["skins"][mesh_node["skin"]]
+    vertices, faces, colors = read_glb_mesh(path, mesh_node["mesh"])
+    attrs = gltf["meshes"][mesh_node["mesh"]]["primitives"][0]["attributes"]
+    indices = glb.accessor(attrs["JOINTS_0"]).astype(np.int64)
+    values = glb.accessor(attrs["WEIGHTS_0"]).astype(np.float64)
+    node_ids = skin["joints"]
+    slot = {node: j for j, node in enumerate(node_ids)}
+    parents = np.full(len(node_ids), -1, dtype=np.int64)
+    for j, node in enumerate(node_ids):
+        for child in gltf["nodes"][node].get("children", []):
+            if child in slot:
+                parents[slot[child]] = j
+    translations = np.array([gltf["nodes"][n].get("translation", [0, 0, 0]) for n in node_ids],
+                            dtype=np.float64)
+    rest = np.zeros_like(translations)
+    for j in range(len(node_ids)):  # rest nodes carry no rotation, so offsets add up
+        rest[j] = translations[j] + (rest[parents[j]] if parents[j] >= 0 else 0.0)
+    dense = np.zeros((len(vertices), len(node_ids)))
+    np.add.at(dense, (np.arange(len(vertices))[:, None], indices), values)
+    out = RiggedGlb(vertices, faces, colors, indices, values, dense,
+                    [gltf["nodes"][n].get("name", "") for n in node_ids], parents, translations,
+                    rest, glb.accessor(skin["inverseBindMatrices"]).astype(np.float64))
+    if gltf.get("animations"):
+        animation = gltf["animations"][0]
+        rotations = np.tile([0.0, 0.0, 0.0, 1.0], (1, len(node_ids), 1))
+        for channel in animation["channels"]:
+            sampler = animation["samplers"][channel["sampler"]]
+            node, target = channel["target"].get("node"), channel["target"]["path"]
+            if node not in slot:
+                continue
+            keys = glb.accessor(sampler["output"]).astype(np.float64)
+            if out.times is None:
+                out.times = glb.accessor(sampler["input"]).astype(np.float64)
+                rotations = np.repeat(rotations, len(out.times), axis=0)
+            if target == "rotation":
+                rotations[:, slot[node]] = keys
+            elif target == "translation" and slot[node] == 0:
+                out.root_translation = keys
+        out.rotations = rotations
+    return out
