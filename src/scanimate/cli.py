@@ -76,6 +76,10 @@ def main(argv: list[str] | None = None) -> int:
     except ScanimateError as exc:
         print(f"scanimate: error: {exc}", file=sys.stderr)
         return exc.exit_code
+    except OSError as exc:  # disk full, permission denied, ...: one line, no traceback
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"scanimate: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("scanimate: interrupted", file=sys.stderr)
         return 130

@@ -54,7 +54,9 @@ def load_config(preset: str = "fast", overrides: list[str] | None = None) -> Run
             merged = OmegaConf.merge(merged, OmegaConf.from_dotlist(list(overrides)))
     except OmegaConfBaseException as exc:
         msg = str(exc).splitlines()[0]
-        raise ConfigError(f"bad configuration override: {msg}") from exc
+        key = getattr(exc, "full_key", None)
+        where = f" {key}:" if key else ""
+        raise ConfigError(f"bad configuration override{where} {msg}") from exc
     return OmegaConf.to_object(merged)
 
 

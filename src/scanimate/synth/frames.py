@@ -1,0 +1,138 @@
+"""Rendering frames: the per-frame work (posed GT, scan, files), inline or in worker processes.
+
+Workers are spawned (not forked: the parent has used torch's thread pool and possibly embree),
+and each receives the :class:`FrameContext` once. The work in a frame is plain numpy / embree,
+seeded per frame, so results do not depend on which process renders it.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import pickle
+import tempfile
+import warnings
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from scanimate.synth import layout as L
+from scanimate.synth.deform import DeformModel, posed_surface
+from scanimate.synth.meshops import boundary_loop_count
+from scanimate.synth.scanner import ScannerConfig, scan
+
+
+def frame_rng(seed: int, seq: str, index: int, stream: int) -> np.random.Generator:
+    """The generator of one frame's random stream (0 scanner, 1 pose noise)."""
+    return np.random.default_rng([seed, zlib.crc32(seq.encode()), index, stream])
+
+
+@dataclass
+class FrameContext:
+    """What every frame needs (sent once to each worker)."""
+
+    model: DeformModel
+    canonical: np.ndarray
+    faces: np.ndarray
+    colors: np.ndarray
+    dense_faces: np.ndarray
+    dense_matrix: object
+    root_joint: np.ndarray
+    betas: np.ndarray
+    scanner: ScannerConfig
+    out_dir: Path
+    scale: float
+
+
+@dataclass
+class FrameJob:
+    """One frame: its id, true pose and translation (metres), the written fit pose."""
+
+    id: str
+    seq: str
+    index: int
+    pose: np.ndarray
+    transl: np.ndarray
+    fit_pose: np.ndarray
+    transforms: np.ndarray
+    seed: int
+
+
+def render_frame(ctx: FrameContext, job: FrameJob) -> dict:
+    """Compute and write one frame (scan, fit, GT mesh); returns its scan statistics."""
+    gt = posed_surface(ctx.model, ctx.canonical, job.transforms, job.pose[:3], ctx.root_joint,
+                       job.transl)
+    rng = frame_rng(job.seed, job.seq, job.index, 0)
+    verts, faces, cols = scan(gt, ctx.faces, ctx.colors, ctx.dense_faces, ctx.dense_matrix,
+                              ctx.scanner, rng)
+    L.write_mesh_scaled(ctx.out_dir / "gt" / f"{job.id}.ply", gt, ctx.faces, ctx.colors,
+                        ctx.scale)
+    L.write_mesh_scaled(ctx.out_dir / "frames" / f"{job.id}.ply", verts, faces, cols, ctx.scale)
+    L.write_fit(ctx.out_dir / "frames" / f"{job.id}.npz", job.fit_pose, job.transl, ctx.betas,
+                ctx.scale)
+    return {"id": job.id, "vertices": len(verts), "faces": len(faces),
+            "holes": boundary_loop_count(faces)}
+
+
+_WORKER: dict[str, FrameContext] = {}  # per worker process, filled by _init_worker
+
+
+def _init_worker(ctx_path: str) -> None:
+    with open(ctx_path, "rb") as handle:
+        _WORKER["ctx"] = pickle.load(handle)  # our own temporary file, written just before
+
+
+def _worker_frame(job: FrameJob) -> dict:
+    return render_frame(_WORKER["ctx"], job)
+
+
+def run_frames(ctx: FrameContext, jobs: list[FrameJob], workers: int, progress: bool) -> list:
+    """Render ``jobs`` in order, in ``workers`` spawned processes (or inline for 1).
+
+    The context goes to the workers through a temporary pickle file, not as a spawn argument:
+    CPython's spawn writes process arguments into a pipe it keeps open itself, so a large
+    argument and a worker dying at start-up would block the parent forever. If the workers
+    cannot run (e.g. a calling script without an ``if __name__ == "__main__":`` guard), the
+    frames are rendered inline, with a warning.
+    """
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(jobs), unit="frame", desc="synth", disable=not progress)
+    results: list[dict] = []
+    try:
+        broken = False
+        if workers > 1 and len(jobs) >= 4:
+            with tempfile.TemporaryDirectory(prefix="scanimate-synth-") as tmp:
+                ctx_path = str(Path(tmp) / "context.pkl")
+                with open(ctx_path, "wb") as handle:
+                    pickle.dump(ctx, handle, protocol=pickle.HIGHEST_PROTOCOL)
+                try:
+                    with ProcessPoolExecutor(min(workers, len(jobs)), mp.get_context("spawn"),
+                                             _init_worker, (ctx_path,)) as pool:
+                        for result in pool.map(_worker_frame, jobs):
+                            results.append(result)
+                            bar.update()
+                    return results
+                except BrokenProcessPool:
+                    broken = True
+            if broken:
+                warnings.warn("synth worker processes failed (is the calling script missing an "
+                              "`if __name__ == '__main__':` guard?); continuing in one process",
+                              RuntimeWarning, stacklevel=2)
+                bar.reset()
+                results = []
+        for job in jobs:
+            results.append(render_frame(ctx, job))
+            bar.update()
+    finally:
+        bar.close()
+    return results
+
+
+def bootstrapping() -> bool:
+    """True while a spawned worker process is importing the parent's main module."""
+    return bool(getattr(mp.current_process(), "_inheriting", False))

@@ -1,0 +1,115 @@
+"""Writing a synthetic subject to disk in the CAPE-like layout that
+:class:`scanimate.data.dataset.SubjectDataset` reads::
+
+    <subject>/subject.json            metadata (see :func:`subject_metadata`)
+    <subject>/minimal_body.ply        rest-pose unclothed body of this shape
+    <subject>/frames/<id>.ply         raw scan, world space, vertex colours
+    <subject>/frames/<id>.npz         body fit: pose (72,), transl (3,), betas (10,)
+    <subject>/gt/<id>.ply             clean posed clothed mesh, world space, fixed topology
+    <subject>/gt/canonical.ply        clean clothed mesh in the canonical (Vitruvian) pose
+    <subject>/gt/rest.ply             the same in the rest T-pose
+    <subject>/gt/weights.npy          (V, 24) float32 ground-truth skinning weights
+    <subject>/gt/poses.npz            ids (N,), pose (N, 72) true poses, transl (N, 3)
+
+Every mesh and translation is in the subject's ``units`` ("m" or "mm"); poses are radians.
+Every file is written atomically and deterministically (no timestamps; same inputs -> same
+bytes).
+"""
+
+from __future__ import annotations
+
+import io
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from scanimate.data.meshio import Mesh, write_mesh
+from scanimate.errors import InputError
+from scanimate.utils.io import atomic_save_npz, atomic_write_bytes
+
+LAYOUT_FILES = ("subject.json", "minimal_body.ply", "preview.png")
+LAYOUT_DIRS = ("frames", "gt")
+
+
+def check_output(out_dir: Path, force: bool) -> None:
+    """Refuse a file, or a non-empty folder without ``force`` (raises InputError)."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError("exists and is not a directory", out_dir)
+    if out_dir.is_dir() and any(out_dir.iterdir()) and not force:
+        raise InputError("output directory is not empty; pass --force to overwrite it", out_dir)
+
+
+def prepare_output(out_dir: Path, force: bool) -> None:
+    """Create ``out_dir`` (see :func:`check_output`); with ``force``, clear its layout.
+
+    Only what this layout writes is removed (``frames/``, ``gt/`` and the top-level files
+    above); anything else in the folder is left alone.
+    """
+    check_output(out_dir, force)
+    if out_dir.is_dir() and any(out_dir.iterdir()):
+        for name in LAYOUT_DIRS:
+            if (out_dir / name).is_dir():
+                shutil.rmtree(out_dir / name)
+        for name in LAYOUT_FILES:
+            if (out_dir / name).is_file():
+                (out_dir / name).unlink()
+    (out_dir / "frames").mkdir(parents=True, exist_ok=True)
+    (out_dir / "gt").mkdir(parents=True, exist_ok=True)
+
+
+def save_npy(path: Path, array: np.ndarray) -> None:
+    """``np.save`` to ``path`` atomically."""
+    buffer = io.BytesIO()
+    np.save(buffer, np.ascontiguousarray(array), allow_pickle=False)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def write_mesh_scaled(path: Path, vertices: np.ndarray, faces: np.ndarray,
+                      colors: np.ndarray | None, scale: float) -> None:
+    """Write a mesh whose (V, 3) metre vertices are multiplied by ``scale`` (1 or 1000)."""
+    write_mesh(path, Mesh(np.asarray(vertices, dtype=np.float64) * scale, faces, colors))
+
+
+def write_fit(path: Path, pose: np.ndarray, transl: np.ndarray, betas: np.ndarray,
+              scale: float) -> None:
+    """A body fit ``.npz``: pose (72,) radians, transl (3,) in the subject's units, betas."""
+    atomic_save_npz(
+        path,
+        pose=np.asarray(pose, dtype=np.float64).reshape(72),
+        transl=np.asarray(transl, dtype=np.float64).reshape(3) * scale,
+        betas=np.asarray(betas, dtype=np.float64).reshape(-1),
+    )
+
+
+def frame_id(seq: str, index: int) -> str:
+    """``<seq>_<index:04d>``."""
+    return f"{seq}_{index:04d}"
+
+
+def split_ids(
+    train: list[tuple[str, int]], extrap: list[tuple[str, int]], interp_every: int
+) -> dict[str, list[str]]:
+    """Split of frame ids: every ``interp_every``-th frame of a training motion (indices
+    interp_every-1, 2 interp_every-1, ...) is held out as "interp"; extrapolation motions are
+    all "extrap".
+
+    Args:
+        train, extrap: (sequence name, frame count) pairs.
+    """
+    out: dict[str, list[str]] = {"train": [], "interp": [], "extrap": []}
+    for seq, count in train:
+        for i in range(count):
+            held = interp_every > 0 and i % interp_every == interp_every - 1
+            out["interp" if held else "train"].append(frame_id(seq, i))
+    for seq, count in extrap:
+        out["extrap"].extend(frame_id(seq, i) for i in range(count))
+    return out
+
+
+def summarise(values: list[float]) -> dict[str, float]:
+    """min / mean / max of a list, rounded for JSON."""
+    arr = np.asarray(values, dtype=np.float64)
+    if not arr.size:
+        return {"min": 0, "mean": 0, "max": 0}
+    return {"min": float(arr.min()), "mean": round(float(arr.mean()), 3), "max": float(arr.max())}

@@ -1,0 +1,290 @@
+"""Synthetic subjects end to end: presets, motions, ground truth, scans, the written layout.
+
+:func:`synthesize_subject` dresses a random anny24 shape (betas drawn from the seed,
+:mod:`scanimate.synth.clothed`), plays training and extrapolation motions
+(:mod:`scanimate.synth.motions`), poses the clothed surface with its pose-dependent folds
+(:mod:`scanimate.synth.deform`), scans every frame (:mod:`scanimate.synth.scanner`) and writes
+the layout of :mod:`scanimate.synth.layout`.
+
+Determinism: every random stream is seeded from the subject seed and a fixed stream tag
+(shape, garments) or from (seed, crc32(sequence name), frame index) (scanner, pose noise), and
+the per-frame work is plain numpy, so the same arguments give byte-identical files whether
+frames run in one process or in worker processes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from scanimate import __version__
+from scanimate.body import lbs
+from scanimate.body.loaders import load_body_model
+from scanimate.body.skeleton import PARENTS, VITRUVIAN_HIP_DEGREES
+from scanimate.errors import ConfigError
+from scanimate.synth import layout as L
+from scanimate.synth import motions as M
+from scanimate.synth.clothed import ClothedBody, build_clothed
+from scanimate.synth.deform import deform_model, local_transforms
+from scanimate.synth.frames import FrameContext, FrameJob, bootstrapping, frame_rng, run_frames
+from scanimate.synth.scanner import ScannerConfig, dense_topology
+from scanimate.utils.io import atomic_write_json
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named subject recipe. Frame counts are per motion."""
+
+    name: str
+    body: str
+    garments: tuple[str, ...]
+    train: tuple[tuple[str, int], ...]
+    extrap: tuple[tuple[str, int], ...]
+    cell_mm: float
+    subdivisions: int = 1
+    workers: int = 2
+    interp_every: int = 5
+
+
+PRESETS: dict[str, Preset] = {
+    "default": Preset("default", "anny24", ("tshirt", "trousers"),
+                      (("walk", 25), ("squat", 25), ("arms", 25)),
+                      (("twist", 12), ("kick", 12)), cell_mm=5.0),
+    "tiny": Preset("tiny", "anny24-small", ("longsleeve", "shorts"),
+                   (("walk", 5), ("arms", 5)), (("kick", 2),), cell_mm=10.0, workers=1),
+}
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    """Everything that defines a synthetic subject (a preset plus overrides)."""
+
+    preset: str
+    seed: int
+    body: str
+    garments: tuple[str, ...]
+    train: tuple[tuple[str, int], ...]
+    extrap: tuple[tuple[str, int], ...]
+    units: str = "m"
+    pose_noise: float = 0.0
+    subdivisions: int = 1
+    interp_every: int = 5
+    workers: int = 2
+    scanner: ScannerConfig = field(default_factory=ScannerConfig)
+
+    @property
+    def scale(self) -> float:
+        """Factor from metres to the written units."""
+        return 1000.0 if self.units == "mm" else 1.0
+
+
+def make_config(
+    preset: str = "default",
+    seed: int = 0,
+    garments: str | list[str] | None = None,
+    motions: str | list | None = None,
+    extrap_motions: str | list | None = None,
+    units: str = "m",
+    noise_mm: float | None = None,
+    pose_noise: float = 0.0,
+    cell_mm: float | None = None,
+    workers: int | None = None,
+) -> SynthConfig:
+    """Resolve a preset and overrides into a :class:`SynthConfig`.
+
+    Args:
+        garments: "tshirt,trousers" or a list; motions / extrap_motions: "walk,squat:30,..."
+            (frame counts default to the preset's first training / extrapolation count).
+        noise_mm: scanner position noise (standard deviation, millimetres).
+        pose_noise: standard deviation (radians) added to the written body-fit pose.
+
+    Raises:
+        ConfigError: unknown preset or units, bad numbers, repeated sequence names.
+    """
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r}; choose from {', '.join(PRESETS)}")
+    p = PRESETS[preset]
+    if units not in ("m", "mm"):
+        raise ConfigError(f"units must be 'm' or 'mm', got {units!r}")
+    if pose_noise < 0 or (noise_mm is not None and noise_mm < 0):
+        raise ConfigError("noise levels must be >= 0")
+    if cell_mm is not None and not cell_mm > 0:
+        raise ConfigError("the remeshing cell must be > 0 mm")
+    names = p.garments if garments is None else garments
+    names = tuple(n.strip() for n in (names.split(",") if isinstance(names, str) else names)
+                  if n.strip())
+    train = p.train if motions is None else tuple(M.parse_motion_list(motions, p.train[0][1]))
+    extrap = p.extrap if extrap_motions is None else tuple(
+        M.parse_motion_list(extrap_motions, p.extrap[0][1]))
+    seqs = [n for n, _ in train + extrap]
+    if not train:
+        raise ConfigError("at least one training motion is needed")
+    if len(set(seqs)) != len(seqs):
+        raise ConfigError(f"each motion may appear once, got {', '.join(seqs)}")
+    scanner = ScannerConfig(cell=(cell_mm or p.cell_mm) / 1000.0)
+    if noise_mm is not None:
+        scanner = replace(scanner, noise=noise_mm / 1000.0)
+    return SynthConfig(
+        preset=preset, seed=int(seed), body=p.body, garments=names, train=train, extrap=extrap,
+        units=units, pose_noise=float(pose_noise), subdivisions=p.subdivisions,
+        interp_every=p.interp_every, workers=p.workers if workers is None else int(workers),
+        scanner=scanner,
+    )
+
+
+def draw_betas(seed: int, num_betas: int, std: np.ndarray | None = None) -> np.ndarray:
+    """(K,) shape coefficients ~ N(0, std^2) clipped to +-2 std, from the subject seed."""
+    std = np.ones(num_betas) if std is None else np.asarray(std, dtype=np.float64)
+    return np.clip(np.random.default_rng([seed, 0xBE7A5]).normal(size=num_betas), -2, 2) * std
+
+
+def load_clips(cfg: SynthConfig, body, clothed: ClothedBody) -> list[tuple[M.MotionClip, str]]:
+    """Sample every motion; procedural ones are put on the floor. Returns (clip, role)."""
+    floor = float(clothed.rest_vertices[:, 1].min())
+    out = []
+    for role, items in (("train", cfg.train), ("extrap", cfg.extrap)):
+        for name, count in items:
+            if M.is_procedural(name):
+                clip = M.procedural_clip(name, count, floor)
+                joints = posed_joints(clip.poses, clothed.rest_joints)
+                clip.trans = M.ground(clip.poses, clip.trans, joints, clothed.rest_joints)
+            else:
+                clip = M.file_clip(name, count, body, name=_seq_name(name))
+            out.append((clip, role))
+    return out
+
+
+def _seq_name(token: str) -> str:
+    stem = Path(token).stem if Path(token).suffix else token
+    return "".join(c if c.isalnum() or c in "-_" else "-" for c in stem).strip("-_") or "motion"
+
+
+def posed_joints(poses: np.ndarray, rest_joints: np.ndarray) -> np.ndarray:
+    """(N, 24, 3) joints of (N, 72) poses (root rotation included, no translation), metres."""
+    pose = torch.as_tensor(np.asarray(poses, dtype=np.float64))
+    _, joints = lbs.pose_transforms(pose, torch.as_tensor(rest_joints), PARENTS)
+    return joints.numpy()
+
+
+def frame_jobs(cfg: SynthConfig, clips, clothed: ClothedBody) -> list[FrameJob]:
+    """One :class:`FrameJob` per sampled frame, in sequence order."""
+    jobs = []
+    for clip, _ in clips:
+        transforms = local_transforms(clip.poses, clothed.rest_joints, clothed.canonical_pose)
+        for i in range(len(clip.poses)):
+            fit = clip.poses[i].copy()
+            if cfg.pose_noise > 0:
+                fit = fit + frame_rng(cfg.seed, clip.name, i, 1).normal(0, cfg.pose_noise, 72)
+            jobs.append(FrameJob(L.frame_id(clip.name, i), clip.name, i, clip.poses[i],
+                                 clip.trans[i], fit, transforms[i], cfg.seed))
+    return jobs
+
+
+def subject_metadata(cfg: SynthConfig, out_dir: Path, betas, clothed, clips, split, stats) -> dict:
+    """The contents of ``subject.json``."""
+    motions = {
+        clip.name: {"frames": int(len(clip.poses)), "source": clip.source, "role": role,
+                    "fps": round(float(clip.fps), 6), "source_frames": clip.frames.tolist()}
+        for clip, role in clips
+    }
+    return {
+        "name": out_dir.resolve().name,
+        "preset": cfg.preset,
+        "scanimate_version": __version__,
+        "body_model": cfg.body,
+        "betas": [float(b) for b in betas],
+        "garments": list(cfg.garments),
+        "seed": cfg.seed,
+        "units": cfg.units,
+        "fps": motions[clips[0][0].name]["fps"],
+        "canonical_pose": {"name": "vitruvian", "hip_degrees": VITRUVIAN_HIP_DEGREES},
+        "noise": {"position_mm": cfg.scanner.noise * 1000.0, "color": cfg.scanner.color_noise,
+                  "color_gain": cfg.scanner.gain_noise, "pose_rad": cfg.pose_noise},
+        "scanner": {k: (list(v) if isinstance(v, tuple) else v)
+                    for k, v in asdict(cfg.scanner).items()} | {"units": "m"},
+        "motions": motions,
+        "split": split,
+        "gt": {"vertices": clothed.num_vertices, "faces": int(len(clothed.faces)),
+               "canonical": "gt/canonical.ply", "rest": "gt/rest.ply",
+               "weights": "gt/weights.npy", "poses": "gt/poses.npz"},
+        "scans": {"vertices": L.summarise([s["vertices"] for s in stats]),
+                  "faces": L.summarise([s["faces"] for s in stats]),
+                  "holes": L.summarise([s["holes"] for s in stats])},
+    }
+
+
+def synthesize_subject(
+    out_dir: str | Path,
+    preset: str = "default",
+    seed: int = 0,
+    garments: str | list[str] | None = None,
+    motions: str | list | None = None,
+    extrap_motions: str | list | None = None,
+    units: str = "m",
+    noise_mm: float | None = None,
+    pose_noise: float = 0.0,
+    preview: bool = False,
+    force: bool = False,
+    workers: int | None = None,
+    progress: bool = False,
+    config: SynthConfig | None = None,
+) -> Path:
+    """Make one synthetic scanned subject with exact ground truth; returns ``out_dir``.
+
+    Arguments as :func:`make_config` (or a ready ``config``); ``preview`` also writes
+    ``preview.png``; ``force`` allows a non-empty ``out_dir`` (its layout is replaced).
+
+    Raises:
+        InputError: ``out_dir`` not empty without ``force``; bad motion files.
+        ConfigError: bad options.
+    """
+    if bootstrapping():
+        raise RuntimeError("synthesize_subject() ran while a worker process was starting: "
+                           "guard the calling script with `if __name__ == '__main__':`")
+    cfg = config or make_config(preset, seed, garments, motions, extrap_motions, units,
+                                noise_mm, pose_noise, workers=workers)
+    out = Path(out_dir)
+    L.check_output(out, force)  # refuse before any work; clear only once inputs are good
+    body = load_body_model(cfg.body)
+    betas = draw_betas(cfg.seed, body.num_betas, body.betas_std)
+    clothed = build_clothed(body, betas, cfg.garments, cfg.seed, cfg.subdivisions)
+    clips = load_clips(cfg, body, clothed)
+    jobs = frame_jobs(cfg, clips, clothed)
+    dense_faces, dense_matrix = dense_topology(clothed.faces, clothed.num_vertices,
+                                               clothed.edge_length, cfg.scanner)
+    ctx = FrameContext(deform_model(clothed), clothed.canonical_vertices, clothed.faces,
+                       clothed.colors, dense_faces, dense_matrix, clothed.rest_joints[0],
+                       betas, cfg.scanner, out, cfg.scale)
+    L.prepare_output(out, force)
+    write_static(out, cfg, body, betas, clothed, jobs)
+    stats = run_frames(ctx, jobs, cfg.workers, progress)
+    split = L.split_ids([(c.name, len(c.poses)) for c, r in clips if r == "train"],
+                        [(c.name, len(c.poses)) for c, r in clips if r == "extrap"],
+                        cfg.interp_every)
+    atomic_write_json(out / "subject.json",
+                      subject_metadata(cfg, out, betas, clothed, clips, split, stats))
+    if preview:
+        from scanimate.synth.preview import write_preview
+
+        write_preview(out, [j.id for j in jobs], clothed)
+    return out
+
+
+def write_static(out: Path, cfg: SynthConfig, body, betas, clothed: ClothedBody, jobs) -> None:
+    """minimal_body.ply, gt/rest.ply, gt/canonical.ply, gt/weights.npy, gt/poses.npz."""
+    from scanimate.utils.io import atomic_save_npz
+
+    v_shaped, _ = body.shape(np.asarray(betas), dtype=torch.float64)
+    s = cfg.scale
+    L.write_mesh_scaled(out / "minimal_body.ply", v_shaped[0].numpy(), body.faces, None, s)
+    L.write_mesh_scaled(out / "gt" / "rest.ply", clothed.rest_vertices, clothed.faces,
+                        clothed.colors, s)
+    L.write_mesh_scaled(out / "gt" / "canonical.ply", clothed.canonical_vertices,
+                        clothed.faces, clothed.colors, s)
+    L.save_npy(out / "gt" / "weights.npy", clothed.weights.astype(np.float32))
+    atomic_save_npz(out / "gt" / "poses.npz", ids=np.array([j.id for j in jobs]),
+                    pose=np.stack([j.pose for j in jobs]),
+                    transl=np.stack([j.transl for j in jobs]) * s)

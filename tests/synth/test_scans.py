@@ -1,0 +1,93 @@
+"""Scans: holes, a new topology per frame, vertices within the noise of the GT surface."""
+
+import igl
+import numpy as np
+
+from scanimate.data.meshio import read_mesh
+from scanimate.synth import meshops
+from scanimate.synth.scanner import ScannerConfig, cancel_duplicates, cluster
+
+
+def test_scans_have_holes_and_new_topology(tiny_subject):
+    a = read_mesh(tiny_subject / "frames" / "walk_0000.ply")
+    b = read_mesh(tiny_subject / "frames" / "walk_0001.ply")
+    for scan in (a, b):
+        assert len(meshops.boundary_edges(scan.faces)) > 0
+        assert meshops.boundary_loop_count(scan.faces) >= 3  # soles, crotch, ...
+    assert a.n_vertices != b.n_vertices or not np.array_equal(a.faces, b.faces)
+    gt = read_mesh(tiny_subject / "gt" / "walk_0000.ply")
+    assert a.n_vertices != gt.n_vertices
+
+
+def _sole_area(mesh, floor: float) -> float:
+    """Area of faces near the floor that face down (m^2)."""
+    fn = meshops.face_normals(mesh.vertices, mesh.faces)
+    area = 0.5 * np.linalg.norm(fn, axis=1)
+    down = fn[:, 1] < -0.8 * 2 * area
+    low = mesh.vertices[mesh.faces, 1].max(1) < floor + 0.01
+    return float(area[down & low].sum())
+
+
+def test_soles_are_holes(tiny_subject):
+    for frame in ("arms_0000", "walk_0001"):
+        scan = read_mesh(tiny_subject / "frames" / f"{frame}.ply")
+        gt = read_mesh(tiny_subject / "gt" / f"{frame}.ply")
+        floor = gt.vertices[:, 1].min()
+        assert _sole_area(gt, floor) > 0.005
+        assert _sole_area(scan, floor) < 0.1 * _sole_area(gt, floor)
+
+
+def test_scan_within_noise_of_gt(tiny_subject):
+    for frame in ("walk_0002", "arms_0001", "kick_0001"):
+        scan = read_mesh(tiny_subject / "frames" / f"{frame}.ply")
+        gt = read_mesh(tiny_subject / "gt" / f"{frame}.ply")
+        sq, _, _ = igl.point_mesh_squared_distance(scan.vertices, gt.vertices, gt.faces)
+        dist = np.sqrt(sq)
+        assert 0.0004 < np.median(dist) < 0.0012  # |N(0, 1 mm)|: median 0.67 mm
+        assert dist.max() < 0.008
+
+
+def test_cluster_keeps_a_closed_surface_closed():
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(5, radius=0.2)
+    faces, s = meshops.subdivide(np.asarray(sphere.faces), len(sphere.vertices))
+    points = s @ np.asarray(sphere.vertices)
+    verts, _, out = cluster(points, np.zeros_like(points), faces, 0.02, np.array([0.003] * 3))
+    assert len(verts) < len(points) / 5
+    assert len(meshops.boundary_edges(out)) == 0
+    norms = np.linalg.norm(verts, axis=1)
+    assert np.abs(norms - 0.2).max() < 0.002
+
+
+def test_cancel_duplicates_by_orientation():
+    faces = np.array([[0, 1, 2], [1, 2, 0], [2, 1, 0], [0, 1, 3], [0, 3, 1], [1, 1, 2]])
+    out = cancel_duplicates(faces, 4)
+    assert out.tolist() == [[0, 1, 2]]
+
+
+def test_fill_small_holes_restores_closed_mesh():
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(3)
+    faces = np.asarray(sphere.faces)[1:]
+    assert meshops.boundary_loop_count(faces) == 1
+    filled = meshops.fill_small_holes(faces, 8)
+    assert len(meshops.boundary_edges(filled)) == 0
+    mesh = trimesh.Trimesh(sphere.vertices, filled, process=False)
+    assert mesh.is_winding_consistent
+
+
+def test_subdivision_matrix_interpolates():
+    faces = np.array([[0, 1, 2]])
+    new_faces, s = meshops.subdivide(faces, 3)
+    assert new_faces.shape == (4, 3) and s.shape == (6, 3)
+    assert np.allclose(s.sum(1), 1.0)
+    points = s @ np.eye(3)
+    assert sorted(map(tuple, points[3:].tolist())) == sorted(
+        [(0.5, 0.5, 0.0), (0.0, 0.5, 0.5), (0.5, 0.0, 0.5)])
+
+
+def test_scanner_config_cameras():
+    cfg = ScannerConfig()
+    assert cfg.n_cameras == 40
