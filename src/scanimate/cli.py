@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval-skinning": ("scanimate.eval.skinning_command",
                       "skinning figures against ground truth"),
     "animate": ("scanimate.animate.command", "pose a trained avatar with a motion"),
+    "eval": ("scanimate.eval.command", "surface metrics on a split, with baselines"),
     "render": ("scanimate.render.command", "headless pictures and videos of meshes"),
     "demo": ("scanimate.demo", "run the main job on the built-in default subject"),
 }

@@ -26,6 +26,7 @@ class CanonicalScan:
         keep: (F,) bool, triangles kept after the distortion filter.
         colors: (N, 3) or None.
         weights: (N, 24) g^s weights used for the warp.
+        posed_areas: (F,) triangle areas of the scan before the warp (m^2).
     """
 
     id: str
@@ -34,10 +35,12 @@ class CanonicalScan:
     keep: Tensor
     colors: Tensor | None
     weights: Tensor
+    posed_areas: Tensor
 
     @property
     def kept_area_fraction(self) -> float:
-        return kept_area_fraction(self.vertices, self.faces, self.keep)
+        """Fraction of the scan's own (posed) area on kept triangles."""
+        return float(self.posed_areas[self.keep].sum() / self.posed_areas.sum().clamp_min(1e-12))
 
 
 def edge_lengths(vertices: Tensor, faces: Tensor) -> Tensor:
@@ -92,7 +95,7 @@ def canonicalize_scan(
     canon = lbs.inverse_lbs(x, w, scan.transforms[None])[0]
     keep = distortion_mask(scan.vertices, canon, scan.faces, scan.boundary_vertices,
                            stretch, shrink)
-    return CanonicalScan(scan.id, canon, scan.faces, keep, scan.colors, w[0])
+    return CanonicalScan(scan.id, canon, scan.faces, keep, scan.colors, w[0], scan.face_areas)
 
 
 def learned_weights_fn(model, scan: PosedScan):
