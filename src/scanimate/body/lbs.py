@@ -168,6 +168,16 @@ def lbs(points: Tensor, weights: Tensor, transforms: Tensor) -> Tensor:
     return points + apply_transform(points, blend_transforms(weights, transforms - eye))
 
 
+def inverse_3x3(m: Tensor) -> Tensor:
+    """Closed-form inverse of (..., 3, 3) matrices (adjugate / determinant); much faster than
+    a batched LAPACK solve for millions of tiny systems, and differentiable."""
+    c0 = torch.cross(m[..., 1, :], m[..., 2, :], dim=-1)
+    c1 = torch.cross(m[..., 2, :], m[..., 0, :], dim=-1)
+    c2 = torch.cross(m[..., 0, :], m[..., 1, :], dim=-1)
+    det = (m[..., 0, :] * c0).sum(-1)
+    return torch.stack([c0, c1, c2], dim=-1) / det[..., None, None]
+
+
 def inverse_lbs(points: Tensor, weights: Tensor, transforms: Tensor) -> Tensor:
     """Undo :func:`lbs` for points whose weights are known: x = M^-1 (x' - t), M t blended.
 
@@ -180,9 +190,8 @@ def inverse_lbs(points: Tensor, weights: Tensor, transforms: Tensor) -> Tensor:
         (B, N, 3).
     """
     blended = blend_transforms(weights, transforms)
-    lin = blended[..., :3, :3]
     rhs = (points.expand(transforms.shape[0], -1, -1) - blended[..., :3, 3])[..., None]
-    return torch.linalg.solve(lin, rhs)[..., 0]
+    return (inverse_3x3(blended[..., :3, :3]) @ rhs)[..., 0]
 
 
 def lbs_normals(normals: Tensor, weights: Tensor, transforms: Tensor) -> Tensor:
@@ -196,7 +205,7 @@ def inverse_lbs_normals(normals: Tensor, weights: Tensor, transforms: Tensor) ->
     """Map skinned unit normals back with the inverse blended linear block; renormalised."""
     blended = blend_transforms(weights, transforms)[..., :3, :3]
     rhs = normals.expand(transforms.shape[0], -1, -1)[..., None]
-    out = torch.linalg.solve(blended, rhs)[..., 0]
+    out = (inverse_3x3(blended) @ rhs)[..., 0]
     return torch.nn.functional.normalize(out, dim=-1)
 
 

@@ -61,22 +61,31 @@ class PosedScan:
         return idx.astype(np.int64)
 
 
+def _edge_keys(faces: Tensor) -> tuple[np.ndarray, int]:
+    """Undirected edges of (F, 3) triangles as int64 keys lo * n + hi (and n)."""
+    f = faces.numpy().astype(np.int64)
+    n = int(f.max()) + 1 if f.size else 1
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    e.sort(axis=1)
+    return e[:, 0] * n + e[:, 1], n
+
+
 def unique_edges(faces: Tensor) -> Tensor:
     """(E, 2) unique undirected edges of (F, 3) triangles."""
-    e = torch.cat([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    e = torch.sort(e, dim=1).values
-    return torch.unique(e, dim=0)
+    keys, n = _edge_keys(faces)
+    u = np.unique(keys)
+    return torch.as_tensor(np.stack([u // n, u % n], axis=1))
 
 
 def boundary_vertex_mask(faces: Tensor, num_vertices: int) -> Tensor:
     """(N,) bool: vertices on an edge used by exactly one triangle (a hole's rim)."""
-    e = torch.cat([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    e = torch.sort(e, dim=1).values
-    uniq, counts = torch.unique(e, dim=0, return_counts=True)
-    mask = torch.zeros(num_vertices, dtype=torch.bool)
-    border = uniq[counts == 1]
-    mask[border.flatten()] = True
-    return mask
+    keys, n = _edge_keys(faces)
+    u, counts = np.unique(keys, return_counts=True)
+    border = u[counts == 1]
+    mask = np.zeros(num_vertices, dtype=bool)
+    mask[border // n] = True
+    mask[border % n] = True
+    return torch.as_tensor(mask)
 
 
 def vertex_normals(vertices: Tensor, faces: Tensor) -> Tensor:
