@@ -72,9 +72,10 @@ class Subject:
         if not frames:
             raise InputError(f"no frames in split {split!r}", root)
         check = fit_check(body)
-        for frame in frames:
-            for message in check(frame):
-                log.warning(message)
+        messages = [m for frame in frames for m in check(frame)]
+        if messages:  # one line for the lot: the first case and a count
+            more = f" (and {len(messages) - 1} more scans)" if len(messages) > 1 else ""
+            log.warning(messages[0] + more)
         return cls(Path(root), body, np.asarray(frames[0].betas, dtype=np.float32), frames)
 
 
