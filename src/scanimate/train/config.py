@@ -33,6 +33,8 @@ class RunConfig:
     checkpoint_every: int = 200
     log_every: int = 10
     """TensorBoard scalars every this many iterations."""
+    preview_every: int = 250
+    """A rendered preview of the canonical avatar in TensorBoard every this many iterations."""
     skinning: SkinningConfig = field(default_factory=SkinningConfig)
     geometry: GeometryConfig = field(default_factory=GeometryConfig)
     texture: TextureConfig = field(default_factory=TextureConfig)

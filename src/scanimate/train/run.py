@@ -255,12 +255,13 @@ def body_samples(subject: Subject):
 
 def _resumable_stage(run_dir: Path, name: str, model: torch.nn.Module, train_fn, iterations: int,
                      cfg: C.RunConfig, resume: bool, progress: bool, logger: RunLogger | None,
-                     shown: tuple[str, ...]) -> dict:
+                     shown: tuple[str, ...], preview=None) -> dict:
     """Shared driver of the geometry and texture stages: resume, progress bar, TensorBoard,
     periodic atomic checkpoints (rank 0 only), final checkpoint + ``<name>.json``.
 
     ``train_fn(start_iteration, optimizer_state, on_step, checkpoint, checkpoint_every)``
-    runs the stage's loop and returns its last losses.
+    runs the stage's loop and returns its last losses. ``preview()`` (optional) returns an
+    image of the canonical avatar, logged every ``cfg.preview_every`` iterations.
     """
     logger = logger or RunLogger(Path(run_dir) / "logs", enabled=False)
     main = D.is_main()
@@ -275,6 +276,11 @@ def _resumable_stage(run_dir: Path, name: str, model: torch.nn.Module, train_fn,
 
     def on_step(it, total, losses):
         logger.scalars(name, losses, it, last=it == total)
+        if preview is not None and logger.enabled and (it % cfg.preview_every == 0 or
+                                                       it == total):
+            image = preview()
+            if image is not None:
+                logger.image(f"{name}/canonical_avatar", image, it)
         bar.total = total
         bar.set_postfix({k: f"{v:.4f}" for k, v in losses.items() if k in shown}, refresh=False)
         bar.update(it - bar.n)
@@ -315,8 +321,35 @@ def train_geometry_stage(run_dir: Path, subject: Subject, cfg: C.RunConfig, resu
                               optimizer_state=opt_state, on_step=on_step,
                               checkpoint=checkpoint, checkpoint_every=every)
 
+    def preview():
+        return canonical_preview(model, skin.forward_net)
+
     return _resumable_stage(run_dir, "geometry", model, train_fn, cfg.geometry.iterations, cfg,
-                            resume, progress, logger, ("total", "surface", "normal", "eikonal"))
+                            resume, progress, logger, ("total", "surface", "normal", "eikonal"),
+                            preview)
+
+
+@torch.no_grad()
+def canonical_preview(model, forward_net, resolution: int = 64):
+    """A small front/back render (uint8 image) of the canonical surface at the rest pose, for
+    TensorBoard; None while the surface is empty."""
+    from scanimate.mesh.extract import extract_mesh
+    from scanimate.synth.preview import render
+
+    feats = torch.zeros(1, 23, 4, device=model.box.device)
+
+    def fn(points):
+        return model.sdf(points.to(model.box.device)[None].float(), feats, forward_net)[0].cpu()
+
+    was_training = model.training
+    model.eval()
+    verts, faces, _ = extract_mesh(fn, model.box.cpu().numpy(), resolution=resolution,
+                                   coarse=16, torch_input=True)
+    model.train(was_training)
+    if len(faces) == 0:
+        return None
+    views = [render(verts, faces, None, size=(160, 200), yaw=yaw) for yaw in (0.0, np.pi)]
+    return np.concatenate(views, axis=1)
 
 
 def load_geometry(run_dir: Path, subject: Subject, cfg: C.RunConfig,
