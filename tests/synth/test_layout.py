@@ -27,11 +27,13 @@ def test_layout_complete(tiny_subject):
     assert len(meta["betas"]) == 10
     split = meta["split"]
     ids = split["train"] + split["interp"] + split["extrap"]
-    assert len(ids) == len(set(ids)) == 12
+    assert len(ids) == len(set(ids)) == 13
     assert split["interp"] == ["walk_0004", "arms_0004"]
-    assert split["extrap"] == ["kick_0000", "kick_0001"]
+    assert split["extrap"] == ["kick_0000", "kick_0001", "kick_0002"]
+    fits = [np.load(tiny_subject / "frames" / f"{i}.npz")["pose"] for i in split["extrap"]]
+    assert len({f.round(6).tobytes() for f in fits}) == 3  # no repeated pose
     frames = {m: v["frames"] for m, v in meta["motions"].items()}
-    assert frames == {"walk": 5, "arms": 5, "kick": 2}
+    assert frames == {"walk": 5, "arms": 5, "kick": 3}
     weights = np.load(tiny_subject / "gt" / "weights.npy")
     canonical = read_mesh(tiny_subject / "gt" / "canonical.ply")
     rest = read_mesh(tiny_subject / "gt" / "rest.ply")
@@ -81,7 +83,7 @@ def test_other_seed_differs(tiny_subject, tmp_path):
 
 
 def test_millimetres_and_pose_noise(tiny_subject, tmp_path):
-    mm = synthesize_subject(tmp_path / "mm", preset="tiny", seed=0, motions="walk:1",
+    mm = synthesize_subject(tmp_path / "mm", preset="tiny", seed=0, motions="walk:5",
                             extrap_motions="", units="mm", pose_noise=0.05)
     assert json.loads((mm / "subject.json").read_text())["units"] == "mm"
     for rel in ("frames/walk_0000.ply", "gt/walk_0000.ply", "gt/canonical.ply",

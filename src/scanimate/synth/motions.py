@@ -183,14 +183,17 @@ def procedural_pose(name: str, phase: float) -> np.ndarray:
 
 
 def procedural_clip(name: str, n_frames: int, floor_height: float) -> MotionClip:
-    """``n_frames`` samples evenly spread over one period of a procedural motion.
+    """``n_frames`` samples evenly spread over one period of a procedural motion (phases
+    (k + 0.3) / n).
 
     Args:
         floor_height: rest height of the lowest body point above the root joint's frame,
             i.e. ``transl[1] = -floor_height`` puts the rest body's soles on y = 0 (metres).
     """
     duration, _ = PROCEDURAL[name]
-    phases = np.arange(n_frames) / n_frames
+    # a 0.3-step offset: motions that pass through the same poses going and coming back
+    # (squat down/up, f(p) = f(1 - p)) then never repeat a pose exactly
+    phases = (np.arange(n_frames) + 0.3) / n_frames
     poses = np.stack([procedural_pose(name, p) for p in phases])
     trans = np.zeros((n_frames, 3))
     trans[:, 1] = -floor_height

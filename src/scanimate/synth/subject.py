@@ -54,7 +54,7 @@ PRESETS: dict[str, Preset] = {
                       (("walk", 25), ("squat", 25), ("arms", 25)),
                       (("twist", 12), ("kick", 12)), cell_mm=5.0),
     "tiny": Preset("tiny", "anny24-small", ("longsleeve", "shorts"),
-                   (("walk", 5), ("arms", 5)), (("kick", 2),), cell_mm=10.0, workers=1),
+                   (("walk", 5), ("arms", 5)), (("kick", 3),), cell_mm=10.0, workers=1),
 }
 
 
