@@ -17,7 +17,7 @@ geometry:
     skip_reduce: false
     num_freqs: 6
     init_radius: 0.5
-  iterations: 1000
+  iterations: 600
   batch_frames: 2
   surface_points: 2000
   box_points: 500
@@ -25,6 +25,6 @@ geometry:
 texture:
   widths: [128, 128, 128, 128]
   skip_layer: 2
-  iterations: 500
+  iterations: 300
   batch_frames: 2
   surface_points: 2000
