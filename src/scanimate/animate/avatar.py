@@ -93,10 +93,17 @@ class Avatar:
         """points (M, 3) canonical -> (M,) signed distance (m) for a (72,) pose."""
         feats = joint_rotation_features(torch.as_tensor(pose, dtype=torch.float32)[None])
         feats = feats.to(self.device)
+        box = torch.as_tensor(self.box, dtype=torch.float32)
+        tol = 1e-6 * float((box[1] - box[0]).max())
 
         def fn(points: torch.Tensor) -> torch.Tensor:
             x = points.to(self.device, torch.float32)[None]
-            return self.geometry.sdf(x, feats, self.forward_net)[0].cpu()
+            values = self.geometry.sdf(x, feats, self.forward_net)[0].cpu()
+            # the box's faces count as outside, so a surface that reaches them is capped there
+            # and the mesh stays closed
+            p = points.float().cpu()
+            on_face = ((p - box[0]).abs() <= tol).any(-1) | ((p - box[1]).abs() <= tol).any(-1)
+            return torch.where(on_face, values.clamp_min(1e-4), values)
 
         return fn
 

@@ -1,0 +1,44 @@
+"""The demo pipeline end to end at the tiny preset: every output exists and is sane."""
+
+import json
+
+import numpy as np
+
+from scanimate.cli import main
+from scanimate.data.meshio import read_mesh
+from scanimate.render.video import read_video_info
+
+TINY_TRAIN = ["skinning.net.widths=[32,32,32]", "skinning.scan_points=300",
+              "skinning.body_points=300", "skinning.smooth_triangles=100",
+              "skinning.pretrain.epochs=2", "skinning.joint.epochs=2",
+              "geometry.iterations=60", "geometry.net.widths=[64,64,64,64]",
+              "geometry.surface_points=500", "geometry.box_points=200",
+              "geometry.perturbed_points=500", "texture.iterations=20",
+              "texture.widths=[32,32,32]", "texture.surface_points=300"]
+
+
+def test_tiny_demo(tmp_path, capsys):
+    out = tmp_path / "demo"
+    code = main(["demo", "--out", str(out), "--preset", "tiny", "--quiet", "--motion-frames",
+                 "0:1200", "--stride", "400", "--res", "32", "--eval-frames", "1", *TINY_TRAIN])
+    assert code == 0, capsys.readouterr().err
+    for name in ("report.md", "report.html", "animation.mp4", "turntable.png", "interp.png",
+                 "extrap.png", "metrics.json", "subject/preview.png"):
+        assert (out / name).is_file(), name
+    meshes = sorted((out / "animation").glob("frame_*.ply"))
+    motion = json.loads((out / "animation" / "motion.json").read_text())
+    assert len(meshes) == motion["frames"] == 3
+    frames, fps = read_video_info(out / "animation.mp4")
+    assert frames == 3 and abs(fps - motion["fps"]) < 1e-6
+    mesh = read_mesh(meshes[0])
+    assert mesh.to_trimesh().is_watertight
+    assert mesh.colors is not None and mesh.colors.min() >= 0 and mesh.colors.max() <= 1
+    metrics = json.loads((out / "metrics.json").read_text())
+    splits = metrics.get("splits", metrics)
+    for split in ("interp", "extrap"):
+        for method in ("ours", "naked_body", "rigged_scan"):
+            value = splits[split]["methods"][method]["s2m_mm"]
+            assert np.isfinite(value) and value > 0
+    report = (out / "report.md").read_text()
+    assert "| ours |" in report and "Wall time per step" in report
+    assert f"{splits['interp']['methods']['ours']['s2m_mm']:.2f}" in report
