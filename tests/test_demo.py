@@ -42,3 +42,15 @@ def test_tiny_demo(tmp_path, capsys):
     report = (out / "report.md").read_text()
     assert "| ours |" in report and "Wall time per step" in report
     assert f"{splits['interp']['methods']['ours']['s2m_mm']:.2f}" in report
+    # the same run animated to GLB: one file per frame and the whole motion as one file
+    glb_dir = tmp_path / "glb"
+    code = main(["animate", str(out / "run"), "--motion", "cmu_01_01", "--frames", "0:240",
+                 "--stride", "120", "--res", "32", "--format", "glb", "--sequence",
+                 str(tmp_path / "motion.glb"), "--out", str(glb_dir), "--quiet"])
+    assert code == 0
+    import trimesh
+
+    frames = sorted(glb_dir.glob("frame_*.glb"))
+    assert len(frames) == 2
+    assert len(trimesh.load(frames[0], force="mesh").vertices) > 0
+    assert len(trimesh.load(tmp_path / "motion.glb").geometry) == 2

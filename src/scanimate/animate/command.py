@@ -19,7 +19,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frames", default=None, help="frame range A:B of the motion")
     parser.add_argument("--fps", type=float, default=None, help="resample the motion first")
     parser.add_argument("--res", type=int, default=128, help="marching-cubes cells per side")
-    parser.add_argument("--format", choices=("ply", "obj"), default="ply")
+    parser.add_argument("--format", choices=("ply", "obj", "glb"), default="ply",
+                        help="per-frame mesh format (GLB carries COLOR_0 for Blender)")
+    parser.add_argument("--sequence", type=Path, default=None,
+                        help="also write the whole motion as one animated GLB here")
     parser.add_argument("--device", default="auto")
     parser.add_argument("--quiet", action="store_true")
 
@@ -45,6 +48,7 @@ def run(args: argparse.Namespace) -> int:
     from scanimate.animate.avatar import Avatar
     from scanimate.data.meshio import Mesh, write_mesh
     from scanimate.data.motion import load_motion, resample
+    from scanimate.export.gltf import write_animated_glb, write_glb
     from scanimate.train.run import resolve_device
     from scanimate.utils.io import atomic_write_json
 
@@ -63,13 +67,21 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    evals = []
+    evals, sequence = [], []
     for i in tqdm(range(len(motion)), desc="animate", disable=args.quiet, mininterval=1.0):
         posed = avatar.pose_mesh(motion.poses[i], motion.trans[i], resolution=args.res)
         evals.append(posed.stats.evaluations)
-        write_mesh(out / f"frame_{i:05d}.{args.format}",
-                   Mesh(posed.vertices, posed.faces, posed.colors))
+        path = out / f"frame_{i:05d}.{args.format}"
+        if args.format == "glb":
+            write_glb(path, posed.vertices, posed.faces, posed.colors)
+        else:
+            write_mesh(path, Mesh(posed.vertices, posed.faces, posed.colors))
+        if args.sequence is not None:
+            sequence.append((posed.vertices, posed.faces, posed.colors))
     seconds = time.perf_counter() - t0
+    if args.sequence is not None:
+        mode = write_animated_glb(args.sequence, sequence, motion.fps)
+        print(f"wrote {args.sequence} ({len(sequence)} frames, {mode} animation)")
     atomic_write_json(out / "motion.json", {
         "fps": motion.fps, "frames": len(motion), "source": str(args.motion),
         "first_frame": start, "stride": args.stride, "resolution": args.res,
