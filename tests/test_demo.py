@@ -39,8 +39,11 @@ def test_tiny_demo(tmp_path, capsys):
         for method in ("ours", "naked_body", "rigged_scan"):
             value = splits[split]["methods"][method]["s2m_mm"]
             assert np.isfinite(value) and value > 0
+        color = splits[split]["color"]
+        assert 0 < color["ours"] < 1 and 0 < color["nearest_scan"] < 1
     report = (out / "report.md").read_text()
     assert "| ours |" in report and "Wall time per step" in report
+    assert "nearest training-scan point" in report
     assert f"{splits['interp']['methods']['ours']['s2m_mm']:.2f}" in report
     # the same run animated to GLB: one file per frame and the whole motion as one file
     glb_dir = tmp_path / "glb"

@@ -107,11 +107,13 @@ def run(args: argparse.Namespace) -> int:
 
 def write_report(out: Path, seconds: dict[str, float], args: argparse.Namespace) -> None:
     """report.md and report.html: metrics with baselines, pictures, video, timings."""
+    from scanimate.eval.color import format_color_table
     from scanimate.eval.surface import format_report
 
     metrics = json.loads((out / "metrics.json").read_text())
     splits = metrics.get("splits", metrics)
     table = format_report(splits)
+    colors = format_color_table(splits) or "(no texture field or no GT colours)"
     subject = json.loads((out / "subject" / "subject.json").read_text())
     motion = json.loads((out / "animation" / "motion.json").read_text())
     pictures = sorted(p.name for p in out.glob("*.png"))
@@ -131,6 +133,10 @@ baseline needs a second training run and is left out of the demo (see `scanimate
 --baseline-run`).
 
 {table}
+
+## Colour error against ground truth (mean absolute RGB difference, colours in [0, 1])
+
+{colors}
 
 ## Animation
 

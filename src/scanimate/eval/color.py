@@ -1,0 +1,83 @@
+"""Colour error against ground truth (synthetic subjects know their true colours).
+
+Figure: mean absolute RGB difference (per channel, colours in [0, 1]) at the vertices of the GT
+posed clothed mesh, for
+  * ours: the colour of the nearest vertex of the animated avatar mesh (texture field);
+  * baseline "nearest scan": the colour of the nearest point of any training scan carried to
+    canonical space (kept triangles), looked up at the GT vertex's canonical position.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from pykdtree.kdtree import KDTree
+
+from scanimate.data.dataset import SubjectDataset
+from scanimate.data.meshio import read_mesh
+from scanimate.eval.surface import select_frames
+
+
+def canonical_scan_colors(run_dir: Path, frame_ids: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (M, 3) and colours (M, 3) of the kept part of the run's canonical scans."""
+    pts, cols = [], []
+    for fid in frame_ids:
+        mesh = read_mesh(Path(run_dir) / "canonical" / f"{fid}.ply")
+        with np.load(Path(run_dir) / "canonical" / f"{fid}.keep.npz") as data:
+            keep = data["keep"]
+        used = np.unique(mesh.faces[keep].reshape(-1))
+        if mesh.colors is not None and len(used):
+            pts.append(mesh.vertices[used])
+            cols.append(mesh.colors[used])
+    if not pts:
+        raise ValueError("the run's canonical scans have no colours")
+    return np.concatenate(pts), np.concatenate(cols)
+
+
+def color_errors(avatar, run_dir: Path, subject_dir: Path, split: str, resolution: int = 128,
+                 max_frames: int | None = None) -> dict | None:
+    """{"ours", "nearest_scan": mean |dRGB|, "per_frame": {...}} or None without GT colours
+    or without a texture field."""
+    ds = SubjectDataset(subject_dir, split=split)
+    gt = ds.gt_canonical()
+    if avatar.texture is None or gt is None or gt[0].colors is None:
+        return None
+    canon_gt = np.asarray(gt[0].vertices)
+    scan_pts, scan_cols = canonical_scan_colors(run_dir, [f.id for f in avatar.subject.frames])
+    _, idx = KDTree(scan_pts).query(canon_gt, k=1)
+    baseline_cols = scan_cols[idx.astype(np.int64)]
+    per_frame = {}
+    for fid in select_frames(ds.ids, max_frames):
+        path = ds.gt_path(fid)
+        if path is None:
+            continue
+        ref = read_mesh(path)
+        if ref.colors is None or ref.n_vertices != len(canon_gt):
+            continue
+        frame = ds[fid]
+        posed = avatar.pose_mesh(frame.pose, frame.transl, resolution=resolution)
+        _, near = KDTree(np.ascontiguousarray(posed.vertices)).query(
+            np.ascontiguousarray(ref.vertices), k=1)
+        ours = posed.colors[near.astype(np.int64)]
+        per_frame[fid] = {"ours": float(np.abs(ours - ref.colors).mean()),
+                          "nearest_scan": float(np.abs(baseline_cols - ref.colors).mean())}
+    if not per_frame:
+        return None
+    return {"ours": float(np.mean([v["ours"] for v in per_frame.values()])),
+            "nearest_scan": float(np.mean([v["nearest_scan"] for v in per_frame.values()])),
+            "per_frame": per_frame}
+
+
+def format_color_table(results: dict[str, dict]) -> str:
+    """Markdown: one row per method, one column per split (mean |dRGB| in [0, 1])."""
+    splits = [s for s, r in results.items() if r.get("color")]
+    if not splits:
+        return ""
+    lines = ["| colour error (mean abs RGB) | " + " | ".join(splits) + " |",
+             "|---" + "|---:" * len(splits) + "|"]
+    for method, label in (("ours", "ours (texture field)"),
+                          ("nearest_scan", "nearest training-scan point")):
+        cells = [f"{results[s]['color'][method]:.4f}" for s in splits]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
