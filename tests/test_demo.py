@@ -57,3 +57,15 @@ def test_tiny_demo(tmp_path, capsys):
     assert len(frames) == 2
     assert len(trimesh.load(frames[0], force="mesh").vertices) > 0
     assert len(trimesh.load(tmp_path / "motion.glb").geometry) == 2
+    # the rigged avatar: a skinned GLB with the SMPL skeleton, g^c weights and an animation
+    from scanimate.body import PARENTS
+    from scanimate.export.gltf import read_rigged_glb
+
+    glb = tmp_path / "avatar.glb"
+    assert main(["export", str(out / "run"), "--out", str(glb), "--res", "32", "--motion",
+                 "cmu_01_01", "--frames", "0:240", "--stride", "60"]) == 0
+    rig = read_rigged_glb(glb)
+    assert len(rig.joint_names) == 24 and list(rig.parents) == list(PARENTS)
+    assert np.allclose(rig.weights.sum(1), 1.0, atol=1e-5)
+    assert len(rig.vertices) > 100 and rig.times is not None and len(rig.times) == 4
+    assert main(["export", str(out / "run"), "--out", str(tmp_path / "avatar.obj")]) == 2

@@ -26,6 +26,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "animate": ("scanimate.animate.command", "pose a trained avatar with a motion"),
     "eval": ("scanimate.eval.command", "surface metrics on a split, with baselines"),
     "render": ("scanimate.render.command", "headless pictures and videos of meshes"),
+    "export": ("scanimate.export.command", "the rigged avatar as a skinned GLB"),
     "demo": ("scanimate.demo", "run the main job on the built-in default subject"),
 }
 
