@@ -26,11 +26,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--train-preset", default="fast", help="training preset")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--motion", default="cmu_01_01", help="motion to animate")
-    parser.add_argument("--motion-frames", default="0:1200",
+    parser.add_argument("--motion-frames", default="0:600",
                         help="frame range of the motion to animate (A:B)")
     parser.add_argument("--stride", type=int, default=24, help="take every N-th motion frame")
     parser.add_argument("--res", type=int, default=128, help="marching-cubes resolution")
-    parser.add_argument("--eval-frames", type=int, default=6, help="frames per split to score")
+    parser.add_argument("--eval-frames", type=int, default=4, help="frames per split to score")
     parser.add_argument("--force", action="store_true", help="start over")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     parser.add_argument("overrides", nargs="*", metavar="key=value",

@@ -54,7 +54,9 @@ class Avatar:
         if not cfg_path.is_file():
             raise InputError("not a run directory (no config.yaml)", run_dir)
         self.cfg = from_yaml(cfg_path.read_text())
-        self.subject = Subject.load(Path(subject_dir or self.cfg.subject), self.cfg)
+        self.run_dir = run_dir
+        self.subject = Subject.load(Path(subject_dir or self.cfg.subject), self.cfg,
+                                    all_frames=False)
         self.device = torch.device(device)
         skin, _ = load_skinning(run_dir, self.subject, self.cfg, self.device)
         self.forward_net = skin.forward_net.eval()

@@ -44,7 +44,7 @@ def color_errors(avatar, run_dir: Path, subject_dir: Path, split: str, resolutio
     if avatar.texture is None or gt is None or gt[0].colors is None:
         return None
     canon_gt = np.asarray(gt[0].vertices)
-    scan_pts, scan_cols = canonical_scan_colors(run_dir, [f.id for f in avatar.subject.frames])
+    scan_pts, scan_cols = canonical_scan_colors(run_dir, list(avatar.subject.ids))
     _, idx = KDTree(scan_pts).query(canon_gt, k=1)
     baseline_cols = scan_cols[idx.astype(np.int64)]
     per_frame = {}

@@ -58,16 +58,26 @@ class Subject:
     root: Path
     body: BodyModel
     betas: np.ndarray
-    frames: list  # scanimate.data.dataset.Frame, train split
+    frames: list  # scanimate.data.dataset.Frame, train split (only the first when not loaded)
+    ids: list[str]  # every frame id of the split, in latent-table order
 
     @classmethod
-    def load(cls, root: Path, cfg: C.RunConfig, split: str = "train") -> Subject:
+    def load(cls, root: Path, cfg: C.RunConfig, split: str = "train",
+             all_frames: bool = True) -> Subject:
+        """Read the subject; ``all_frames=False`` reads just the first frame's fit (enough
+        for posing a trained avatar: body, shape and ids)."""
         from scanimate.data.dataset import SubjectDataset
         from scanimate.data.fitcheck import fit_check
 
         ds = SubjectDataset(root, split=split)
         name = ds.meta.get("body_model", "anny24")
         body = load_body_model(name, path=cfg.body_path or None)
+        if not len(ds):
+            raise InputError(f"no frames in split {split!r}", root)
+        if not all_frames:
+            first = ds[0]
+            return cls(Path(root), body, np.asarray(first.betas, dtype=np.float32), [first],
+                       list(ds.ids))
         frames = list(ds)  # reads and checks every frame (one-line InputError on bad input)
         if not frames:
             raise InputError(f"no frames in split {split!r}", root)
@@ -76,7 +86,8 @@ class Subject:
         if messages:  # one line for the lot: the first case and a count
             more = f" (and {len(messages) - 1} more scans)" if len(messages) > 1 else ""
             log.warning(messages[0] + more)
-        return cls(Path(root), body, np.asarray(frames[0].betas, dtype=np.float32), frames)
+        return cls(Path(root), body, np.asarray(frames[0].betas, dtype=np.float32), frames,
+                   [f.id for f in frames])
 
 
 def build_skinning_model(subject: Subject, cfg: C.RunConfig, num_scans: int) -> SkinningModel:
