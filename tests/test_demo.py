@@ -23,13 +23,15 @@ def test_tiny_demo(tmp_path, capsys):
                  "0:1200", "--stride", "400", "--res", "32", "--eval-frames", "1", *TINY_TRAIN])
     assert code == 0, capsys.readouterr().err
     for name in ("report.md", "report.html", "animation.mp4", "turntable.png", "interp.png",
-                 "extrap.png", "metrics.json", "subject/preview.png"):
+                 "extrap.png", "interp.mp4", "extrap.mp4", "metrics.json",
+                 "subject/preview.png"):
         assert (out / name).is_file(), name
     meshes = sorted((out / "animation").glob("frame_*.ply"))
     motion = json.loads((out / "animation" / "motion.json").read_text())
     assert len(meshes) == motion["frames"] == 3
     frames, fps = read_video_info(out / "animation.mp4")
     assert frames == 3 and abs(fps - motion["fps"]) < 1e-6
+    assert read_video_info(out / "interp.mp4")[0] == 1  # --eval-frames 1
     mesh = read_mesh(meshes[0])
     assert mesh.to_trimesh().is_watertight
     assert mesh.colors is not None and mesh.colors.min() >= 0 and mesh.colors.max() <= 1

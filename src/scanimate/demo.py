@@ -98,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
                                          str(out / "turntable.png")])
     timer.run("evaluate", _cli, ["eval", str(run_dir), "--data", str(subject), "--split", "both",
                                  "--json", str(out / "metrics.json"), "--picture", str(out),
+                                 "--video", str(out),
                                  "--frames", str(args.eval_frames), "--res", str(args.res)])
     timer.seconds["total"] = time.perf_counter() - t_all
     write_report(out, timer.seconds, args)
@@ -142,7 +143,8 @@ baseline needs a second training run and is left out of the demo (see `scanimate
 
 `{args.motion}` frames {args.motion_frames} every {args.stride}: {motion['frames']} meshes at
 {motion['fps']:g} fps, {motion['seconds_per_frame']:.2f} s per frame at {motion['resolution']}^3
--> `animation.mp4`, meshes in `animation/`.
+-> `animation.mp4`, meshes in `animation/`. Held-out scans side by side (GT | prediction |
+error): `interp.mp4`, `extrap.mp4`.
 
 ## Pictures
 
@@ -163,6 +165,9 @@ td,th{{border:1px solid #ccc;padding:3px 8px}}</style></head><body>
 <h1>scanimate demo report</h1>
 <pre>{html.escape(md.split('## Pictures')[0])}</pre>
 <h2>Animation</h2><video src="animation.mp4" controls loop width="480"></video>
+<h2>Held-out scans: GT | prediction | error</h2>
+<video src="interp.mp4" controls loop width="720"></video>
+<video src="extrap.mp4" controls loop width="720"></video>
 <h2>Pictures</h2>{body}
 <h2>Timings</h2><pre>{html.escape(md.split('## Wall time per step (s, 2 CPU cores)')[1])}</pre>
 </body></html>"""

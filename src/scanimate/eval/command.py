@@ -30,6 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folder for <split>.png: GT | ours | ours coloured by error")
     parser.add_argument("--frames", type=int, default=None,
                         help="at most N frames per split, spread evenly (default: all)")
+    parser.add_argument("--video", type=Path, default=None,
+                        help="folder for <split>.mp4: GT | prediction | error, side by side")
     parser.add_argument("--points", type=int, default=20000,
                         help="points sampled per mesh (default 20000)")
     parser.add_argument("--seed", type=int, default=0, help="sampling seed")
@@ -84,7 +86,8 @@ def run(args: argparse.Namespace) -> int:
     if args.baseline_run is not None:
         baseline = Avatar(args.baseline_run, device, subject_dir=subject_dir)
     results = {}
-    for split in _splits(subject_dir, args.split):
+    splits = _splits(subject_dir, args.split)
+    for split in splits:
         picture = None if args.picture is None else Path(args.picture) / f"{split}.png"
         print(f"evaluating {split} ...", file=sys.stderr, flush=True)
         results[split] = evaluate_split(
@@ -108,4 +111,11 @@ def run(args: argparse.Namespace) -> int:
     for res in results.values():
         if "picture" in res:
             print(f"picture: {res['picture']}")
+    if args.video is not None:
+        from scanimate.eval.video import split_video
+
+        for split in splits:
+            path = Path(args.video) / f"{split}.mp4"
+            n = split_video(path, avatar, subject_dir, split, args.res, args.frames)
+            print(f"video: {path} ({n} frames: GT | prediction | error)")
     return 0
