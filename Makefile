@@ -18,7 +18,8 @@ $(STAMP): pyproject.toml
 	# numpy rasteriser
 	ldconfig -p | grep -q libOSMesa || { apt-get update -qq && apt-get install -y -qq \
 		libegl1 libgl1 libosmesa6; } || echo "warning: could not install EGL/OSMesa"
-	$(PY) -m pip install --quiet pyrender && $(PY) -m pip install --quiet -U 'pyopengl>=3.1.10'
+	{ $(PY) -m pip install --quiet pyrender && \
+		$(PY) -m pip install --quiet -U 'pyopengl>=3.1.10'; } || echo "warning: no pyrender"
 	touch $(STAMP)
 
 install: $(STAMP)
