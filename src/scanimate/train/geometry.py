@@ -8,7 +8,6 @@ Units: the SDF works in normalised coordinates x_n = (x - centre) / scale with o
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -23,6 +22,7 @@ from scanimate.nets.pose_encoding import (
 )
 from scanimate.nets.sdf import SDFNet, SDFNetConfig
 from scanimate.train import distributed as D
+from scanimate.train.loop import adam_with_decays, iteration_rows, seeded_generator
 from scanimate.train.scan_data import face_areas
 
 
@@ -191,11 +191,6 @@ def total_geometry_loss(terms: dict[str, Tensor], cfg: GeometryConfig) -> Tensor
             + cfg.offsurface * terms["offsurface"])
 
 
-def _generator(*keys: int) -> torch.Generator:
-    state = np.random.SeedSequence([int(k) for k in keys]).generate_state(2, dtype=np.uint32)
-    return torch.Generator().manual_seed(int(state[0]) << 32 | int(state[1]))
-
-
 def make_geometry_batch(scans: list[CanonicalSamples], body_corners: CanonicalSamples,
                         box: Tensor, cfg: GeometryConfig, seed: int, iteration: int,
                         rows: np.ndarray) -> tuple[Tensor, ...]:
@@ -203,7 +198,7 @@ def make_geometry_batch(scans: list[CanonicalSamples], body_corners: CanonicalSa
     surf, nrm, boxp, pert, feats = [], [], [], [], []
     half = cfg.perturbed_points // 2
     for r in rows:
-        g = _generator(seed, iteration, int(r))
+        g = seeded_generator(seed, iteration, int(r))
         s = scans[int(r)]
         p, n = sample_triangles(s, cfg.surface_points, g)
         surf.append(p)
@@ -226,23 +221,13 @@ def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[Can
     """Train f with g^c frozen; returns the last iteration's loss terms."""
     device = model.box.device
     forward_net.requires_grad_(False)
-    opt = torch.optim.Adam(model.sdf_net.parameters(), lr=cfg.lr)
     total = max(1, cfg.iterations)
-    milestones = sorted({max(1, int(m * total)) for m in cfg.lr_milestones})
-    sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones, gamma=cfg.lr_gamma)
-    if optimizer_state is not None:
-        opt.load_state_dict(optimizer_state["optimizer"])
-        sched.load_state_dict(optimizer_state["scheduler"])
-    rank, size = D.world()
-    per_epoch = math.ceil(len(scans) / cfg.batch_frames)
+    opt, sched = adam_with_decays(model.sdf_net.parameters(), cfg.lr, total, cfg.lr_milestones,
+                                  cfg.lr_gamma, optimizer_state)
     box = model.box.cpu()
     last: dict[str, float] = {}
-    order, order_epoch = None, -1
     for it in range(start_iteration, total):
-        epoch, step = divmod(it, per_epoch)
-        if epoch != order_epoch:
-            order, order_epoch = np.random.default_rng([seed, epoch]).permutation(len(scans)), epoch
-        rows = D.shard(order[step * cfg.batch_frames:(step + 1) * cfg.batch_frames], rank, size)
+        rows = iteration_rows(seed, it, len(scans), cfg.batch_frames)
         batch = [t.to(device) for t in
                  make_geometry_batch(scans, body, box, cfg, seed, it, rows)]
         terms = geometry_losses(model, forward_net, *batch)

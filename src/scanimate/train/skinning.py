@@ -13,7 +13,6 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numpy as np
 import torch
 from torch import Tensor, nn
 
@@ -21,6 +20,7 @@ from scanimate.body import lbs
 from scanimate.nets.skinning import ForwardSkinningNet, InverseSkinningNet, SkinningNetConfig
 from scanimate.train import distributed as D
 from scanimate.train import skinning_losses as L
+from scanimate.train.loop import adam_with_decays, iteration_rows, seeded_generator
 from scanimate.train.scan_data import PosedScan, sample_surface
 
 log = logging.getLogger(__name__)
@@ -136,12 +136,6 @@ class Batch:
         return Batch(**{k: v.to(device) for k, v in self.__dict__.items()})
 
 
-def _generator(*keys: int) -> torch.Generator:
-    """A generator seeded by a tuple of integers (e.g. seed, iteration, frame)."""
-    state = np.random.SeedSequence([int(k) for k in keys]).generate_state(2, dtype=np.uint32)
-    return torch.Generator().manual_seed(int(state[0]) << 32 | int(state[1]))
-
-
 def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig,
                seed: int, iteration: int) -> Batch:
     """Samples of one iteration. Each frame's samples depend only on (seed, iteration, frame),
@@ -149,12 +143,13 @@ def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig
     weights = model.body_weights.cpu()
     num_v = weights.shape[0]
     if cfg.body_points and cfg.body_points < num_v:
-        body_idx = torch.randperm(num_v, generator=_generator(seed, iteration))[: cfg.body_points]
+        perm = torch.randperm(num_v, generator=seeded_generator(seed, iteration))
+        body_idx = perm[: cfg.body_points]
     else:
         body_idx = torch.arange(num_v)
     pts, near, corners, keep = [], [], [], []
     for s in scans:
-        generator = _generator(seed, iteration, s.index, 1)
+        generator = seeded_generator(seed, iteration, s.index, 1)
         p, _ = sample_surface(s, cfg.scan_points, generator)
         pts.append(p)
         near.append(weights[torch.as_tensor(s.nearest_body(p.numpy()))])
@@ -206,13 +201,6 @@ def stage_iterations(num_scans: int, stage: SkinningStageConfig, batch_frames: i
     return max(1, stage.epochs * math.ceil(num_scans / batch_frames))
 
 
-def make_optimizer(model: SkinningModel, stage: SkinningStageConfig, total: int):
-    opt = torch.optim.Adam(model.parameters(), lr=stage.lr)
-    milestones = sorted({max(1, int(m * total)) for m in stage.lr_milestones})
-    sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones, gamma=stage.lr_gamma)
-    return opt, sched
-
-
 def train_stage(
     model: SkinningModel,
     scans: list[PosedScan],
@@ -232,22 +220,13 @@ def train_stage(
     """
     stage: SkinningStageConfig = getattr(cfg, stage_name)
     total = stage_iterations(len(scans), stage, cfg.batch_frames)
-    opt, sched = make_optimizer(model, stage, total)
+    opt, sched = adam_with_decays(model.parameters(), stage.lr, total, stage.lr_milestones,
+                                  stage.lr_gamma, optimizer_state)
     device = model.canonical_body.device
-    rank, size = D.world()
-    if optimizer_state is not None:
-        opt.load_state_dict(optimizer_state["optimizer"])
-        sched.load_state_dict(optimizer_state["scheduler"])
-    per_epoch = math.ceil(len(scans) / cfg.batch_frames)
     last: dict[str, float] = {}
     model.train()
-    order, order_epoch = None, -1
     for it in range(start_iteration, total):
-        epoch, step = divmod(it, per_epoch)
-        if epoch != order_epoch:  # a fixed shuffle per (seed, epoch): resumable
-            order, order_epoch = np.random.default_rng([seed, epoch]).permutation(len(scans)), epoch
-        rows = order[step * cfg.batch_frames:(step + 1) * cfg.batch_frames]
-        rows = D.shard(rows, rank, size)
+        rows = iteration_rows(seed, it, len(scans), cfg.batch_frames)
         batch = make_batch([scans[r] for r in rows], model, cfg, seed, it).to(device)
         weights = stage.loss_weights(it / total)
         terms = loss_terms(model, batch, stage_name, cfg)

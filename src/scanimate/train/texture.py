@@ -4,17 +4,16 @@ scan colours at points sampled on kept triangles of the canonical scans."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 from torch import Tensor, nn
 
 from scanimate.nets.color import ColorNet
 from scanimate.train import distributed as D
-from scanimate.train.geometry import CanonicalSamples, GeometryModel, _generator, sample_colored
+from scanimate.train.geometry import CanonicalSamples, GeometryModel, sample_colored
+from scanimate.train.loop import adam_with_decays, iteration_rows, seeded_generator
 
 
 @dataclass
@@ -67,25 +66,16 @@ def train_texture(model: TextureModel, geometry: GeometryModel, forward_net: nn.
     device = geometry.box.device
     geometry.requires_grad_(False)
     forward_net.requires_grad_(False)
-    opt = torch.optim.Adam(model.color_net.parameters(), lr=cfg.lr)
     total = max(1, cfg.iterations)
-    milestones = sorted({max(1, int(m * total)) for m in cfg.lr_milestones})
-    sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones, gamma=cfg.lr_gamma)
-    if optimizer_state is not None:
-        opt.load_state_dict(optimizer_state["optimizer"])
-        sched.load_state_dict(optimizer_state["scheduler"])
-    rank, size = D.world()
-    per_epoch = math.ceil(len(scans) / cfg.batch_frames)
+    opt, sched = adam_with_decays(model.color_net.parameters(), cfg.lr, total,
+                                  cfg.lr_milestones, cfg.lr_gamma, optimizer_state)
     last: dict[str, float] = {}
-    order, order_epoch = None, -1
     for it in range(start_iteration, total):
-        epoch, step = divmod(it, per_epoch)
-        if epoch != order_epoch:
-            order, order_epoch = np.random.default_rng([seed, epoch]).permutation(len(scans)), epoch
-        rows = D.shard(order[step * cfg.batch_frames:(step + 1) * cfg.batch_frames], rank, size)
+        rows = iteration_rows(seed, it, len(scans), cfg.batch_frames)
         pts, cols, feats = [], [], []
         for r in rows:
-            p, c = sample_colored(scans[int(r)], cfg.surface_points, _generator(seed, it, int(r)))
+            g = seeded_generator(seed, it, int(r))
+            p, c = sample_colored(scans[int(r)], cfg.surface_points, g)
             pts.append(p)
             cols.append(c)
             feats.append(scans[int(r)].features)
