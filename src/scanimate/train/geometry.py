@@ -21,8 +21,12 @@ from scanimate.nets.pose_encoding import (
     joint_rotation_features,
 )
 from scanimate.nets.sdf import SDFNet, SDFNetConfig
-from scanimate.train import distributed as D
-from scanimate.train.loop import adam_with_decays, iteration_rows, seeded_generator
+from scanimate.train.loop import (
+    adam_with_decays,
+    iteration_rows,
+    optimizer_step,
+    seeded_generator,
+)
 from scanimate.train.scan_data import face_areas
 
 
@@ -232,17 +236,6 @@ def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[Can
                  make_geometry_batch(scans, body, box, cfg, seed, it, rows)]
         terms = geometry_losses(model, forward_net, *batch)
         loss = total_geometry_loss(terms, cfg)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        D.average_gradients(model.sdf_net)
-        opt.step()
-        sched.step()
-        last = {k: float(v.detach()) for k, v in terms.items()}
-        last["total"] = float(loss.detach())
-        last = D.average_scalars(last)
-        last["lr"] = float(opt.param_groups[0]["lr"])
-        if on_step is not None:
-            on_step(it + 1, total, last)
-        if checkpoint is not None and checkpoint_every and (it + 1) % checkpoint_every == 0:
-            checkpoint(it + 1, {"optimizer": opt.state_dict(), "scheduler": sched.state_dict()})
+        last = optimizer_step(loss, {**terms, "total": loss}, model.sdf_net, opt, sched, it, total,
+                              on_step, checkpoint, checkpoint_every)
     return last

@@ -40,3 +40,27 @@ def adam_with_decays(params: Iterable[torch.nn.Parameter], lr: float, total: int
         opt.load_state_dict(state["optimizer"])
         sched.load_state_dict(state["scheduler"])
     return opt, sched
+
+
+def optimizer_step(loss: torch.Tensor, logged: dict[str, torch.Tensor],
+                   module: torch.nn.Module, opt, sched, iteration: int, total: int,
+                   on_step=None, checkpoint=None, checkpoint_every: int = 0) -> dict[str, float]:
+    """One optimiser step shared by every stage: backward, gradient averaging across ranks,
+    Adam + schedule step, the logged values (averaged across ranks, plus the learning rate),
+    then the ``on_step(iteration + 1, total, values)`` and periodic ``checkpoint`` callbacks.
+
+    Returns the logged values as floats.
+    """
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    D.average_gradients(module)
+    opt.step()
+    sched.step()
+    values = D.average_scalars({k: float(v.detach()) for k, v in logged.items()})
+    values["lr"] = float(opt.param_groups[0]["lr"])
+    done = iteration + 1
+    if on_step is not None:
+        on_step(done, total, values)
+    if checkpoint is not None and checkpoint_every and done % checkpoint_every == 0:
+        checkpoint(done, {"optimizer": opt.state_dict(), "scheduler": sched.state_dict()})
+    return values

@@ -18,9 +18,13 @@ from torch import Tensor, nn
 
 from scanimate.body import lbs
 from scanimate.nets.skinning import ForwardSkinningNet, InverseSkinningNet, SkinningNetConfig
-from scanimate.train import distributed as D
 from scanimate.train import skinning_losses as L
-from scanimate.train.loop import adam_with_decays, iteration_rows, seeded_generator
+from scanimate.train.loop import (
+    adam_with_decays,
+    iteration_rows,
+    optimizer_step,
+    seeded_generator,
+)
 from scanimate.train.scan_data import PosedScan, sample_surface
 
 log = logging.getLogger(__name__)
@@ -231,17 +235,6 @@ def train_stage(
         weights = stage.loss_weights(it / total)
         terms = loss_terms(model, batch, stage_name, cfg)
         loss = L.total_loss(terms, weights)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        D.average_gradients(model)
-        opt.step()
-        sched.step()
-        last = {k: float(v.detach()) for k, v in terms.items()}
-        last["total"] = float(loss.detach())
-        last = D.average_scalars(last)
-        last["lr"] = float(opt.param_groups[0]["lr"])
-        if on_step is not None:
-            on_step(it + 1, total, last)
-        if checkpoint is not None and checkpoint_every and (it + 1) % checkpoint_every == 0:
-            checkpoint(it + 1, {"optimizer": opt.state_dict(), "scheduler": sched.state_dict()})
+        last = optimizer_step(loss, {**terms, "total": loss}, model, opt, sched, it, total,
+                              on_step, checkpoint, checkpoint_every)
     return last

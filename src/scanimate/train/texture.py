@@ -11,9 +11,13 @@ import torch
 from torch import Tensor, nn
 
 from scanimate.nets.color import ColorNet
-from scanimate.train import distributed as D
 from scanimate.train.geometry import CanonicalSamples, GeometryModel, sample_colored
-from scanimate.train.loop import adam_with_decays, iteration_rows, seeded_generator
+from scanimate.train.loop import (
+    adam_with_decays,
+    iteration_rows,
+    optimizer_step,
+    seeded_generator,
+)
 
 
 @dataclass
@@ -82,15 +86,6 @@ def train_texture(model: TextureModel, geometry: GeometryModel, forward_net: nn.
         x, target, f = (torch.stack(t).to(device) for t in (pts, cols, feats))
         pred = model(geometry, forward_net, x, f)
         loss = (pred - target).abs().sum(-1).mean()
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        D.average_gradients(model.color_net)
-        opt.step()
-        sched.step()
-        last = D.average_scalars({"color_l1": float(loss.detach())})
-        last["lr"] = float(opt.param_groups[0]["lr"])
-        if on_step is not None:
-            on_step(it + 1, total, last)
-        if checkpoint is not None and checkpoint_every and (it + 1) % checkpoint_every == 0:
-            checkpoint(it + 1, {"optimizer": opt.state_dict(), "scheduler": sched.state_dict()})
+        last = optimizer_step(loss, {"color_l1": loss}, model.color_net, opt, sched, it, total,
+                              on_step, checkpoint, checkpoint_every)
     return last
