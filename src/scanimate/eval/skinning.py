@@ -13,12 +13,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import igl
 import numpy as np
 import torch
 from pykdtree.kdtree import KDTree
 
 from scanimate.body import lbs
+from scanimate.eval.metrics import s2m_distance
 from scanimate.train.canonicalize import (
     CanonicalScan,
     canonicalize_scan,
@@ -31,16 +31,6 @@ from scanimate.train.scan_data import PosedScan
 def weight_l1(predicted: np.ndarray, target: np.ndarray) -> float:
     """Mean over points of sum_j |w_j - w*_j| for (N, 24) arrays (0 = equal, 2 = disjoint)."""
     return float(np.abs(np.asarray(predicted) - np.asarray(target)).sum(-1).mean())
-
-
-def point_to_surface(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(N,) unsigned distance (metres) from points to a triangle mesh (exact, libigl)."""
-    sq, _, _ = igl.point_mesh_squared_distance(
-        np.ascontiguousarray(points, dtype=np.float64),
-        np.ascontiguousarray(vertices, dtype=np.float64),
-        np.ascontiguousarray(faces, dtype=np.int64),
-    )
-    return np.sqrt(np.maximum(sq, 0.0))
 
 
 def kept_vertices(c: CanonicalScan) -> np.ndarray:
@@ -61,7 +51,7 @@ class CanonStats:
 
 def canonicalisation_stats(canon: list[CanonicalScan], gt_vertices: np.ndarray,
                            gt_faces: np.ndarray) -> CanonStats:
-    dists = np.concatenate([point_to_surface(kept_vertices(c), gt_vertices, gt_faces)
+    dists = np.concatenate([s2m_distance(kept_vertices(c), gt_vertices, gt_faces)
                             for c in canon])
     area = float(np.mean([c.kept_area_fraction for c in canon]))
     return CanonStats(float(dists.mean() * 1e3), float(np.percentile(dists, 95) * 1e3), area)

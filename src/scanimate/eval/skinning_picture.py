@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from scanimate.eval.skinning import point_to_surface
+from scanimate.eval.metrics import s2m_distance
 from scanimate.train.canonicalize import (
     canonicalize_scan,
     learned_weights_fn,
@@ -45,7 +45,7 @@ def error_picture(path: Path, model, scans, gt_mesh, body_weights=None, num_scan
                          ("nearest-body", nearest_body_weights_fn(bw, s))):
             c = canonicalize_scan(s, fn)
             v = c.vertices.numpy()
-            col = error_colors(point_to_surface(v, gt_v, gt_f), max_mm)
+            col = error_colors(s2m_distance(v, gt_v, gt_f), max_mm)
             tiles.append(render(v, c.faces[c.keep].numpy(), col, bounds=bounds))
             labels.append(f"{s.id} {name}")
     write_png(path, contact_sheet(tiles, labels, columns=3))
