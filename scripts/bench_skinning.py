@@ -31,6 +31,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("out/bench/skinning.json"))
     parser.add_argument("--preset", default="fast")
     parser.add_argument("--only", default="", help="comma-separated variant names")
+    parser.add_argument("--frames", type=int, default=None,
+                        help="score N evenly spaced training scans (default: all)")
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args()
     from scanimate.eval.skinning import format_table
@@ -48,10 +50,10 @@ def main() -> None:
         run = args.runs / name.split(" (")[0].replace(" ", "-")
         t0 = time.perf_counter()
         code = cli(["train", str(args.subject), "--out", str(run), "--preset", args.preset,
-                    "--force", "--quiet", *VARIANTS[name], *args.overrides])
+                    "--stages", "skinning", "--force", "--quiet", *VARIANTS[name], *args.overrides])
         assert code == 0, name
         timings[name] = time.perf_counter() - t0
-        res = evaluate_run(run)
+        res = evaluate_run(run, frames=args.frames)
         if name == chosen[0]:
             error_picture(args.out.with_suffix(".png"), res["_model"], res["_scans"],
                           res["_gt"][0])

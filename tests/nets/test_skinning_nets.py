@@ -18,10 +18,12 @@ def test_positional_encoding_values():
     out = enc(x)
     assert out.shape == (1, 3 * 5) and enc.out_dim == 15
     assert torch.equal(out[0, :3], x[0])
-    # first octave: sin(pi x) for the three coordinates
-    assert torch.allclose(out[0, 3:6], torch.sin(torch.pi * x[0]), atol=1e-6)
-    assert torch.allclose(out[0, 6:9], torch.cos(torch.pi * x[0]), atol=1e-6)
-    assert torch.allclose(out[0, 9:12], torch.sin(2 * torch.pi * x[0]), atol=1e-6)
+    # first octave: sin(x), cos(x) for the three coordinates, then sin(2x)
+    assert torch.allclose(out[0, 3:6], torch.sin(x[0]), atol=1e-6)
+    assert torch.allclose(out[0, 6:9], torch.cos(x[0]), atol=1e-6)
+    assert torch.allclose(out[0, 9:12], torch.sin(2 * x[0]), atol=1e-6)
+    nerf = PositionalEncoding(2, base=torch.pi)(x)
+    assert torch.allclose(nerf[0, 9:12], torch.sin(2 * torch.pi * x[0]), atol=1e-6)
 
 
 def test_box_normalisation():

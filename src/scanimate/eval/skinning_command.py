@@ -1,11 +1,12 @@
-"""``scanimate eval-skinning RUN_DIR [--data SUBJECT_DIR] [--json FILE] [--picture FILE]``."""
+"""``scanimate eval-skinning RUN_DIR [--data SUBJECT_DIR] [--json FILE] [--picture FILE]
+[--frames N]``."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-from scanimate.errors import InputError
+from scanimate.errors import ConfigError, InputError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -15,10 +16,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, default=None, help="write the figures here")
     parser.add_argument("--picture", type=Path, default=None,
                         help="PNG of canonicalised scans coloured by error, next to the GT")
+    parser.add_argument("--frames", type=int, default=None,
+                        help="score only N training scans, evenly spaced (default: all)")
 
 
-def evaluate_run(run_dir: Path, data: Path | None = None) -> dict:
-    """Load a run and its subject, and compute the skinning figures."""
+def spaced(items: list, count: int | None) -> list:
+    """``count`` items evenly spaced over ``items`` (all of them for None or a count >= len)."""
+    if count is None or count >= len(items):
+        return list(items)
+    if count < 1:
+        raise ConfigError("--frames must be >= 1")
+    picks = sorted({round(i * (len(items) - 1) / max(count - 1, 1)) for i in range(count)})
+    return [items[i] for i in picks]
+
+
+def evaluate_run(run_dir: Path, data: Path | None = None, frames: int | None = None) -> dict:
+    """Load a run and its subject, and compute the skinning figures (on ``frames`` scans)."""
     from scanimate.eval.skinning import evaluate_skinning, load_gt
     from scanimate.train.config import from_yaml
     from scanimate.train.run import Subject, load_skinning
@@ -32,6 +45,7 @@ def evaluate_run(run_dir: Path, data: Path | None = None) -> dict:
     subject = Subject.load(subject_dir, cfg)
     model, _ = load_skinning(run_dir, subject, cfg)
     scans = prepare_scans(subject.frames, subject.body, cfg.skinning.concave_threshold)
+    scans = spaced(scans, frames)
     gt = load_gt(subject_dir, [s.id for s in scans])
     if gt is None:
         raise InputError("subject has no ground truth (gt/canonical.ply + gt/weights.npy)",
@@ -53,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     from scanimate.eval.skinning import format_table
     from scanimate.utils.io import atomic_write_json
 
-    res = evaluate_run(args.run, args.data)
+    res = evaluate_run(args.run, args.data, args.frames)
     public = {k: v for k, v in res.items() if not k.startswith("_")}
     print(format_table({"learned": public}))
     print(f"cycle residual (m): {public['canonicalisation_energy']['learned']:.5f}")

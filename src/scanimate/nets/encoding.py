@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import torch
 from torch import Tensor, nn
 
@@ -37,21 +35,28 @@ def points_box(points: Tensor) -> Tensor:
 
 
 class PositionalEncoding(nn.Module):
-    """gamma(x) = (x, sin(2^0 pi x), cos(2^0 pi x), ..., sin(2^(L-1) pi x), cos(2^(L-1) pi x)).
+    """gamma(x) = (x, sin(b 2^0 x), cos(b 2^0 x), ..., sin(b 2^(L-1) x), cos(b 2^(L-1) x)).
+
+    The default ``base`` b = 1 gives the angular frequencies 2^0..2^(L-1) of METHOD.md (the
+    authors' embedder, as in NeRF's code); b = pi is NeRF's paper form, one octave finer. On
+    [-1, 1] box coordinates with L = 8 the finest period is then 2 pi / 128 of a half box, about
+    6 cm on a body; with pi it is 2 cm, which an under-trained skinning net turns into speckle.
 
     Args:
         num_freqs: L, the number of octaves.
         include_input: keep x itself in front.
         in_dim: size of the last input dimension (3 for points).
+        base: angular frequency of the first octave.
     """
 
-    def __init__(self, num_freqs: int, include_input: bool = True, in_dim: int = 3):
+    def __init__(self, num_freqs: int, include_input: bool = True, in_dim: int = 3,
+                 base: float = 1.0):
         super().__init__()
         self.num_freqs = num_freqs
         self.include_input = include_input
         self.in_dim = in_dim
         self.register_buffer(
-            "freqs", math.pi * 2.0 ** torch.arange(num_freqs, dtype=torch.float32), persistent=False
+            "freqs", base * 2.0 ** torch.arange(num_freqs, dtype=torch.float32), persistent=False
         )
 
     @property

@@ -1,0 +1,50 @@
+"""Skinning figures: weight error, canonicalisation error on constructed canonical scans, and
+the evenly spaced frame subset of ``scanimate eval-skinning --frames``."""
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from scanimate.errors import ConfigError
+from scanimate.eval.skinning import canonicalisation_stats, weight_l1
+from scanimate.eval.skinning_command import spaced
+from scanimate.train.canonicalize import CanonicalScan
+
+
+def test_weight_l1_known_values():
+    a = np.eye(24)[[0, 1, 2]]
+    assert weight_l1(a, a) == 0.0
+    assert weight_l1(a, np.eye(24)[[3, 4, 5]]) == pytest.approx(2.0)
+    half = 0.5 * (np.eye(24)[[0]] + np.eye(24)[[1]])
+    assert weight_l1(half, np.eye(24)[[0]]) == pytest.approx(1.0)
+
+
+def _scan(vertices, faces, keep):
+    f = torch.as_tensor(faces)
+    return CanonicalScan("s", torch.as_tensor(vertices), f, torch.as_tensor(keep), None,
+                         torch.zeros(len(vertices), 24), torch.ones(len(faces)))
+
+
+def test_canonicalisation_error_of_a_shifted_surface():
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.3)
+    v, f = np.asarray(sphere.vertices), np.asarray(sphere.faces)
+    same = canonicalisation_stats([_scan(v, f, np.ones(len(f), bool))], v, f)
+    assert same.mean_mm == pytest.approx(0.0, abs=1e-6) and same.kept_area == 1.0
+    grown = canonicalisation_stats([_scan(v * (0.31 / 0.3), f, np.ones(len(f), bool))], v, f)
+    # vertices 1 cm outside a sphere whose flat facets lie slightly inside the true radius
+    assert 9.9 < grown.mean_mm < 10.5 and 9.9 < grown.p95_mm < 10.6
+    keep = np.zeros(len(f), bool)
+    keep[: len(f) // 2] = True
+    half = canonicalisation_stats([_scan(v, f, keep)], v, f)
+    assert half.kept_area == pytest.approx(0.5)
+
+
+def test_spaced_frames():
+    items = list(range(10))
+    assert spaced(items, None) == items and spaced(items, 20) == items
+    assert spaced(items, 2) == [0, 9]
+    picks = spaced(items, 4)
+    assert picks[0] == 0 and picks[-1] == 9 and len(picks) == 4
+    with pytest.raises(ConfigError):
+        spaced(items, 0)
