@@ -1,11 +1,13 @@
 """Mesh extraction cost: dense vs coarse-to-fine marching cubes on an analytic torus.
 
-    python scripts/bench_extract.py --out out/bench/extract.json [--net]
+    python scripts/bench_extract.py --out out/bench/extract.json [--net] [--run RUN_DIR]
 
 For each resolution (128, 256) prints the SDF evaluations, wall seconds (median of ``--repeat``
 runs) and the symmetric vertex Hausdorff distance between the two meshes, in voxels. ``--net``
 adds an SDF network (the geometric-init sphere of a 256 x 4 SDFNet, the size of a CPU preset),
-where the evaluations dominate: dense at 128 and coarse-to-fine at 128 and 256.
+where the evaluations dominate: dense at 128 and coarse-to-fine at 128 and 256. ``--run`` adds
+a trained avatar in a frame of the shipped CMU walk: dense and coarse-to-fine at 128 and 256
+(the same SDF), and the whole animated frame (extraction + skinning + colour) per resolution.
 """
 
 from __future__ import annotations
@@ -86,6 +88,33 @@ def bench_net(coarse: int) -> dict:
     return results
 
 
+def bench_avatar(run_dir: Path, coarse: int, frame: int = 10) -> dict:
+    from scanimate.animate.avatar import Avatar
+    from scanimate.data.motion import builtin_motion_path, load_motion
+
+    avatar = Avatar(run_dir)
+    motion = load_motion(builtin_motion_path("cmu_01_01"), avatar.subject.body)
+    pose, transl = motion.poses[frame], motion.trans[frame]
+    fn = avatar.sdf_function(pose)
+    box = avatar.box
+    voxel = float((box[1] - box[0]).max())
+    results = {}
+    for res in (128, 256):
+        dense_v, _, dense = extract_mesh_dense(fn, box, resolution=res, torch_input=True)
+        c2f_v, _, c2f = extract_mesh(fn, box, resolution=res, coarse=coarse, torch_input=True)
+        t0 = time.perf_counter()
+        avatar.pose_mesh(pose, transl, resolution=res, coarse=coarse)
+        frame_seconds = time.perf_counter() - t0
+        rows = {}
+        for name, stats, verts in (("dense", dense, dense_v), ("coarse_to_fine", c2f, c2f_v)):
+            rows[name] = {"evaluations": stats.evaluations, "fraction_of_dense": stats.fraction,
+                          "seconds": stats.seconds, "vertices": len(verts)}
+        rows["coarse_to_fine"]["hausdorff_voxels"] = hausdorff(c2f_v, dense_v) / (voxel / res)
+        rows["coarse_to_fine"]["animated_frame_seconds"] = frame_seconds
+        results[str(res)] = rows
+    return results
+
+
 def print_table(name: str, results: dict) -> None:
     print(f"\n{name}")
     print("| res | method | evaluations | % of dense | seconds | Hausdorff (voxels) |")
@@ -111,6 +140,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--coarse", type=int, default=32)
     parser.add_argument("--net", action="store_true", help="also time an SDF network")
+    parser.add_argument("--run", type=Path, default=None, help="also time a trained avatar")
     args = parser.parse_args()
     t0 = time.perf_counter()
     report = {
@@ -123,6 +153,12 @@ def main() -> None:
         report["sdf_net_256x4"] = bench_net(args.coarse)
         print_table("SDFNet 256 x 4 (init sphere)", report["sdf_net_256x4"])
         print(f"network: {report['sdf_net_256x4']['points_per_second']:,.0f} points/s")
+    if args.run is not None:
+        report["avatar"] = bench_avatar(args.run, args.coarse)
+        print_table(f"avatar {args.run.name} (cmu_01_01 frame 10)", report["avatar"])
+        for res, rows in report["avatar"].items():
+            print(f"animated frame at {res}^3 (extract + skin + colour): "
+                  f"{rows['coarse_to_fine']['animated_frame_seconds']:.2f} s")
     report["total_seconds"] = time.perf_counter() - t0
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2))

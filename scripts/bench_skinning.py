@@ -61,6 +61,9 @@ def main() -> None:
         results[name]["train_seconds"] = timings[name]
         print(f"{name}: trained in {timings[name]:.1f} s", flush=True)
     print(format_table(results))
+    floor = results[chosen[0]]["canonicalisation"].get("gt_weights")
+    if floor:
+        print(f"floor (GT weights): mean {floor['mean_mm']:.3f} mm, p95 {floor['p95_mm']:.3f} mm")
     for name, r in results.items():
         print(f"{name}: cycle residual {1e3 * r['canonicalisation_energy']['learned']:.2f} mm, "
               f"train {r['train_seconds']:.1f} s")

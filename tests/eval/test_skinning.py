@@ -48,3 +48,14 @@ def test_spaced_frames():
     assert picks[0] == 0 and picks[-1] == 9 and len(picks) == 4
     with pytest.raises(ConfigError):
         spaced(items, 0)
+
+
+def test_gt_weights_floor_returns_the_gt_weights_at_gt_vertices():
+    from scanimate.eval.skinning import gt_weights_fn
+
+    rng = np.random.default_rng(0)
+    verts = torch.as_tensor(rng.normal(size=(50, 3)), dtype=torch.float32)
+    w = rng.dirichlet(np.ones(24), size=50)
+    out = gt_weights_fn(verts, w)(verts[None])
+    assert out.shape == (1, 50, 24)
+    assert torch.allclose(out[0], torch.as_tensor(w, dtype=torch.float32))

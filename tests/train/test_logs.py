@@ -7,6 +7,7 @@ from scanimate.cli import main
 ARGS = ["--quiet", "--stages", "skinning,geometry", "log_every=1", "preview_every=5",
         "skinning.net.widths=[16,16,16]", "skinning.scan_points=200", "skinning.body_points=200",
         "skinning.smooth_triangles=50", "skinning.pretrain.epochs=2", "skinning.joint.epochs=2",
+        "skinning.batch_frames=4",
         "geometry.iterations=10", "geometry.net.widths=[32,32,32,32]",
         "geometry.surface_points=300", "geometry.box_points=100", "geometry.perturbed_points=300"]
 

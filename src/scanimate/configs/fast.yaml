@@ -18,7 +18,7 @@ geometry:
     widths: [128, 128, 128, 128, 128]
     skip_layer: 3
     skip_reduce: false
-    num_freqs: 6
+    num_freqs: 8
     init_radius: 0.5
   iterations: 600
   batch_frames: 2

@@ -5,7 +5,9 @@ of its nearest body vertex):
   * weight error: mean over points of the L1 distance between weight vectors (sum over the
     24 joints), for g^c on the GT canonical clothed surface and for g^s on the GT posed surfaces;
   * canonicalisation error: distance (mm) from canonicalised scan vertices (of kept triangles) to
-    the GT canonical clothed surface, mean and 95th percentile, and the fraction of scan area kept.
+    the GT canonical clothed surface, mean and 95th percentile, and the fraction of scan area kept;
+    also for the floor, scans canonicalised with the GT weights of the nearest GT posed vertex
+    (what scan noise, holes and the pose-dependent displacement leave).
 """
 
 from __future__ import annotations
@@ -64,6 +66,18 @@ def gt_posed_space(mesh_vertices: np.ndarray, scan: PosedScan, root_joint: torch
     return lbs.remove_global(world, scan.pose[None, :3], root_joint[None], scan.transl[None])
 
 
+def gt_weights_fn(gt_posed_vertices: torch.Tensor, gt_weights: np.ndarray):
+    """The floor of the figures: each scan point takes the GT weights of its nearest GT posed
+    vertex ((V, 3) posed space, (V, 24)); scan noise and holes are what remains."""
+    tree = KDTree(gt_posed_vertices.double().numpy())
+    table = torch.as_tensor(gt_weights, dtype=torch.float32)
+
+    def fn(x: torch.Tensor) -> torch.Tensor:
+        _, idx = tree.query(x[0].double().numpy(), k=1)
+        return table[torch.as_tensor(idx.astype(np.int64))][None]
+    return fn
+
+
 @torch.no_grad()
 def evaluate_skinning(model, scans: list[PosedScan], gt_canonical, gt_weights: np.ndarray,
                       gt_posed: dict[str, np.ndarray], body_weights: torch.Tensor,
@@ -87,6 +101,7 @@ def evaluate_skinning(model, scans: list[PosedScan], gt_canonical, gt_weights: n
     out = {"forward_weight_l1": {"learned": weight_l1(w_fwd, gt_weights),
                                  "baseline": weight_l1(bw[nn_idx.astype(np.int64)], gt_weights)}}
     inv_l, inv_b = [], []
+    oracle = []
     for s in scans:
         if s.id not in gt_posed:
             continue
@@ -94,6 +109,7 @@ def evaluate_skinning(model, scans: list[PosedScan], gt_canonical, gt_weights: n
         inv_l.append(weight_l1(learned_weights_fn(model, s)(x)[0].numpy(), gt_weights))
         inv_b.append(weight_l1(nearest_body_weights_fn(body_weights, s)(x)[0].numpy(),
                                gt_weights))
+        oracle.append(canonicalize_scan(s, gt_weights_fn(x[0], gt_weights)))
     if inv_l:
         out["inverse_weight_l1"] = {"learned": float(np.mean(inv_l)),
                                     "baseline": float(np.mean(inv_b))}
@@ -103,6 +119,9 @@ def evaluate_skinning(model, scans: list[PosedScan], gt_canonical, gt_weights: n
         "learned": canonicalisation_stats(learned, gt_v, gt_f).as_dict(),
         "baseline": canonicalisation_stats(baseline, gt_v, gt_f).as_dict(),
     }
+    if oracle:
+        out["canonicalisation"]["gt_weights"] = canonicalisation_stats(oracle, gt_v,
+                                                                       gt_f).as_dict()
     out["canonicalisation_energy"] = {
         "learned": cycle_energy(model, scans),
     }

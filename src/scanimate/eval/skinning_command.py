@@ -70,6 +70,10 @@ def run(args: argparse.Namespace) -> int:
     res = evaluate_run(args.run, args.data, args.frames)
     public = {k: v for k, v in res.items() if not k.startswith("_")}
     print(format_table({"learned": public}))
+    floor = public["canonicalisation"].get("gt_weights")
+    if floor:
+        print(f"floor (scans canonicalised with the GT weights): mean {floor['mean_mm']:.3f} mm,"
+              f" p95 {floor['p95_mm']:.3f} mm, kept {100 * floor['kept_area']:.1f} %")
     print(f"cycle residual (m): {public['canonicalisation_energy']['learned']:.5f}")
     if args.json:
         atomic_write_json(args.json, public)

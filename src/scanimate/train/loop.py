@@ -44,20 +44,28 @@ def adam_with_decays(params: Iterable[torch.nn.Parameter], lr: float, total: int
 
 def optimizer_step(loss: torch.Tensor, logged: dict[str, torch.Tensor],
                    module: torch.nn.Module, opt, sched, iteration: int, total: int,
-                   on_step=None, checkpoint=None, checkpoint_every: int = 0) -> dict[str, float]:
+                   on_step=None, checkpoint=None, checkpoint_every: int = 0,
+                   clip_norm: float = 0.0) -> dict[str, float]:
     """One optimiser step shared by every stage: backward, gradient averaging across ranks,
-    Adam + schedule step, the logged values (averaged across ranks, plus the learning rate),
-    then the ``on_step(iteration + 1, total, values)`` and periodic ``checkpoint`` callbacks.
+    clipping of the total gradient norm to ``clip_norm`` (0 = off), Adam + schedule step, the
+    logged values (averaged across ranks, plus the learning rate and, when clipping, the
+    gradient norm before it), then the ``on_step(iteration + 1, total, values)`` and periodic
+    ``checkpoint`` callbacks.
 
     Returns the logged values as floats.
     """
     opt.zero_grad(set_to_none=True)
     loss.backward()
     D.average_gradients(module)
+    grad_norm = None
+    if clip_norm > 0:
+        grad_norm = torch.nn.utils.clip_grad_norm_(module.parameters(), clip_norm)
     opt.step()
     sched.step()
     values = D.average_scalars({k: float(v.detach()) for k, v in logged.items()})
     values["lr"] = float(opt.param_groups[0]["lr"])
+    if grad_norm is not None:
+        values["grad_norm"] = float(grad_norm)
     done = iteration + 1
     if on_step is not None:
         on_step(done, total, values)

@@ -79,6 +79,10 @@ class SkinningConfig:
     """Ablation switch: False applies E_Sm on concave triangles too."""
     cycle: bool = True
     """Ablation switch: False turns both cycle terms off in stage 2."""
+    clip_norm: float = 1.0
+    """Total gradient norm clipped to this (0 = off). METHOD.md is silent; without it a few
+    near-singular inverse-LBS points in E_C'' can throw the nets off in one step (seen on the
+    default subject: E_B jumped from 0.025 to 0.13 in mid stage 2 and never came back)."""
 
 
 class SkinningModel(nn.Module):
@@ -236,5 +240,5 @@ def train_stage(
         terms = loss_terms(model, batch, stage_name, cfg)
         loss = L.total_loss(terms, weights)
         last = optimizer_step(loss, {**terms, "total": loss}, model, opt, sched, it, total,
-                              on_step, checkpoint, checkpoint_every)
+                              on_step, checkpoint, checkpoint_every, cfg.clip_norm)
     return last
