@@ -105,3 +105,22 @@ def test_no_surface_gives_empty_mesh_and_bad_arguments_raise():
         extract_mesh(lambda p: np.zeros(3), BOX, resolution=64, coarse=16)
     empty_v, _ = marching_cubes(np.zeros((4, 4, 4)), BOX)
     assert empty_v.shape == (0, 3)
+
+
+def test_largest_component_drops_a_floating_piece():
+    import trimesh
+
+    from scanimate.mesh.extract import largest_component
+
+    big = trimesh.creation.icosphere(subdivisions=3, radius=0.5)
+    small = trimesh.creation.icosphere(subdivisions=1, radius=0.05)
+    verts = np.concatenate([np.asarray(small.vertices) + 2.0, np.asarray(big.vertices)])
+    faces = np.concatenate([np.asarray(small.faces),
+                            np.asarray(big.faces) + len(small.vertices)])
+    v, f = largest_component(verts, faces)
+    assert len(f) == len(big.faces) and len(v) == len(big.vertices)
+    assert np.allclose(v, big.vertices) and np.array_equal(f, big.faces)
+    kept = trimesh.Trimesh(v, f, process=False)
+    assert kept.is_watertight
+    empty_v, empty_f = largest_component(np.zeros((0, 3)), np.zeros((0, 3), np.int64))
+    assert len(empty_f) == 0

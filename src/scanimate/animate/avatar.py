@@ -15,7 +15,7 @@ import torch
 
 from scanimate.body import lbs, vitruvian_pose
 from scanimate.errors import InputError
-from scanimate.mesh.extract import ExtractStats, extract_mesh
+from scanimate.mesh.extract import ExtractStats, extract_mesh, largest_component
 from scanimate.nets.pose_encoding import joint_rotation_features
 
 
@@ -110,11 +110,17 @@ class Avatar:
         return fn
 
     @torch.no_grad()
-    def canonical_mesh(self, pose: np.ndarray, resolution: int = 128, coarse: int = 32):
-        """Zero level set of f(., p(theta)) in the canonical box: (V,3), (F,3), stats."""
+    def canonical_mesh(self, pose: np.ndarray, resolution: int = 128, coarse: int = 32,
+                       largest_only: bool = True):
+        """Zero level set of f(., p(theta)) in the canonical box: (V,3), (F,3), stats.
+
+        ``largest_only`` keeps the connected piece with the most triangles, dropping the small
+        sheets an under-trained SDF leaves in empty space (the body is one closed piece)."""
         verts, faces, stats = extract_mesh(self.sdf_function(pose), self.box,
                                            resolution=resolution, coarse=coarse,
                                            torch_input=True)
+        if largest_only:
+            verts, faces = largest_component(verts, faces)
         return verts, faces, stats
 
     @torch.no_grad()

@@ -243,3 +243,33 @@ def extract_mesh_dense(
         evaluations_per_level=[len(flat)],
     )
     return vertices, faces, stats
+
+
+def largest_component(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Keep the connected piece of a mesh with the most triangles (drops the small floating
+    sheets an under-trained SDF leaves in empty space); vertices are re-indexed.
+
+    Args:
+        vertices: (V, 3); faces: (F, 3) int.
+
+    Returns:
+        vertices (V', 3) and faces (F', 3) of that piece (the inputs when F = 0).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    faces = np.asarray(faces, dtype=np.int64)
+    if len(faces) == 0:
+        return vertices, faces
+    n = len(vertices)
+    rows = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2]])
+    cols = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0]])
+    graph = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    face_label = labels[faces[:, 0]]
+    best = np.bincount(face_label).argmax()
+    kept = faces[face_label == best]
+    used = np.unique(kept.reshape(-1))
+    remap = np.full(n, -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    return vertices[used], remap[kept]
