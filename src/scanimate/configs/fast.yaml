@@ -1,7 +1,7 @@
 # Sized for 2 CPU cores: the skinning stages of the default synthetic subject in about 2 min.
 # Skinning is step-bound, not sample-bound: at a fixed budget, 2 frames x 1000 points per
 # iteration and 4x the iterations beat 4 frames x 2000 points (canonicalisation error 6.1 mm
-# against 8.7 mm on the default subject).
+# against 8.7 mm on the default subject, 20 + 40 epochs, before gradient clipping).
 skinning:
   net:
     widths: [128, 128, 128]
