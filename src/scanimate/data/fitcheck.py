@@ -14,10 +14,9 @@ MAX_MEDIAN_DISTANCE = 0.12  # metres; clothing sits 0.5-4 cm off the body, a ski
 
 def non_manifold_edges(faces: np.ndarray) -> int:
     """Number of undirected edges shared by more than two triangles."""
-    faces = np.asarray(faces, dtype=np.int64)
-    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    n = int(faces.max()) + 1 if faces.size else 1
-    _, counts = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)  # 1-D keys sort fast
+    from scanimate.mesh.topology import edge_keys
+
+    _, counts = np.unique(edge_keys(faces)[0], return_counts=True)
     return int((counts > 2).sum())
 
 

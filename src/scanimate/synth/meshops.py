@@ -11,6 +11,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from scanimate.mesh.topology import edge_keys
+
 
 def unique_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Undirected edges of a triangle mesh.
@@ -23,9 +25,10 @@ def unique_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         face_edges: (F, 3) int64 index into ``edges`` of the edges (0,1), (1,2), (2,0).
     """
     faces = np.asarray(faces, dtype=np.int64)
-    pairs = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    edges, inverse = np.unique(pairs, axis=0, return_inverse=True)
-    return edges, inverse.reshape(-1, 3)
+    keys, n = edge_keys(faces)
+    unique, inverse = np.unique(keys, return_inverse=True)
+    edges = np.stack([unique // n, unique % n], axis=1)
+    return edges, inverse.reshape(3, len(faces)).T.copy()
 
 
 def subdivide(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, sp.csr_matrix]:

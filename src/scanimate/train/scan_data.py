@@ -15,6 +15,7 @@ from pykdtree.kdtree import KDTree
 from torch import Tensor
 
 from scanimate.body import BodyModel, lbs, vitruvian_pose
+from scanimate.mesh.topology import edge_keys
 from scanimate.train.skinning_losses import concave_vertices
 
 
@@ -61,25 +62,16 @@ class PosedScan:
         return idx.astype(np.int64)
 
 
-def _edge_keys(faces: Tensor) -> tuple[np.ndarray, int]:
-    """Undirected edges of (F, 3) triangles as int64 keys lo * n + hi (and n)."""
-    f = faces.numpy().astype(np.int64)
-    n = int(f.max()) + 1 if f.size else 1
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    e.sort(axis=1)
-    return e[:, 0] * n + e[:, 1], n
-
-
 def unique_edges(faces: Tensor) -> Tensor:
     """(E, 2) unique undirected edges of (F, 3) triangles."""
-    keys, n = _edge_keys(faces)
+    keys, n = edge_keys(faces.numpy())
     u = np.unique(keys)
     return torch.as_tensor(np.stack([u // n, u % n], axis=1))
 
 
 def boundary_vertex_mask(faces: Tensor, num_vertices: int) -> Tensor:
     """(N,) bool: vertices on an edge used by exactly one triangle (a hole's rim)."""
-    keys, n = _edge_keys(faces)
+    keys, n = edge_keys(faces.numpy())
     u, counts = np.unique(keys, return_counts=True)
     border = u[counts == 1]
     mask = np.zeros(num_vertices, dtype=bool)
