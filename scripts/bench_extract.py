@@ -97,7 +97,7 @@ def bench_avatar(run_dir: Path, coarse: int, frame: int = 10) -> dict:
     pose, transl = motion.poses[frame], motion.trans[frame]
     fn = avatar.sdf_function(pose)
     box = avatar.box
-    voxel = float((box[1] - box[0]).max())
+    extent = float((box[1] - box[0]).max())  # longest side; voxels are extent / res
     results = {}
     for res in (128, 256):
         dense_v, _, dense = extract_mesh_dense(fn, box, resolution=res, torch_input=True)
@@ -109,7 +109,7 @@ def bench_avatar(run_dir: Path, coarse: int, frame: int = 10) -> dict:
         for name, stats, verts in (("dense", dense, dense_v), ("coarse_to_fine", c2f, c2f_v)):
             rows[name] = {"evaluations": stats.evaluations, "fraction_of_dense": stats.fraction,
                           "seconds": stats.seconds, "vertices": len(verts)}
-        rows["coarse_to_fine"]["hausdorff_voxels"] = hausdorff(c2f_v, dense_v) / (voxel / res)
+        rows["coarse_to_fine"]["hausdorff_voxels"] = hausdorff(c2f_v, dense_v) / (extent / res)
         rows["coarse_to_fine"]["animated_frame_seconds"] = frame_seconds
         results[str(res)] = rows
     return results

@@ -8,7 +8,8 @@ import trimesh
 
 from scanimate.errors import ConfigError
 from scanimate.eval.skinning import canonicalisation_stats, weight_l1
-from scanimate.eval.skinning_command import spaced
+from scanimate.eval.skinning_command import evaluate_run
+from scanimate.eval.surface import select_frames
 from scanimate.train.canonicalize import CanonicalScan
 
 
@@ -40,14 +41,14 @@ def test_canonicalisation_error_of_a_shifted_surface():
     assert half.kept_area == pytest.approx(0.5)
 
 
-def test_spaced_frames():
+def test_spaced_frames(tmp_path):
     items = list(range(10))
-    assert spaced(items, None) == items and spaced(items, 20) == items
-    assert spaced(items, 2) == [0, 9]
-    picks = spaced(items, 4)
+    assert select_frames(items, None) == items and select_frames(items, 20) == items
+    assert select_frames(items, 2) == [0, 9]
+    picks = select_frames(items, 4)
     assert picks[0] == 0 and picks[-1] == 9 and len(picks) == 4
     with pytest.raises(ConfigError):
-        spaced(items, 0)
+        evaluate_run(tmp_path, frames=0)
 
 
 def test_gt_weights_floor_returns_the_gt_weights_at_gt_vertices():

@@ -20,19 +20,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="score only N training scans, evenly spaced (default: all)")
 
 
-def spaced(items: list, count: int | None) -> list:
-    """``count`` items evenly spaced over ``items`` (all of them for None or a count >= len)."""
-    if count is None or count >= len(items):
-        return list(items)
-    if count < 1:
-        raise ConfigError("--frames must be >= 1")
-    picks = sorted({round(i * (len(items) - 1) / max(count - 1, 1)) for i in range(count)})
-    return [items[i] for i in picks]
-
-
 def evaluate_run(run_dir: Path, data: Path | None = None, frames: int | None = None) -> dict:
-    """Load a run and its subject, and compute the skinning figures (on ``frames`` scans)."""
+    """Load a run and its subject, and compute the skinning figures (on ``frames`` scans,
+    evenly spaced; all of them for None)."""
+    if frames is not None and frames < 1:
+        raise ConfigError("--frames must be >= 1")
     from scanimate.eval.skinning import evaluate_skinning, load_gt
+    from scanimate.eval.surface import select_frames
     from scanimate.train.config import from_yaml
     from scanimate.train.run import Subject, load_skinning
     from scanimate.train.scan_data import prepare_scans
@@ -45,7 +39,7 @@ def evaluate_run(run_dir: Path, data: Path | None = None, frames: int | None = N
     subject = Subject.load(subject_dir, cfg)
     model, _ = load_skinning(run_dir, subject, cfg)
     scans = prepare_scans(subject.frames, subject.body, cfg.skinning.concave_threshold)
-    scans = spaced(scans, frames)
+    scans = select_frames(scans, frames)
     gt = load_gt(subject_dir, [s.id for s in scans])
     if gt is None:
         raise InputError("subject has no ground truth (gt/canonical.ply + gt/weights.npy)",
