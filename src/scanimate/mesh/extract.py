@@ -255,21 +255,11 @@ def largest_component(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarr
     Returns:
         vertices (V', 3) and faces (F', 3) of that piece (the inputs when F = 0).
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    from scanimate.mesh.topology import compact, face_components
 
     faces = np.asarray(faces, dtype=np.int64)
     if len(faces) == 0:
         return vertices, faces
-    n = len(vertices)
-    rows = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2]])
-    cols = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0]])
-    graph = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
-    face_label = labels[faces[:, 0]]
-    best = np.bincount(face_label).argmax()
-    kept = faces[face_label == best]
-    used = np.unique(kept.reshape(-1))
-    remap = np.full(n, -1, dtype=np.int64)
-    remap[used] = np.arange(len(used))
-    return vertices[used], remap[kept]
+    labels = face_components(faces, len(vertices))
+    kept, used = compact(faces[labels == np.bincount(labels).argmax()], len(vertices))
+    return vertices[used], kept

@@ -25,10 +25,10 @@ from pykdtree.kdtree import KDTree
 from scanimate.body import lbs
 from scanimate.body.model import BodyModel
 from scanimate.body.skeleton import vitruvian_pose
+from scanimate.mesh.topology import compact
 from scanimate.synth import garments as G
 from scanimate.synth import skirt as K
 from scanimate.synth.meshops import (
-    compact,
     laplacian_smooth,
     smoothing_operator,
     subdivide_n,

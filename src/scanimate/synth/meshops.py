@@ -11,7 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from scanimate.mesh.topology import edge_keys
+from scanimate.mesh.topology import edge_codes, edge_keys, face_components
 
 
 def unique_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -142,34 +142,6 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.divide(out, length, out=np.zeros_like(out), where=length > 0)
 
 
-def compact(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
-    """Drop unreferenced vertices.
-
-    Returns:
-        new_faces: (F, 3) re-indexed faces.
-        keep: (V',) int64 indices of the kept vertices, in their original order.
-    """
-    faces = np.asarray(faces, dtype=np.int64)
-    used = np.zeros(n_vertices, dtype=bool)
-    used[faces.reshape(-1)] = True
-    keep = np.nonzero(used)[0]
-    remap = np.full(n_vertices, -1, dtype=np.int64)
-    remap[keep] = np.arange(len(keep))
-    return remap[faces], keep
-
-
-def face_components(faces: np.ndarray, n_vertices: int) -> np.ndarray:
-    """(F,) int component label per face (faces sharing a vertex are connected)."""
-    if not len(faces):
-        return np.zeros(0, dtype=np.int64)
-    a = np.concatenate([faces[:, 0], faces[:, 1]])
-    b = np.concatenate([faces[:, 1], faces[:, 2]])
-    graph = sp.coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)),
-                          shape=(n_vertices, n_vertices))
-    _, labels = connected_components(graph, directed=False)
-    return labels[faces[:, 0]].astype(np.int64)
-
-
 def remove_small_components(faces: np.ndarray, n_vertices: int, min_faces: int) -> np.ndarray:
     """Faces of the components with at least ``min_faces`` faces, (F', 3)."""
     if min_faces <= 1 or not len(faces):
@@ -177,14 +149,6 @@ def remove_small_components(faces: np.ndarray, n_vertices: int, min_faces: int) 
     labels = face_components(faces, n_vertices)
     sizes = np.bincount(labels)
     return faces[sizes[labels] >= min_faces]
-
-
-def edge_codes(faces: np.ndarray) -> np.ndarray:
-    """(F, 3) int64 code of each face's undirected edges (0,1), (1,2), (2,0): lo * n + hi."""
-    n = int(faces.max()) + 1 if len(faces) else 1
-    a = faces
-    b = np.roll(faces, -1, axis=1)
-    return np.minimum(a, b) * n + np.maximum(a, b)
 
 
 def drop_nonmanifold_faces(faces: np.ndarray, rounds: int = 2) -> np.ndarray:

@@ -34,8 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from scanimate.mesh.topology import compact
 from scanimate.synth.meshops import (
-    compact,
     drop_nonmanifold_faces,
     fill_small_holes,
     remove_small_components,
