@@ -154,20 +154,16 @@ def test_disk_full_leaves_nothing_half_written(tmp_path, monkeypatch, capsys, bo
     assert not [p for p in (tmp_path / "r").rglob("*") if p.is_file()]
 
 
-def test_unknown_body_model_in_subject(subject, tmp_path, capsys):
+@pytest.mark.parametrize("body_model", [
+    "smplx-unknown",  # an unknown body model name
+    "smpl",  # SMPL without its model file
+])
+def test_body_model_in_subject_that_cannot_load(subject, tmp_path, capsys, body_model):
     meta = json.loads((subject / "subject.json").read_text())
-    meta["body_model"] = "smplx-unknown"
+    meta["body_model"] = body_model
     (subject / "subject.json").write_text(json.dumps(meta))
     code = main(["train", str(subject), "--out", str(tmp_path / "r"), *TINY])
-    _one_line_error(capsys, code, "smplx-unknown")
-
-
-def test_smpl_body_without_model_file(subject, tmp_path, capsys):
-    meta = json.loads((subject / "subject.json").read_text())
-    meta["body_model"] = "smpl"
-    (subject / "subject.json").write_text(json.dumps(meta))
-    code = main(["train", str(subject), "--out", str(tmp_path / "r"), *TINY])
-    _one_line_error(capsys, code, "smpl")
+    _one_line_error(capsys, code, body_model)
 
 
 def test_save_checkpoint_failure_keeps_old_file(tmp_path, monkeypatch):
