@@ -48,6 +48,11 @@ PARENTS: np.ndarray = np.array(
 
 JOINT_INDEX: dict[str, int] = {name: i for i, name in enumerate(JOINT_NAMES)}
 
+HAND_FOOT_JOINTS: tuple[int, ...] = tuple(JOINT_INDEX[n] for n in (
+    "left_ankle", "right_ankle", "left_foot", "right_foot",
+    "left_wrist", "right_wrist", "left_hand", "right_hand"))
+"""Joints that move the hands and feet (the wrist and ankle joints turn them)."""
+
 VITRUVIAN_HIP_DEGREES = 25.0
 
 

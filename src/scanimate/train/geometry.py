@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from scanimate.body.skeleton import HAND_FOOT_JOINTS
 from scanimate.nets.pose_encoding import (
     GlobalPoseEncoding,
     LocalPoseEncoding,
@@ -56,6 +57,9 @@ class GeometryConfig:
     lr_gamma: float = 0.1
     box_margin: float = 0.15
     """The canonical box is the canonical body's box grown by this fraction per side."""
+    replace_hands_feet: bool = False
+    """METHOD.md section 3, optional (impl): the canonical scans' hands and feet, which
+    scanners capture badly, are swapped for the minimal body's before sampling."""
 
 
 @dataclass
@@ -113,6 +117,40 @@ def sample_colored(s: CanonicalSamples, n: int, g: torch.Generator) -> tuple[Ten
     tri, bary = _barycentric_samples(s, n, g)
     return (s.corners[tri] * bary[..., None]).sum(1), (s.corner_colors[tri] *
                                                         bary[..., None]).sum(1)
+
+
+def hand_foot_vertices(weights: Tensor, threshold: float = 0.5) -> Tensor:
+    """(V, 24) skinning weights -> (V,) True where the hand and foot joints carry more than
+    ``threshold`` of the weight."""
+    return weights[:, list(HAND_FOOT_JOINTS)].sum(-1) > threshold
+
+
+def replace_hands_feet(scan: CanonicalSamples, body_vertices: Tensor, body_faces: Tensor,
+                       body_region: Tensor) -> CanonicalSamples:
+    """Swap a canonical scan's hands and feet for the minimal body's.
+
+    Args:
+        scan: kept triangles of one canonical scan.
+        body_vertices: (Vb, 3) canonical minimal body; body_faces: (Fb, 3);
+        body_region: (Vb,) bool, the hand and foot vertices (:func:`hand_foot_vertices`).
+
+    Returns:
+        The scan's triangles whose centroid's nearest body vertex lies outside the region, plus
+        the body triangles with all three corners inside it. Geometry only: no colours.
+    """
+    from scipy.spatial import cKDTree
+
+    centroid = scan.corners.mean(1).double().numpy()
+    _, nearest = cKDTree(body_vertices.double().numpy()).query(centroid, k=1)
+    keep = ~body_region[torch.as_tensor(nearest, dtype=torch.int64)]
+    part = canonical_samples(body_vertices, body_faces, body_region[body_faces].all(1),
+                             torch.zeros(72))
+    return CanonicalSamples(
+        corners=torch.cat([scan.corners[keep], part.corners.to(scan.corners.dtype)]),
+        normals=torch.cat([scan.normals[keep], part.normals.to(scan.normals.dtype)]),
+        areas=torch.cat([scan.areas[keep], part.areas.to(scan.areas.dtype)]),
+        features=scan.features,
+    )
 
 
 class GeometryModel(nn.Module):

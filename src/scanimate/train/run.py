@@ -264,6 +264,17 @@ def body_samples(subject: Subject):
                              torch.zeros(72))
 
 
+def swap_hands_feet(scans: list, subject: Subject) -> list:
+    """The canonical scans with their hands and feet replaced by the minimal body's."""
+    from scanimate.train.geometry import hand_foot_vertices, replace_hands_feet
+
+    betas = torch.as_tensor(subject.betas) if subject.betas.size else None
+    canon = subject.body.canonical(betas).vertices[0]
+    faces = torch.as_tensor(subject.body.faces)
+    region = hand_foot_vertices(subject.body.tensor("weights"))
+    return [replace_hands_feet(s, canon, faces, region) for s in scans]
+
+
 def _resumable_stage(run_dir: Path, name: str, model: torch.nn.Module, train_fn, iterations: int,
                      cfg: C.RunConfig, resume: bool, progress: bool, logger: RunLogger | None,
                      shown: tuple[str, ...], preview=None) -> dict:
@@ -322,6 +333,8 @@ def train_geometry_stage(run_dir: Path, subject: Subject, cfg: C.RunConfig, resu
     device = resolve_device(cfg.device)
     skin, _ = load_skinning(run_dir, subject, cfg, device)
     scans = read_canonical_scans(run_dir, subject)
+    if cfg.geometry.replace_hands_feet:
+        scans = swap_hands_feet(scans, subject)
     torch.manual_seed(cfg.seed + 2)
     model = build_geometry_model(subject, cfg).to(device)
     body = body_samples(subject)
