@@ -9,10 +9,16 @@ skinning:
   scan_points: 1000
   body_points: 1000
   smooth_triangles: 250
+  # One learning-rate decay (x0.1) at 90 % of each stage instead of the paper's two at 1/2 and
+  # 3/4: at this budget the paper's schedule spends half the steps at 1/10 and 1/100 of the
+  # rate. Default subject, 12 scans scored (scripts/bench_skinning.py --frames 12):
+  # canonicalisation error 2.42 / 7.67 mm (mean / p95) -> 1.73 / 4.59 mm, same step count.
   pretrain:
     epochs: 20
+    lr_milestones: [0.9]
   joint:
     epochs: 35
+    lr_milestones: [0.9]
 geometry:
   net:
     widths: [128, 128, 128, 128, 128]
