@@ -15,7 +15,10 @@ from scanimate.train.skinning import train_stage
 def tiny(body_subject):
     cfg = load_config("fast", ["skinning.net.widths=[64,64,64]", "skinning.scan_points=500",
                                "skinning.body_points=500", "skinning.smooth_triangles=200",
-                               "skinning.batch_frames=2"])
+                               "skinning.batch_frames=2",
+                               # the paper's schedule (the fast preset decays once, at 90 %)
+                               "skinning.pretrain.lr_milestones=[0.5,0.75]",
+                               "skinning.joint.lr_milestones=[0.5,0.75]"])
     subject = Subject.load(body_subject, cfg)
     scans = prepare_scans(subject.frames, subject.body)
     return cfg, subject, scans
