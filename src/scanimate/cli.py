@@ -54,6 +54,17 @@ def _format_warning(message, category, filename, lineno, line=None) -> str:
     return f"scanimate: warning: {message}\n"
 
 
+def _flush_denormals() -> None:
+    """Treat denormal floats as zero on the CPU, before torch starts its worker threads (each
+    keeps the mode it started with). Trained nets can push values into the denormal range,
+    where CPU arithmetic is many times slower: the fast texture stage ran 7.9x slower per
+    iteration without this (``scripts/bench_denormals.py``); results are unchanged to the
+    printed digits."""
+    import torch
+
+    torch.set_flush_denormal(True)
+
+
 def main(argv: list[str] | None = None) -> int:
     warnings.formatwarning = _format_warning
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -73,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
+    _flush_denormals()
     try:
         return int(args._run(args) or 0)
     except ScanimateError as exc:

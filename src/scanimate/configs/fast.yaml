@@ -32,6 +32,10 @@ geometry:
   box_points: 500
   perturbed_points: 2000
 texture:
+  # 10x the paper's rate, one decay at 90 %: colour error on 2 interp frames 0.078 -> 0.044
+  # at the same 300 steps (0.060 with the paper's rate and 900 steps)
+  lr: 0.01
+  lr_milestones: [0.9]
   widths: [128, 128, 128, 128]
   skip_layer: 2
   iterations: 300
