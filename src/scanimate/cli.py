@@ -8,6 +8,7 @@ Each subcommand lives in its own module exposing ``add_arguments(parser)`` and
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import logging
 import sys
@@ -54,15 +55,22 @@ def _format_warning(message, category, filename, lineno, line=None) -> str:
     return f"scanimate: warning: {message}\n"
 
 
-def _flush_denormals() -> None:
-    """Treat denormal floats as zero on the CPU, before torch starts its worker threads (each
-    keeps the mode it started with). Trained nets can push values into the denormal range,
-    where CPU arithmetic is many times slower: the fast texture stage ran 7.9x slower per
-    iteration without this (``scripts/bench_denormals.py``); results are unchanged to the
-    printed digits."""
+@contextlib.contextmanager
+def flushed_denormals():
+    """Treat denormal floats as zero on the CPU while a command runs, then restore the calling
+    thread's mode. Set before torch starts its worker threads (each keeps the mode it started
+    with). Trained nets can push values into the denormal range, where CPU arithmetic is many
+    times slower: the fast texture stage ran 7.9x slower per iteration without this
+    (``scripts/bench_denormals.py``); results are unchanged to the printed digits."""
     import torch
 
+    tiny = float.fromhex("0x0.0000000000001p-1022")  # the smallest denormal double
+    was_flushed = tiny * 1.0 == 0.0
     torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(was_flushed)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -84,9 +92,9 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
-    _flush_denormals()
     try:
-        return int(args._run(args) or 0)
+        with flushed_denormals():
+            return int(args._run(args) or 0)
     except ScanimateError as exc:
         print(f"scanimate: error: {exc}", file=sys.stderr)
         return exc.exit_code
