@@ -35,7 +35,7 @@ def _stage_runners(run_dir: Path, iterations: int):
         read_canonical_scans,
     )
     from scanimate.train.scan_data import prepare_scans
-    from scanimate.train.skinning import train_stage
+    from scanimate.train.skinning import stage_iterations, train_stage
     from scanimate.train.texture import TextureModel, train_texture
 
     cfg = from_yaml((run_dir / "config.yaml").read_text())
@@ -44,7 +44,8 @@ def _stage_runners(run_dir: Path, iterations: int):
     posed = prepare_scans(subject.frames, subject.body, cfg.skinning.concave_threshold)
     canon = read_canonical_scans(run_dir, subject)
     body = body_samples(subject)
-    per_epoch = -(-len(posed) // cfg.skinning.batch_frames)
+    per_epoch = stage_iterations(len(posed), replace(cfg.skinning.joint, epochs=1),
+                                 cfg.skinning.batch_frames)
     joint = replace(cfg.skinning, joint=replace(cfg.skinning.joint,
                                                 epochs=max(1, iterations // per_epoch)))
     skin_state = {k: v.clone() for k, v in skin.state_dict().items()}
@@ -52,7 +53,7 @@ def _stage_runners(run_dir: Path, iterations: int):
     def skinning():
         skin.load_state_dict(skin_state)
         train_stage(skin, posed, "joint", joint, seed=cfg.seed + 1)
-        return joint.joint.epochs * per_epoch
+        return stage_iterations(len(posed), joint.joint, joint.batch_frames)
 
     def geometry():
         model = load_geometry(run_dir, subject, cfg).train()

@@ -37,7 +37,7 @@ def test_replace_hands_feet_swaps_exactly_the_region_triangles():
     sv, sf = _strip(0.0, 6)
     sv[:, 2] = 0.01
     scan = canonical_samples(sv, sf, torch.ones(len(sf), dtype=torch.bool), torch.zeros(72))
-    out = replace_hands_feet(scan, bv, bf, region)
+    out, = replace_hands_feet([scan], bv, bf, region)
     # scan triangles kept: those whose centroid is nearest a body vertex with x < 4
     scan_cent = scan.corners.mean(1)
     kept_scan = out.corners[:, :, 2].mean(1) > 0.005

@@ -125,32 +125,35 @@ def hand_foot_vertices(weights: Tensor, threshold: float = 0.5) -> Tensor:
     return weights[:, list(HAND_FOOT_JOINTS)].sum(-1) > threshold
 
 
-def replace_hands_feet(scan: CanonicalSamples, body_vertices: Tensor, body_faces: Tensor,
-                       body_region: Tensor) -> CanonicalSamples:
-    """Swap a canonical scan's hands and feet for the minimal body's.
+def replace_hands_feet(scans: list[CanonicalSamples], body_vertices: Tensor, body_faces: Tensor,
+                       body_region: Tensor) -> list[CanonicalSamples]:
+    """Swap the canonical scans' hands and feet for the minimal body's.
 
     Args:
-        scan: kept triangles of one canonical scan.
+        scans: kept triangles of each canonical scan.
         body_vertices: (Vb, 3) canonical minimal body; body_faces: (Fb, 3);
         body_region: (Vb,) bool, the hand and foot vertices (:func:`hand_foot_vertices`).
 
     Returns:
-        The scan's triangles whose centroid's nearest body vertex lies outside the region, plus
-        the body triangles with all three corners inside it. Geometry only: no colours.
+        Per scan: its triangles whose centroid's nearest body vertex lies outside the region,
+        plus the body triangles with all three corners inside it. Geometry only: no colours.
     """
     from scipy.spatial import cKDTree
 
-    centroid = scan.corners.mean(1).double().numpy()
-    _, nearest = cKDTree(body_vertices.double().numpy()).query(centroid, k=1)
-    keep = ~body_region[torch.as_tensor(nearest, dtype=torch.int64)]
+    tree = cKDTree(body_vertices.double().numpy())
     part = canonical_samples(body_vertices, body_faces, body_region[body_faces].all(1),
                              torch.zeros(72))
-    return CanonicalSamples(
-        corners=torch.cat([scan.corners[keep], part.corners.to(scan.corners.dtype)]),
-        normals=torch.cat([scan.normals[keep], part.normals.to(scan.normals.dtype)]),
-        areas=torch.cat([scan.areas[keep], part.areas.to(scan.areas.dtype)]),
-        features=scan.features,
-    )
+    out = []
+    for scan in scans:
+        _, nearest = tree.query(scan.corners.mean(1).double().numpy(), k=1)
+        keep = ~body_region[torch.as_tensor(nearest, dtype=torch.int64)]
+        out.append(CanonicalSamples(
+            corners=torch.cat([scan.corners[keep], part.corners.to(scan.corners.dtype)]),
+            normals=torch.cat([scan.normals[keep], part.normals.to(scan.normals.dtype)]),
+            areas=torch.cat([scan.areas[keep], part.areas.to(scan.areas.dtype)]),
+            features=scan.features,
+        ))
+    return out
 
 
 class GeometryModel(nn.Module):

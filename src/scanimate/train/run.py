@@ -89,12 +89,15 @@ class Subject:
         return cls(Path(root), body, np.asarray(frames[0].betas, dtype=np.float32), frames,
                    [f.id for f in frames])
 
+    def canonical_body(self) -> torch.Tensor:
+        """(V, 3) the subject's minimal body in the canonical pose."""
+        betas = torch.as_tensor(self.betas) if self.betas.size else None
+        return self.body.canonical(betas).vertices[0]
+
 
 def build_skinning_model(subject: Subject, cfg: C.RunConfig, num_scans: int) -> SkinningModel:
-    betas = torch.as_tensor(subject.betas) if subject.betas.size else None
-    canonical = subject.body.canonical(betas).vertices[0]
     weights = subject.body.tensor("weights")
-    return SkinningModel(canonical, weights, num_scans, cfg.skinning.net)
+    return SkinningModel(subject.canonical_body(), weights, num_scans, cfg.skinning.net)
 
 
 def skinning_checkpoint_path(run_dir: Path) -> Path:
@@ -250,29 +253,24 @@ def read_canonical_scans(run_dir: Path, subject: Subject):
 def build_geometry_model(subject: Subject, cfg: C.RunConfig):
     from scanimate.train.geometry import GeometryModel
 
-    betas = torch.as_tensor(subject.betas) if subject.betas.size else None
-    return GeometryModel(subject.body.canonical(betas).vertices[0], cfg.geometry)
+    return GeometryModel(subject.canonical_body(), cfg.geometry)
 
 
 def body_samples(subject: Subject):
     from scanimate.train.geometry import canonical_samples
 
-    betas = torch.as_tensor(subject.betas) if subject.betas.size else None
-    canon = subject.body.canonical(betas).vertices[0]
     faces = torch.as_tensor(subject.body.faces)
-    return canonical_samples(canon, faces, torch.ones(len(faces), dtype=torch.bool),
-                             torch.zeros(72))
+    return canonical_samples(subject.canonical_body(), faces,
+                             torch.ones(len(faces), dtype=torch.bool), torch.zeros(72))
 
 
 def swap_hands_feet(scans: list, subject: Subject) -> list:
     """The canonical scans with their hands and feet replaced by the minimal body's."""
     from scanimate.train.geometry import hand_foot_vertices, replace_hands_feet
 
-    betas = torch.as_tensor(subject.betas) if subject.betas.size else None
-    canon = subject.body.canonical(betas).vertices[0]
-    faces = torch.as_tensor(subject.body.faces)
     region = hand_foot_vertices(subject.body.tensor("weights"))
-    return [replace_hands_feet(s, canon, faces, region) for s in scans]
+    return replace_hands_feet(scans, subject.canonical_body(),
+                              torch.as_tensor(subject.body.faces), region)
 
 
 def _resumable_stage(run_dir: Path, name: str, model: torch.nn.Module, train_fn, iterations: int,
