@@ -56,7 +56,7 @@ def main() -> None:
         res = evaluate_run(run, frames=args.frames)
         if name == chosen[0]:
             error_picture(args.out.with_suffix(".png"), res["_model"], res["_scans"],
-                          res["_gt"][0])
+                          res["_gt"][0], refine_iterations=res["refine_iterations"])
         results[name] = {k: v for k, v in res.items() if not k.startswith("_")}
         results[name]["train_seconds"] = timings[name]
         print(f"{name}: trained in {timings[name]:.1f} s", flush=True)
@@ -65,6 +65,10 @@ def main() -> None:
     if floor:
         print(f"floor (GT weights): mean {floor['mean_mm']:.3f} mm, p95 {floor['p95_mm']:.3f} mm")
     for name, r in results.items():
+        alone = r["canonicalisation"].get("learned_without_refinement")
+        if alone:
+            print(f"{name}: g^s alone (no refinement) mean {alone['mean_mm']:.3f} mm, "
+                  f"p95 {alone['p95_mm']:.3f} mm")
         print(f"{name}: cycle residual {1e3 * r['canonicalisation_energy']['learned']:.2f} mm, "
               f"train {r['train_seconds']:.1f} s")
     args.out.parent.mkdir(parents=True, exist_ok=True)

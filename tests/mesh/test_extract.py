@@ -4,7 +4,12 @@ import torch
 import trimesh
 from pykdtree.kdtree import KDTree
 
-from scanimate.mesh.extract import extract_mesh, extract_mesh_dense, marching_cubes
+from scanimate.mesh.extract import (
+    extract_mesh,
+    extract_mesh_dense,
+    marching_cubes,
+    project_to_level_set,
+)
 
 BOX = np.array([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]])
 RES = 128
@@ -124,3 +129,24 @@ def test_largest_component_drops_a_floating_piece():
     assert kept.is_watertight
     empty_v, empty_f = largest_component(np.zeros((0, 3)), np.zeros((0, 3), np.int64))
     assert len(empty_f) == 0
+
+
+@pytest.mark.parametrize("scale", [1.0, 2.5])
+def test_projection_moves_marching_cubes_vertices_onto_the_surface(scale):
+    # a torus meshed on a coarse grid: its vertices are off the surface by the chords' sagitta;
+    # a scaled SDF (not a distance) needs more than one step, a true one hardly any
+    def fn(p):
+        ring = torch.linalg.norm(p[:, [0, 2]], dim=1) - 0.5
+        return scale * (torch.hypot(ring, p[:, 1]) - 0.2)
+
+    verts, _, _ = extract_mesh_dense(lambda p: scale * torus(p), BOX, resolution=16)
+    before = np.abs(torus(verts))
+    assert before.max() > 1e-3
+    assert np.array_equal(project_to_level_set(verts, fn, steps=0), verts)
+    one = np.abs(torus(project_to_level_set(verts, fn, steps=1)))
+    assert one.max() < before.max() / 10
+    three = project_to_level_set(verts, fn, steps=3, max_step=VOXEL)
+    assert np.abs(torus(three)).max() < 1e-5
+    # no vertex moves further than the limit per step
+    capped = project_to_level_set(verts + 0.05, fn, steps=1, max_step=0.01)
+    assert np.linalg.norm(capped - (verts + 0.05), axis=1).max() <= 0.01 + 1e-6

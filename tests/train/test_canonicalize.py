@@ -1,7 +1,8 @@
 import torch
+from pykdtree.kdtree import KDTree
 
 from scanimate.body import lbs, load_body_model, vitruvian_pose
-from scanimate.train.canonicalize import distortion_mask, kept_area_fraction
+from scanimate.train.canonicalize import distortion_mask, kept_area_fraction, refine_weights
 
 
 def test_filter_removes_exactly_the_stretched_triangles():
@@ -36,3 +37,32 @@ def test_canonicalising_body_with_its_own_weights_is_exact():
     assert (posed - canonical).abs().max() > 0.05
     back = lbs.inverse_lbs(posed, w, t)
     assert (back - canonical).abs().max() < 1e-5
+
+
+def test_refinement_with_the_forward_field_recovers_the_canonical_body():
+    # forward field: the weights of the nearest canonical body vertex (exact on the body);
+    # start: each vertex's weights blurred with another vertex's, as an imprecise g^s would be
+    body = load_body_model("anny24-small")
+    _, joints = body.shape()
+    canon_pose = torch.as_tensor(vitruvian_pose(), dtype=torch.float32)
+    pose = torch.randn(1, 72, generator=torch.Generator().manual_seed(0)) * 0.4
+    pose[:, :3] = 0
+    t = lbs.bone_transforms(pose, joints[0], body.parents, canon_pose)
+    canonical = body.canonical().vertices[0]
+    w = body.tensor("weights")
+    posed = lbs.lbs(canonical, w, t)
+    tree = KDTree(canonical.double().numpy())
+
+    def forward_fn(x):
+        _, idx = tree.query(x[0].double().numpy(), k=1)
+        return w[torch.as_tensor(idx.astype("int64"))][None]
+
+    start = (0.8 * w + 0.2 * w.roll(1, dims=0))[None]
+    assert torch.equal(refine_weights(posed, start, t, forward_fn, 0), start)
+    errors = []
+    for steps in (0, 1, 3):
+        back = lbs.inverse_lbs(posed, refine_weights(posed, start, t, forward_fn, steps), t)
+        errors.append((back[0] - canonical).norm(dim=-1))
+    assert errors[0].mean() > 1e-3  # the blurred start is millimetres off
+    assert errors[1].mean() < errors[0].mean() / 10
+    assert (errors[2] < 1e-5).float().mean() > 0.99

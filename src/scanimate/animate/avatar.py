@@ -15,7 +15,12 @@ import torch
 
 from scanimate.body import lbs, vitruvian_pose
 from scanimate.errors import InputError
-from scanimate.mesh.extract import ExtractStats, extract_mesh, largest_component
+from scanimate.mesh.extract import (
+    ExtractStats,
+    extract_mesh,
+    largest_component,
+    project_to_level_set,
+)
 from scanimate.nets.pose_encoding import joint_rotation_features
 
 
@@ -111,16 +116,21 @@ class Avatar:
 
     @torch.no_grad()
     def canonical_mesh(self, pose: np.ndarray, resolution: int = 128, coarse: int = 32,
-                       largest_only: bool = True):
+                       largest_only: bool = True, project_steps: int = 1):
         """Zero level set of f(., p(theta)) in the canonical box: (V,3), (F,3), stats.
 
         ``largest_only`` keeps the connected piece with the most triangles, dropping the small
-        sheets an under-trained SDF leaves in empty space (the body is one closed piece)."""
-        verts, faces, stats = extract_mesh(self.sdf_function(pose), self.box,
-                                           resolution=resolution, coarse=coarse,
+        sheets an under-trained SDF leaves in empty space (the body is one closed piece).
+        ``project_steps`` Newton steps then move the marching-cubes vertices onto the zero level
+        set (at most half a cell each)."""
+        fn = self.sdf_function(pose)
+        verts, faces, stats = extract_mesh(fn, self.box, resolution=resolution, coarse=coarse,
                                            torch_input=True)
         if largest_only:
             verts, faces = largest_component(verts, faces)
+        if project_steps > 0 and len(verts):
+            half_cell = 0.5 * float((self.box[1] - self.box[0]).min()) / resolution
+            verts = project_to_level_set(verts, fn, project_steps, max_step=half_cell)
         return verts, faces, stats
 
     @torch.no_grad()

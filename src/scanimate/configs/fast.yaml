@@ -19,6 +19,11 @@ skinning:
   joint:
     epochs: 35
     lr_milestones: [0.9]
+  # Canonicalise with g^s, then 2 fixed-point steps w <- g^c(invLBS(x; w)) (METHOD.md uses g^s
+  # alone). Default subject, 12 scans scored: canonicalisation error 1.73 / 4.59 mm ->
+  # 1.50 / 3.4 mm; geometry retrained on the canonical scans: interp D_s2m 1.96 -> 1.78 mm,
+  # extrap 2.61 -> 2.29 mm; canonicalising 60 scans takes about 15 s more.
+  refine_iterations: 2
 geometry:
   net:
     widths: [128, 128, 128, 128, 128]

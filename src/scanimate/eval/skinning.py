@@ -81,7 +81,8 @@ def gt_weights_fn(gt_posed_vertices: torch.Tensor, gt_weights: np.ndarray):
 @torch.no_grad()
 def evaluate_skinning(model, scans: list[PosedScan], gt_canonical, gt_weights: np.ndarray,
                       gt_posed: dict[str, np.ndarray], body_weights: torch.Tensor,
-                      canonical_body: np.ndarray, root_joint: torch.Tensor) -> dict:
+                      canonical_body: np.ndarray, root_joint: torch.Tensor,
+                      refine_iterations: int = 0) -> dict:
     """All figures for one trained model.
 
     Args:
@@ -92,6 +93,10 @@ def evaluate_skinning(model, scans: list[PosedScan], gt_canonical, gt_weights: n
         gt_posed: frame id -> (V, 3) GT posed clothed vertices, world space.
         body_weights: (Vb, 24); canonical_body: (Vb, 3) body in the canonical pose.
         root_joint: (3,) rest root joint (to remove the global motion).
+        refine_iterations: the run's ``skinning.refine_iterations``: the "learned"
+            canonicalisation refines g^s with g^c as the run did (and, when > 0, the figures of
+            g^s alone are added as "learned_without_refinement"). The weight errors are the
+            nets' own.
     """
     model.eval()
     gt_v, gt_f = np.asarray(gt_canonical.vertices), np.asarray(gt_canonical.faces)
@@ -113,12 +118,17 @@ def evaluate_skinning(model, scans: list[PosedScan], gt_canonical, gt_weights: n
     if inv_l:
         out["inverse_weight_l1"] = {"learned": float(np.mean(inv_l)),
                                     "baseline": float(np.mean(inv_b))}
-    learned = [canonicalize_scan(s, learned_weights_fn(model, s)) for s in scans]
+    learned = [canonicalize_scan(s, learned_weights_fn(model, s, refine_iterations))
+               for s in scans]
     baseline = [canonicalize_scan(s, nearest_body_weights_fn(body_weights, s)) for s in scans]
     out["canonicalisation"] = {
         "learned": canonicalisation_stats(learned, gt_v, gt_f).as_dict(),
         "baseline": canonicalisation_stats(baseline, gt_v, gt_f).as_dict(),
     }
+    if refine_iterations > 0:
+        alone = [canonicalize_scan(s, learned_weights_fn(model, s)) for s in scans]
+        out["canonicalisation"]["learned_without_refinement"] = canonicalisation_stats(
+            alone, gt_v, gt_f).as_dict()
     if oracle:
         out["canonicalisation"]["gt_weights"] = canonicalisation_stats(oracle, gt_v,
                                                                        gt_f).as_dict()

@@ -48,9 +48,11 @@ def evaluate_run(run_dir: Path, data: Path | None = None, frames: int | None = N
     canon_body = subject.body.canonical(betas).vertices[0].numpy()
     _, rest_joints = subject.body.shape(betas)
     results = evaluate_skinning(model, scans, gt[0], gt[1], gt[2],
-                                subject.body.tensor("weights"), canon_body, rest_joints[0, 0])
+                                subject.body.tensor("weights"), canon_body, rest_joints[0, 0],
+                                cfg.skinning.refine_iterations)
     results["run"] = str(run_dir)
     results["inverse_mode"] = cfg.skinning.net.inverse_mode
+    results["refine_iterations"] = cfg.skinning.refine_iterations
     results["_scans"] = scans
     results["_model"] = model
     results["_gt"] = gt
@@ -68,12 +70,17 @@ def run(args: argparse.Namespace) -> int:
     if floor:
         print(f"floor (scans canonicalised with the GT weights): mean {floor['mean_mm']:.3f} mm,"
               f" p95 {floor['p95_mm']:.3f} mm, kept {100 * floor['kept_area']:.1f} %")
+    alone = public["canonicalisation"].get("learned_without_refinement")
+    if alone:
+        print(f"learned, g^s alone (no refinement with g^c): mean {alone['mean_mm']:.3f} mm, "
+              f"p95 {alone['p95_mm']:.3f} mm, kept {100 * alone['kept_area']:.1f} %")
     print(f"cycle residual (m): {public['canonicalisation_energy']['learned']:.5f}")
     if args.json:
         atomic_write_json(args.json, public)
     if args.picture:
         from scanimate.eval.skinning_picture import error_picture
 
-        error_picture(args.picture, res["_model"], res["_scans"], res["_gt"][0])
+        error_picture(args.picture, res["_model"], res["_scans"], res["_gt"][0],
+                      refine_iterations=res["refine_iterations"])
         print(f"picture: {args.picture}")
     return 0

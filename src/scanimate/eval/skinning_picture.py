@@ -27,8 +27,10 @@ def error_colors(dist_m: np.ndarray, max_mm: float = 20.0) -> np.ndarray:
 
 @torch.no_grad()
 def error_picture(path: Path, model, scans, gt_mesh, body_weights=None, num_scans: int = 3,
-                  max_mm: float = 20.0) -> None:
-    """Write a contact sheet: per scan, GT | learned canonicalisation | baseline (PNG)."""
+                  max_mm: float = 20.0, refine_iterations: int = 0) -> None:
+    """Write a contact sheet: per scan, GT | learned canonicalisation | baseline (PNG).
+
+    ``refine_iterations``: as the run's ``skinning.refine_iterations``."""
     from scanimate.synth.preview import contact_sheet, render, write_png
 
     gt_v, gt_f = np.asarray(gt_mesh.vertices), np.asarray(gt_mesh.faces)
@@ -41,7 +43,7 @@ def error_picture(path: Path, model, scans, gt_mesh, body_weights=None, num_scan
         s = scans[k]
         tiles.append(render(gt_v, gt_f, gt_c, bounds=bounds))
         labels.append("GT canonical")
-        for name, fn in (("learned", learned_weights_fn(model, s)),
+        for name, fn in (("learned", learned_weights_fn(model, s, refine_iterations)),
                          ("nearest-body", nearest_body_weights_fn(bw, s))):
             c = canonicalize_scan(s, fn)
             v = c.vertices.numpy()

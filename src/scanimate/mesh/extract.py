@@ -245,6 +245,49 @@ def extract_mesh_dense(
     return vertices, faces, stats
 
 
+def project_to_level_set(
+    vertices: np.ndarray, sdf_fn: Callable[[torch.Tensor], torch.Tensor], steps: int = 1,
+    max_step: float | None = None, level: float = 0.0, chunk: int = 65536,
+) -> np.ndarray:
+    """Move vertices onto the level set by Newton steps along the gradient,
+    x <- x - (f(x) - level) grad f / |grad f|^2.
+
+    Marching cubes places a vertex where the linear interpolation of the two corner values
+    crosses the level, which on a curved surface lies off it by up to the chord's sagitta
+    (about h^2 / 8R for cells of side h on a radius R); one step removes most of that.
+
+    Args:
+        vertices: (V, 3).
+        sdf_fn: (M, 3) float32 tensor -> (M,) values, differentiable in its input.
+        steps: Newton steps (0 returns a float64 copy).
+        max_step: longest move per step (the cell size keeps a vertex in its cell); None = no
+            limit.
+        level: the level set.
+        chunk: points per evaluation.
+
+    Returns:
+        (V, 3) float64 vertices.
+    """
+    if steps <= 0:
+        return np.array(vertices, dtype=np.float64)
+    x = torch.as_tensor(np.asarray(vertices), dtype=torch.float32)
+    for _ in range(steps):
+        moved = []
+        for s in range(0, len(x), chunk):
+            with torch.enable_grad():
+                q = x[s:s + chunk].detach().requires_grad_(True)
+                f = sdf_fn(q).reshape(-1) - level
+                (grad,) = torch.autograd.grad(f.sum(), q)
+            step = (f.detach() / grad.pow(2).sum(-1).clamp_min(1e-12))[:, None] * grad
+            step = torch.nan_to_num(step, nan=0.0, posinf=0.0, neginf=0.0)
+            if max_step is not None:
+                length = step.norm(dim=-1, keepdim=True)
+                step = step * (max_step / length.clamp_min(max_step))
+            moved.append(q.detach() - step)
+        x = torch.cat(moved) if moved else x
+    return x.numpy().astype(np.float64)
+
+
 def largest_component(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Keep the connected piece of a mesh with the most triangles (drops the small floating
     sheets an under-trained SDF leaves in empty space); vertices are re-indexed.

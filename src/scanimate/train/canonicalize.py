@@ -1,6 +1,11 @@
 """Canonicalising the scans (METHOD.md section 3): inverse LBS of every scan vertex with g^s,
 then removal of the triangles the warp distorted.
 
+Optionally (impl, ``skinning.refine_iterations``) the g^s weights only start a fixed-point
+solve of the position cycle LBS(x_c; g^c(x_c)) = x, so that each canonical point is one the
+forward net carries back onto the scan: g^c works in canonical space, where the arm and the
+torso that the posed space folds together are apart.
+
 A triangle is dropped when any canonical edge is longer than ``stretch`` (4) times its posed
 length, shorter than ``shrink`` (0.1) times it, or when it touches a hole's boundary.
 """
@@ -98,11 +103,42 @@ def canonicalize_scan(
     return CanonicalScan(scan.id, canon, scan.faces, keep, scan.colors, w[0], scan.face_areas)
 
 
-def learned_weights_fn(model, scan: PosedScan):
-    """g^s of a trained :class:`~scanimate.train.skinning.SkinningModel` for one scan."""
+def learned_weights_fn(model, scan: PosedScan, refine_iterations: int = 0):
+    """g^s of a trained :class:`~scanimate.train.skinning.SkinningModel` for one scan, refined
+    by ``refine_iterations`` steps of :func:`refine_weights` with its g^c."""
     index = torch.tensor([scan.index])
     code = model.codes(index, scan.pose[None])
-    return lambda x: model.inverse_weights(x, scan.box[None], code)
+
+    def fn(x: Tensor) -> Tensor:
+        w = model.inverse_weights(x, scan.box[None], code)
+        return refine_weights(x, w, scan.transforms[None], model.forward_weights,
+                              refine_iterations)
+    return fn
+
+
+def refine_weights(x: Tensor, weights: Tensor, transforms: Tensor, forward_fn,
+                   iterations: int) -> Tensor:
+    """Fixed-point iterations on the position cycle: w <- g^c(invLBS(x; w)).
+
+    A fixed point w* has canonical point x_c = invLBS(x; w*) with g^c(x_c) = w*, so that
+    LBS(x_c; g^c(x_c)) = x exactly: forward skinning carries the canonical scan back onto the
+    scan. The weights are then g^c's, taken in canonical space where the limbs are apart.
+
+    Args:
+        x: (B, N, 3) posed points.
+        weights: (B, N, 24) starting weights (g^s).
+        transforms: (B, 24, 4, 4) bone transforms.
+        forward_fn: (B, N, 3) canonical points -> (B, N, 24) weights (g^c).
+        iterations: number of steps (0 returns ``weights``).
+
+    Returns:
+        (B, N, 24) weights.
+    """
+    from scanimate.body import lbs
+
+    for _ in range(iterations):
+        weights = forward_fn(lbs.inverse_lbs(x, weights, transforms))
+    return weights
 
 
 def nearest_body_weights_fn(body_weights: Tensor, scan: PosedScan):

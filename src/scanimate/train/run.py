@@ -176,7 +176,7 @@ def train_skinning(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bo
         return summary
     t0 = time.perf_counter()
     model.eval()
-    canon = write_canonical_scans(run_dir, model.cpu(), scans)
+    canon = write_canonical_scans(run_dir, model.cpu(), scans, cfg.skinning.refine_iterations)
     summary["times"]["canonicalize"] = time.perf_counter() - t0
     summary["kept_area_fraction"] = float(np.mean([c.kept_area_fraction for c in canon]))
     atomic_write_json(Path(run_dir) / "skinning.json", summary)
@@ -184,17 +184,19 @@ def train_skinning(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bo
     return summary
 
 
-def canonicalize_all(model: SkinningModel, scans: list[PosedScan]) -> list[CanonicalScan]:
-    return [canonicalize_scan(s, learned_weights_fn(model, s)) for s in scans]
+def canonicalize_all(model: SkinningModel, scans: list[PosedScan], refine_iterations: int = 0
+                     ) -> list[CanonicalScan]:
+    return [canonicalize_scan(s, learned_weights_fn(model, s, refine_iterations))
+            for s in scans]
 
 
-def write_canonical_scans(run_dir: Path, model: SkinningModel,
-                          scans: list[PosedScan]) -> list[CanonicalScan]:
+def write_canonical_scans(run_dir: Path, model: SkinningModel, scans: list[PosedScan],
+                          refine_iterations: int = 0) -> list[CanonicalScan]:
     from scanimate.data.meshio import Mesh, write_mesh
 
     out = Path(run_dir) / "canonical"
     out.mkdir(parents=True, exist_ok=True)
-    canon = canonicalize_all(model, scans)
+    canon = canonicalize_all(model, scans, refine_iterations)
     for c in canon:
         colors = None if c.colors is None else c.colors.numpy()
         write_mesh(out / f"{c.id}.ply", Mesh(c.vertices.numpy().astype(np.float64),

@@ -79,6 +79,9 @@ class SkinningConfig:
     """Ablation switch: False applies E_Sm on concave triangles too."""
     cycle: bool = True
     """Ablation switch: False turns both cycle terms off in stage 2."""
+    refine_iterations: int = 0
+    """Canonicalisation (impl): fixed-point steps w <- g^c(invLBS(x; w)) after g^s, so the
+    canonical scans satisfy the position cycle; 0 = g^s alone (paper)."""
     clip_norm: float = 1.0
     """Total gradient norm clipped to this (0 = off). METHOD.md is silent; without it a few
     near-singular inverse-LBS points in E_C'' can throw the nets off in one step (seen on the
