@@ -353,7 +353,7 @@ def error_picture(path: str | Path, rows: Sequence[PictureRow], max_error_mm: fl
                   render(pred.vertices, pred.faces, heat_colors(dist_mm, max_error_mm), size,
                          0.0, bounds)]
         labels += [f"{prefix}{row.frame_id} reference", "prediction",
-                   f"distance, mean {dist_mm.mean():.1f} mm (red >= {max_error_mm:g})"]
+                   f"to reference: mean {dist_mm.mean():.1f} mm (red >= {max_error_mm:g})"]
     path = Path(path)
     write_png(path, contact_sheet(tiles, labels, columns=3))
     return path
