@@ -5,6 +5,7 @@ import trimesh
 from pykdtree.kdtree import KDTree
 
 from scanimate.mesh.extract import (
+    cubic_cells,
     extract_mesh,
     extract_mesh_dense,
     marching_cubes,
@@ -150,3 +151,33 @@ def test_projection_moves_marching_cubes_vertices_onto_the_surface(scale):
     # no vertex moves further than the limit per step
     capped = project_to_level_set(verts + 0.05, fn, steps=1, max_step=0.01)
     assert np.linalg.norm(capped - (verts + 0.05), axis=1).max() <= 0.01 + 1e-6
+
+
+def test_cubic_cells_on_a_flat_box():
+    # a body's canonical box: wide, tall, shallow
+    box = np.array([[-1.27, -0.97, -0.16], [1.27, 1.36, 0.28]])
+    fine, coarse = cubic_cells(box, 128, 32)
+    size = box[1] - box[0]
+    cell = size / np.array(fine)
+    assert cell.max() / cell.min() < 1.1  # nearly cubes
+    assert 0.9 < np.prod(fine) / 128**3 < 1.1  # about the budget of a 128^3 grid
+    assert all(f == 4 * c for f, c in zip(fine, coarse, strict=True))  # 128 / 32
+    assert cubic_cells(BOX, 128, 32) == ((128,) * 3, (32,) * 3)  # a cube: the usual grid
+    fine, coarse = cubic_cells(box, 16, 32)  # finer coarse grid than the whole: one level
+    assert fine == coarse
+
+
+@pytest.mark.parametrize("fn", [torus, two_spheres])
+def test_coarse_to_fine_matches_dense_with_cells_per_axis(fn):
+    box = np.array([[-1.0, -0.5, -1.0], [1.0, 0.5, 1.0]])  # a slab: 2 x 1 x 2
+    fine, coarse = cubic_cells(box, 100, 25)
+    assert abs(fine[0] / fine[1] - 2) < 0.1
+    v, f, stats = extract_mesh(fn, box, resolution=fine, coarse=coarse)
+    vd, fd, dense = extract_mesh_dense(fn, box, resolution=fine)
+    assert dense.evaluations == np.prod(np.array(fine) + 1) == stats.dense_evaluations
+    assert stats.evaluations <= dense.evaluations / 5
+    voxel = float(((box[1] - box[0]) / np.array(fine)).max())
+    assert len(v) > 1000 and hausdorff(v, vd) <= voxel
+    assert trimesh.Trimesh(v, f, process=False).is_watertight
+    with pytest.raises(ValueError, match="power of 2"):
+        extract_mesh(fn, box, resolution=(64, 32, 48), coarse=(16, 16, 16))

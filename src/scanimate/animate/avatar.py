@@ -17,6 +17,7 @@ from scanimate.body import lbs, vitruvian_pose
 from scanimate.errors import InputError
 from scanimate.mesh.extract import (
     ExtractStats,
+    cubic_cells,
     extract_mesh,
     largest_component,
     project_to_level_set,
@@ -119,17 +120,20 @@ class Avatar:
                        largest_only: bool = True, project_steps: int = 1):
         """Zero level set of f(., p(theta)) in the canonical box: (V,3), (F,3), stats.
 
+        The grid has about ``resolution``^3 cells, shaped as cubes (:func:`cubic_cells`), and
+        is refined from a coarse one of about ``coarse``^3.
         ``largest_only`` keeps the connected piece with the most triangles, dropping the small
         sheets an under-trained SDF leaves in empty space (the body is one closed piece).
         ``project_steps`` Newton steps then move the marching-cubes vertices onto the zero level
         set (at most half a cell each)."""
         fn = self.sdf_function(pose)
-        verts, faces, stats = extract_mesh(fn, self.box, resolution=resolution, coarse=coarse,
+        cells, coarse_cells = cubic_cells(self.box, resolution, coarse)
+        verts, faces, stats = extract_mesh(fn, self.box, resolution=cells, coarse=coarse_cells,
                                            torch_input=True)
         if largest_only:
             verts, faces = largest_component(verts, faces)
         if project_steps > 0 and len(verts):
-            half_cell = 0.5 * float((self.box[1] - self.box[0]).min()) / resolution
+            half_cell = 0.5 * float(np.min((self.box[1] - self.box[0]) / np.asarray(cells)))
             verts = project_to_level_set(verts, fn, project_steps, max_step=half_cell)
         return verts, faces, stats
 

@@ -18,7 +18,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stride", type=int, default=1, help="take every N-th frame")
     parser.add_argument("--frames", default=None, help="frame range A:B of the motion")
     parser.add_argument("--fps", type=float, default=None, help="resample the motion first")
-    parser.add_argument("--res", type=int, default=128, help="marching-cubes cells per side")
+    parser.add_argument("--res", type=int, default=128, help="mesh on ~R^3 cubic cells")
     parser.add_argument("--format", choices=("ply", "obj", "glb"), default="ply",
                         help="per-frame mesh format (GLB carries COLOR_0 for Blender)")
     parser.add_argument("--sequence", type=Path, default=None,

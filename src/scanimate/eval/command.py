@@ -25,7 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, default=None, help="write the figures here")
     parser.add_argument("--baseline-run", type=Path, default=None,
                         help="a run trained with geometry.pose_encoding=global, scored alike")
-    parser.add_argument("--res", type=int, default=128, help="marching-cubes cells per side")
+    parser.add_argument("--res", type=int, default=128, help="mesh on ~R^3 cubic cells")
     parser.add_argument("--picture", type=Path, default=None,
                         help="folder for <split>.png: GT | ours | ours coloured by error")
     parser.add_argument("--frames", type=int, default=None,

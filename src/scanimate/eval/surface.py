@@ -198,7 +198,7 @@ def evaluate_split(
         avatar: :class:`~scanimate.animate.avatar.Avatar` of the run to score ("ours").
         subject_dir: the subject directory holding the split.
         split: "interp", "extrap" (or any split of subject.json).
-        resolution: marching-cubes cells per side for the avatars.
+        resolution: the avatars' marching cubes use about resolution^3 cubic cells.
         num_points: points sampled on each mesh.
         seed: sampling seed (the same reference points for every method).
         baselines: any of "naked_body", "rigged_scan".

@@ -41,8 +41,8 @@ class ExtractStats:
     """Number of points passed to the SDF function."""
     seconds: float
     """Wall time of the whole extraction, marching cubes included."""
-    resolution: int
-    """Cells per side of the final grid."""
+    resolution: int | tuple[int, int, int]
+    """Cells per side of the final grid (or per axis)."""
     evaluations_per_level: list[int] = field(default_factory=list)
     """Points evaluated at each grid level, coarsest first."""
     active_cells_per_level: list[int] = field(default_factory=list)
@@ -51,7 +51,7 @@ class ExtractStats:
     @property
     def dense_evaluations(self) -> int:
         """Evaluations of a dense grid at the same resolution."""
-        return (self.resolution + 1) ** 3
+        return int(np.prod(np.broadcast_to(np.asarray(self.resolution) + 1, 3)))
 
     @property
     def fraction(self) -> float:
@@ -90,13 +90,14 @@ def _evaluate(sdf_fn: SDFFunction, points: np.ndarray, chunk: int, torch_input: 
 def _evaluate_nodes(
     sdf_fn: SDFFunction,
     flat_index: np.ndarray,
-    resolution: int,
+    resolution: np.ndarray,
     box: np.ndarray,
     chunk: int,
     torch_input: bool,
 ) -> np.ndarray:
-    """SDF at grid nodes given by flat indices into the (R+1)^3 grid, chunked -> (M,)."""
-    shape = (resolution + 1,) * 3
+    """SDF at grid nodes given by flat indices into the (R+1) node grid (R: (3,) cells per
+    axis), chunked -> (M,)."""
+    shape = tuple(int(r) + 1 for r in resolution)
     step = (box[1] - box[0]) / resolution
     out = np.empty(len(flat_index), dtype=np.float32)
     for start in range(0, len(flat_index), chunk):
@@ -128,9 +129,41 @@ def _keep_cells(
     return sign_change | (np.abs(corners).min(1) <= threshold)
 
 
-def _all_cells(resolution: int) -> np.ndarray:
-    """Every cell of an R^3 grid as (R^3, 3) int64 indices."""
-    return np.stack(np.indices((resolution,) * 3).reshape(3, -1), axis=-1).astype(np.int64)
+def _all_cells(resolution: np.ndarray) -> np.ndarray:
+    """Every cell of a grid of (3,) cells per axis as (K, 3) int64 indices."""
+    shape = tuple(int(r) for r in resolution)
+    return np.stack(np.indices(shape).reshape(3, -1), axis=-1).astype(np.int64)
+
+
+def _cells_per_axis(resolution: int | tuple[int, int, int]) -> np.ndarray:
+    out = np.broadcast_to(np.asarray(resolution, dtype=np.int64), (3,)).copy()
+    if (out < 1).any():
+        raise ValueError(f"resolution must be >= 1 per axis, got {out.tolist()}")
+    return out
+
+
+def cubic_cells(box: np.ndarray | torch.Tensor, resolution: int, coarse: int = 32
+                ) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
+    """Cells per axis for a grid of (nearly) cubic cells with about ``resolution``^3 cells in
+    all, and the coarse grid for :func:`extract_mesh` (``resolution / coarse`` rounded down to a
+    power of 2 on every axis).
+
+    On a body's canonical box (arms out: about 2.5 x 2.3 x 0.45 m) a ``resolution``^3 grid has
+    cells 5x longer across than deep; cubes of the same count are 1.1 cm at 128 instead of
+    2.0 x 1.8 x 0.35 cm.
+
+    Returns:
+        (fine cells per axis, coarse cells per axis).
+    """
+    box = _check_box(box)
+    if resolution < 1 or coarse < 1:
+        raise ValueError(f"resolution and coarse must be >= 1, got {resolution}, {coarse}")
+    ratio = 1 << max(0, (max(1, resolution // coarse)).bit_length() - 1)
+    size = box[1] - box[0]
+    cell = (np.prod(size) / float(resolution) ** 3) ** (1.0 / 3.0)
+    coarse_cells = np.maximum(1, np.round(size / (cell * ratio))).astype(int)
+    return (tuple(int(c) * ratio for c in coarse_cells),  # type: ignore[return-value]
+            tuple(int(c) for c in coarse_cells))
 
 
 def marching_cubes(
@@ -156,8 +189,8 @@ def marching_cubes(
 def extract_mesh(
     sdf_fn: SDFFunction,
     box: np.ndarray | torch.Tensor,
-    resolution: int = 256,
-    coarse: int = 32,
+    resolution: int | tuple[int, int, int] = 256,
+    coarse: int | tuple[int, int, int] = 32,
     chunk: int = 65536,
     level: float = 0.0,
     margin: float = 1.0,
@@ -168,8 +201,9 @@ def extract_mesh(
     Args:
         sdf_fn: ``points (M, 3) float32 -> (M,)`` values, negative inside (``M <= chunk``).
         box: (2, 3) min/max corners, in the units of the points ``sdf_fn`` takes.
-        resolution: cells per side of the final grid; ``resolution / coarse`` a power of 2.
-        coarse: cells per side of the first, fully evaluated grid.
+        resolution: cells per side of the final grid, or per axis (see :func:`cubic_cells`);
+            ``resolution / coarse`` the same power of 2 on every axis.
+        coarse: cells per side (or per axis) of the first, fully evaluated grid.
         chunk: most points per ``sdf_fn`` call.
         level: iso-value.
         margin: a cell is refined when a corner has ``|f - level| <= margin * diagonal / 2``
@@ -183,22 +217,25 @@ def extract_mesh(
     """
     t0 = time.perf_counter()
     box = _check_box(box)
-    ratio = resolution // coarse
-    if coarse < 1 or resolution % coarse or ratio & (ratio - 1):
-        raise ValueError(f"resolution / coarse must be a power of 2, got {resolution}/{coarse}")
-    res = coarse
+    fine, res = _cells_per_axis(resolution), _cells_per_axis(coarse)
+    ratios = fine // res
+    ratio = int(ratios[0])
+    if (fine % res).any() or (ratios != ratio).any() or ratio & (ratio - 1):
+        raise ValueError(f"resolution / coarse must be the same power of 2 on every axis, got "
+                         f"{fine.tolist()}/{res.tolist()}")
     stats = ExtractStats(evaluations=0, seconds=0.0, resolution=resolution)
-    flat = np.arange((res + 1) ** 3, dtype=np.int64)
-    values = _evaluate_nodes(sdf_fn, flat, res, box, chunk, torch_input).reshape((res + 1,) * 3)
+    flat = np.arange(int(np.prod(res + 1)), dtype=np.int64)
+    values = _evaluate_nodes(sdf_fn, flat, res, box, chunk, torch_input)
+    values = values.reshape(tuple(int(r) + 1 for r in res))
     stats.evaluations_per_level.append(len(flat))
     known = np.ones(values.shape, dtype=bool)
     cells = _all_cells(res)
-    while res < resolution:
+    while (res < fine).all():
         half_diagonal = 0.5 * float(np.linalg.norm((box[1] - box[0]) / res))
         cells = cells[_keep_cells(values, cells, level, margin * half_diagonal)]
         stats.active_cells_per_level.append(len(cells))
         # children of the kept cells and their nodes on the grid twice as fine
-        res *= 2
+        res = res * 2
         values = _upsample(values)
         was_known = known
         known = np.zeros(values.shape, dtype=bool)
@@ -221,7 +258,7 @@ def extract_mesh(
 def extract_mesh_dense(
     sdf_fn: SDFFunction,
     box: np.ndarray | torch.Tensor,
-    resolution: int = 256,
+    resolution: int | tuple[int, int, int] = 256,
     chunk: int = 65536,
     level: float = 0.0,
     torch_input: bool = False,
@@ -232,9 +269,10 @@ def extract_mesh_dense(
     """
     t0 = time.perf_counter()
     box = _check_box(box)
-    flat = np.arange((resolution + 1) ** 3, dtype=np.int64)
-    values = _evaluate_nodes(sdf_fn, flat, resolution, box, chunk, torch_input)
-    values = values.reshape((resolution + 1,) * 3)
+    cells = _cells_per_axis(resolution)
+    flat = np.arange(int(np.prod(cells + 1)), dtype=np.int64)
+    values = _evaluate_nodes(sdf_fn, flat, cells, box, chunk, torch_input)
+    values = values.reshape(tuple(int(r) + 1 for r in cells))
     vertices, faces = marching_cubes(values, box, level)
     stats = ExtractStats(
         evaluations=len(flat),
