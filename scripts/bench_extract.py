@@ -6,8 +6,9 @@ For each resolution (128, 256) prints the SDF evaluations, wall seconds (median 
 runs) and the symmetric vertex Hausdorff distance between the two meshes, in voxels. ``--net``
 adds an SDF network (the geometric-init sphere of a 256 x 4 SDFNet, the size of a CPU preset),
 where the evaluations dominate: dense at 128 and coarse-to-fine at 128 and 256. ``--run`` adds
-a trained avatar in a frame of the shipped CMU walk: dense and coarse-to-fine at 128 and 256
-(the same SDF), and the whole animated frame (extraction + skinning + colour) per resolution.
+a trained avatar in a frame of the shipped CMU walk: dense and coarse-to-fine on the avatar's
+grid (about 128^3 and 256^3 cubic cells, the same SDF; Hausdorff in the longest cell side), and
+the whole animated frame (extraction + projection + skinning + colour) per resolution.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import numpy as np
 import torch
 from pykdtree.kdtree import KDTree
 
-from scanimate.mesh.extract import extract_mesh, extract_mesh_dense
+from scanimate.mesh.extract import cubic_cells, extract_mesh, extract_mesh_dense
 
 BOX = np.array([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]])
 
@@ -97,19 +98,23 @@ def bench_avatar(run_dir: Path, coarse: int, frame: int = 10) -> dict:
     pose, transl = motion.poses[frame], motion.trans[frame]
     fn = avatar.sdf_function(pose)
     box = avatar.box
-    extent = float((box[1] - box[0]).max())  # longest side; voxels are extent / res
     results = {}
     for res in (128, 256):
-        dense_v, _, dense = extract_mesh_dense(fn, box, resolution=res, torch_input=True)
-        c2f_v, _, c2f = extract_mesh(fn, box, resolution=res, coarse=coarse, torch_input=True)
+        # the avatar's grid: about res^3 cubic cells over its canonical box
+        cells, coarse_cells = cubic_cells(box, res, coarse)
+        voxel = float(((box[1] - box[0]) / np.asarray(cells)).max())
+        dense_v, _, dense = extract_mesh_dense(fn, box, resolution=cells, torch_input=True)
+        c2f_v, _, c2f = extract_mesh(fn, box, resolution=cells, coarse=coarse_cells,
+                                     torch_input=True)
         t0 = time.perf_counter()
         avatar.pose_mesh(pose, transl, resolution=res, coarse=coarse)
         frame_seconds = time.perf_counter() - t0
         rows = {}
         for name, stats, verts in (("dense", dense, dense_v), ("coarse_to_fine", c2f, c2f_v)):
             rows[name] = {"evaluations": stats.evaluations, "fraction_of_dense": stats.fraction,
-                          "seconds": stats.seconds, "vertices": len(verts)}
-        rows["coarse_to_fine"]["hausdorff_voxels"] = hausdorff(c2f_v, dense_v) / (extent / res)
+                          "seconds": stats.seconds, "vertices": len(verts),
+                          "cells": list(cells)}
+        rows["coarse_to_fine"]["hausdorff_voxels"] = hausdorff(c2f_v, dense_v) / voxel
         rows["coarse_to_fine"]["animated_frame_seconds"] = frame_seconds
         results[str(res)] = rows
     return results
