@@ -30,7 +30,7 @@ class CanonicalScan:
         faces: (F, 3) the scan's faces.
         keep: (F,) bool, triangles kept after the distortion filter.
         colors: (N, 3) or None.
-        weights: (N, 24) g^s weights used for the warp.
+        weights: (N, 24) weights used for the warp (g^s, refined with g^c when asked).
         posed_areas: (F,) triangle areas of the scan before the warp (m^2).
     """
 
