@@ -24,16 +24,22 @@ def test_filter_removes_exactly_the_stretched_triangles():
         < 1e-6
 
 
-def test_canonicalising_body_with_its_own_weights_is_exact():
+def skinned_body(num_poses: int):
+    """The small body's canonical vertices (V, 3), weights (V, 24), bone transforms of
+    ``num_poses`` random poses (B, 24, 4, 4), and the body skinned to them (B, V, 3)."""
     body = load_body_model("anny24-small")
     _, joints = body.shape()
     canon_pose = torch.as_tensor(vitruvian_pose(), dtype=torch.float32)
-    pose = torch.randn(3, 72, generator=torch.Generator().manual_seed(0)) * 0.4
+    pose = torch.randn(num_poses, 72, generator=torch.Generator().manual_seed(0)) * 0.4
     pose[:, :3] = 0
     t = lbs.bone_transforms(pose, joints[0], body.parents, canon_pose)
-    canonical = body.canonical().vertices
+    canonical = body.canonical().vertices[0]
     w = body.tensor("weights")
-    posed = lbs.lbs(canonical, w, t)  # the canonical body skinned to the pose
+    return canonical, w, t, lbs.lbs(canonical, w, t)
+
+
+def test_canonicalising_body_with_its_own_weights_is_exact():
+    canonical, w, t, posed = skinned_body(3)
     assert (posed - canonical).abs().max() > 0.05
     back = lbs.inverse_lbs(posed, w, t)
     assert (back - canonical).abs().max() < 1e-5
@@ -42,15 +48,7 @@ def test_canonicalising_body_with_its_own_weights_is_exact():
 def test_refinement_with_the_forward_field_recovers_the_canonical_body():
     # forward field: the weights of the nearest canonical body vertex (exact on the body);
     # start: each vertex's weights blurred with another vertex's, as an imprecise g^s would be
-    body = load_body_model("anny24-small")
-    _, joints = body.shape()
-    canon_pose = torch.as_tensor(vitruvian_pose(), dtype=torch.float32)
-    pose = torch.randn(1, 72, generator=torch.Generator().manual_seed(0)) * 0.4
-    pose[:, :3] = 0
-    t = lbs.bone_transforms(pose, joints[0], body.parents, canon_pose)
-    canonical = body.canonical().vertices[0]
-    w = body.tensor("weights")
-    posed = lbs.lbs(canonical, w, t)
+    canonical, w, t, posed = skinned_body(1)
     tree = KDTree(canonical.double().numpy())
 
     def forward_fn(x):

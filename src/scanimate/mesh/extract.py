@@ -97,7 +97,7 @@ def _evaluate_nodes(
 ) -> np.ndarray:
     """SDF at grid nodes given by flat indices into the (R+1) node grid (R: (3,) cells per
     axis), chunked -> (M,)."""
-    shape = tuple(int(r) + 1 for r in resolution)
+    shape = _node_shape(resolution)
     step = (box[1] - box[0]) / resolution
     out = np.empty(len(flat_index), dtype=np.float32)
     for start in range(0, len(flat_index), chunk):
@@ -133,6 +133,11 @@ def _all_cells(resolution: np.ndarray) -> np.ndarray:
     """Every cell of a grid of (3,) cells per axis as (K, 3) int64 indices."""
     shape = tuple(int(r) for r in resolution)
     return np.stack(np.indices(shape).reshape(3, -1), axis=-1).astype(np.int64)
+
+
+def _node_shape(cells: np.ndarray) -> tuple[int, int, int]:
+    """Nodes per axis of a grid with (3,) ``cells`` per axis."""
+    return tuple(int(c) + 1 for c in cells)  # type: ignore[return-value]
 
 
 def _cells_per_axis(resolution: int | tuple[int, int, int]) -> np.ndarray:
@@ -224,9 +229,9 @@ def extract_mesh(
         raise ValueError(f"resolution / coarse must be the same power of 2 on every axis, got "
                          f"{fine.tolist()}/{res.tolist()}")
     stats = ExtractStats(evaluations=0, seconds=0.0, resolution=resolution)
-    flat = np.arange(int(np.prod(res + 1)), dtype=np.int64)
+    flat = np.arange(int(np.prod(_node_shape(res))), dtype=np.int64)
     values = _evaluate_nodes(sdf_fn, flat, res, box, chunk, torch_input)
-    values = values.reshape(tuple(int(r) + 1 for r in res))
+    values = values.reshape(_node_shape(res))
     stats.evaluations_per_level.append(len(flat))
     known = np.ones(values.shape, dtype=bool)
     cells = _all_cells(res)
@@ -270,9 +275,9 @@ def extract_mesh_dense(
     t0 = time.perf_counter()
     box = _check_box(box)
     cells = _cells_per_axis(resolution)
-    flat = np.arange(int(np.prod(cells + 1)), dtype=np.int64)
+    flat = np.arange(int(np.prod(_node_shape(cells))), dtype=np.int64)
     values = _evaluate_nodes(sdf_fn, flat, cells, box, chunk, torch_input)
-    values = values.reshape(tuple(int(r) + 1 for r in cells))
+    values = values.reshape(_node_shape(cells))
     vertices, faces = marching_cubes(values, box, level)
     stats = ExtractStats(
         evaluations=len(flat),
