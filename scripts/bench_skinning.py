@@ -1,5 +1,6 @@
 """Skinning figures against ground truth: learned fields vs the nearest-body baseline, and the
-ablations (pose-regression inverse net, no cycle losses, smoothness without concave exclusion).
+ablations (the body priors alone, no body priors, pose-regression inverse net, no cycle losses,
+smoothness without concave exclusion).
 
     python scripts/bench_skinning.py --subject out/bench/subject --out out/bench/skinning.json
 
@@ -18,6 +19,11 @@ from scanimate.cli import main as cli
 
 VARIANTS = {
     "auto-decoding (ours)": [],
+    # The body-weight priors the nets correct, with nothing learned (a learning rate of 0
+    # leaves the corrections at their zero start).
+    "body priors alone": ["skinning.pretrain.epochs=1", "skinning.joint.epochs=1",
+                          "skinning.pretrain.lr=0", "skinning.joint.lr=0"],
+    "no body priors": ["skinning.net.forward_prior=none", "skinning.net.inverse_prior=none"],
     "pose regression": ["skinning.net.inverse_mode=pose"],
     "no cycle losses": ["skinning.cycle=false"],
     "no concave exclusion": ["skinning.concave_exclusion=false"],

@@ -1,3 +1,4 @@
+import pytest
 import torch
 
 from scanimate.nets.encoding import PositionalEncoding, enlarge_box, normalize_to_box
@@ -74,3 +75,17 @@ def test_pose_regression_mode():
     assert pose_features(torch.zeros(1, 72)).abs().max() == 0
     code = inv.codes(pose=pose)
     assert code.shape == (3, 64)
+
+
+def test_inverse_net_with_the_body_prior_starts_as_the_prior():
+    inv = InverseSkinningNet(2, SkinningNetConfig(widths=(16, 16), inverse_prior="body"))
+    x = torch.randn(2, 30, 3) * 0.3
+    prior = torch.softmax(torch.randn(2, 30, 24) * 3, dim=-1)
+    code = inv.codes(torch.tensor([0, 1]))
+    assert torch.allclose(inv(x, BOX.expand(2, 2, 3), code, prior), prior, atol=1e-5)
+    with pytest.raises(ValueError, match="nearest body weights"):
+        inv(x, BOX.expand(2, 2, 3), code)
+    plain = InverseSkinningNet(2, SkinningNetConfig(widths=(16, 16)))
+    # the paper's net ignores a prior it is handed
+    assert torch.equal(plain(x, BOX.expand(2, 2, 3), code, prior),
+                       plain(x, BOX.expand(2, 2, 3), code))

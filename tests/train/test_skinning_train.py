@@ -16,7 +16,10 @@ def tiny(body_subject):
     cfg = load_config("fast", ["skinning.net.widths=[64,64,64]", "skinning.scan_points=500",
                                "skinning.body_points=500", "skinning.smooth_triangles=200",
                                "skinning.batch_frames=2",
-                               # the paper's schedule (the fast preset decays once, at 90 %)
+                               # the paper's nets and schedule (the fast preset has body
+                               # priors and decays once, at 90 %)
+                               "skinning.net.forward_prior=none",
+                               "skinning.net.inverse_prior=none",
                                "skinning.pretrain.lr_milestones=[0.5,0.75]",
                                "skinning.joint.lr_milestones=[0.5,0.75]"])
     subject = Subject.load(body_subject, cfg)
@@ -60,6 +63,24 @@ def test_a_few_hundred_iterations_lower_every_active_loss(tiny):
     _, unsmoothed = _run("joint", cfg, subject, scans, epochs=70, model=model)
     cfg.skinning.joint.smoothness = 0.1
     assert _window_means(joint, "smoothness")[1] < _window_means(unsmoothed, "smoothness")[1]
+
+
+def test_nets_with_body_priors_learn_their_corrections(tiny):
+    cfg, subject, scans = tiny
+    cfg.skinning.net.forward_prior = cfg.skinning.net.inverse_prior = "body"
+    try:
+        model, pre = _run("pretrain", cfg, subject, scans, epochs=30)
+        # g^s starts at its prior, so E_S starts at 0; g^c's grid is blurred at the body
+        # vertices, which E_B corrects
+        assert pre[0]["scan_prior"] < 1e-6
+        first, last = _window_means(pre, "body", n=10)
+        assert last < 0.8 * first, (first, last)
+        _, joint = _run("joint", cfg, subject, scans, epochs=40, model=model)
+        for key in ("weight_cycle", "position_cycle"):
+            first, last = _window_means(joint, key, n=10)
+            assert last < first, (key, first, last)
+    finally:
+        cfg.skinning.net.forward_prior = cfg.skinning.net.inverse_prior = "none"
 
 
 def test_same_seed_same_result(tiny):

@@ -1,4 +1,5 @@
-"""Body models (open anny24, user-supplied SMPL), kinematics and linear blend skinning."""
+"""Body models (open anny24, user-supplied SMPL), kinematics, linear blend skinning and the
+body-weight field over canonical space."""
 
 from scanimate.body.loaders import load_anny24, load_body_model, load_smpl
 from scanimate.body.model import BodyModel, BodyOutput

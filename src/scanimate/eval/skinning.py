@@ -146,7 +146,7 @@ def cycle_energy(model, scans: list[PosedScan]) -> float:
     for s in scans:
         x = s.vertices[None]
         code = model.codes(torch.tensor([s.index]), s.pose[None])
-        w_s = model.inverse_weights(x, s.box[None], code)
+        w_s = model.inverse_weights(x, s.box[None], code, model.scan_prior(s, x))
         x_c = lbs.inverse_lbs(x, w_s, s.transforms[None])
         back = lbs.lbs(x_c, model.forward_weights(x_c), s.transforms[None])
         vals.append(float((back - x).norm(dim=-1).mean()))

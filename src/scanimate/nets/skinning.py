@@ -9,10 +9,13 @@ import torch
 from torch import Tensor, nn
 
 from scanimate.body import lbs
+from scanimate.body.weight_field import body_weight_grid, sample_weight_grid
 from scanimate.nets.encoding import PositionalEncoding, enlarge_box, normalize_to_box
 from scanimate.nets.mlp import SkipMLP
 
 NUM_JOINTS = 24
+PRIOR_FLOOR = 1e-6
+"""Smallest prior weight before the log: a joint the body field gives 0 starts at -13.8."""
 
 
 @dataclass
@@ -35,6 +38,18 @@ class SkinningNetConfig:
     """g^c normalises by the canonical body's box enlarged by this fraction per side."""
     inverse_mode: str = "latent"
     """"latent": auto-decoded per-scan codes; "pose": codes regressed from the pose (ablation)."""
+    forward_prior: str = "none"
+    """"none": g^c = softmax(MLP(x)) as in the paper; "body": g^c = softmax(log w_grid(x) +
+    MLP(x)), a learned correction of the body's weights extended over the canonical box
+    (:mod:`scanimate.body.weight_field`), the MLP's last layer starting at zero."""
+    prior_cell: float = 0.02
+    """Node spacing (metres) of the body-weight grid of ``forward_prior = "body"``."""
+    prior_neighbours: int = 8
+    """Body vertices blended per grid node."""
+    inverse_prior: str = "none"
+    """"none": g^s = softmax(MLP(x, z)) as in the paper; "body": g^s = softmax(log w_near +
+    MLP(x, z)), a learned correction of the weights of the nearest posed body vertex (E_S's
+    target), the MLP's last layer starting at zero."""
 
 
 class ForwardSkinningNet(nn.Module):
@@ -43,19 +58,41 @@ class ForwardSkinningNet(nn.Module):
     Args:
         canonical_box: (2, 3) box of the canonical body (before the margin).
         cfg: sizes.
+        body_vertices: (V, 3) canonical body, needed when ``cfg.forward_prior == "body"``.
+        body_weights: (V, 24) its weights, likewise.
     """
 
-    def __init__(self, canonical_box: Tensor, cfg: SkinningNetConfig | None = None):
+    def __init__(self, canonical_box: Tensor, cfg: SkinningNetConfig | None = None,
+                 body_vertices: Tensor | None = None, body_weights: Tensor | None = None):
         super().__init__()
         cfg = cfg or SkinningNetConfig()
         self.register_buffer("box", enlarge_box(canonical_box.float(), cfg.forward_box_margin))
         self.encoding = PositionalEncoding(cfg.forward_freqs)
         self.mlp = SkipMLP(self.encoding.out_dim, (*cfg.widths, NUM_JOINTS), cfg.skip_layer)
+        if cfg.forward_prior == "body":
+            if body_vertices is None or body_weights is None:
+                raise ValueError('forward_prior "body" needs the body vertices and weights')
+            # Rebuilt from the body at construction, not saved: checkpoints stay small.
+            grid = body_weight_grid(body_vertices, body_weights, self.box, cfg.prior_cell,
+                                    cfg.prior_neighbours)
+            self.register_buffer("prior_grid", grid, persistent=False)
+            nn.init.zeros_(self.mlp.layers[-1].weight)
+            nn.init.zeros_(self.mlp.layers[-1].bias)
+        elif cfg.forward_prior == "none":
+            self.prior_grid = None
+        else:
+            raise ValueError(f"forward_prior must be 'none' or 'body', got {cfg.forward_prior!r}")
+
+    def prior(self, x: Tensor) -> Tensor:
+        """(..., 3) canonical points -> (..., 24) body-weight field (needs the "body" prior)."""
+        return sample_weight_grid(self.prior_grid, self.box, x)
 
     def forward(self, x: Tensor) -> Tensor:
         """(B, N, 3) or (N, 3) canonical points -> same leading dims x 24, rows sum to 1."""
-        h = self.encoding(normalize_to_box(x, self.box))
-        return torch.softmax(self.mlp(h), dim=-1)
+        logits = self.mlp(self.encoding(normalize_to_box(x, self.box)))
+        if self.prior_grid is not None:
+            logits = logits + self.prior(x).clamp_min(PRIOR_FLOOR).log()
+        return torch.softmax(logits, dim=-1)
 
 
 def pose_features(pose: Tensor) -> Tensor:
@@ -88,6 +125,12 @@ class InverseSkinningNet(nn.Module):
             raise ValueError(f"inverse_mode must be 'latent' or 'pose', got {cfg.inverse_mode!r}")
         in_dim = self.encoding.out_dim + cfg.latent_dim
         self.mlp = SkipMLP(in_dim, (*cfg.widths, NUM_JOINTS), cfg.skip_layer)
+        if cfg.inverse_prior not in ("none", "body"):
+            raise ValueError(f"inverse_prior must be 'none' or 'body', got {cfg.inverse_prior!r}")
+        self.uses_prior = cfg.inverse_prior == "body"
+        if self.uses_prior:
+            nn.init.zeros_(self.mlp.layers[-1].weight)
+            nn.init.zeros_(self.mlp.layers[-1].bias)
 
     def codes(self, scan_index: Tensor | None = None, pose: Tensor | None = None) -> Tensor:
         """(B,) scan indices (latent mode) or (B, 72) poses (pose mode) -> (B, latent_dim)."""
@@ -99,13 +142,16 @@ class InverseSkinningNet(nn.Module):
             raise ValueError("pose mode needs the poses")
         return self.pose_encoder(pose_features(pose))
 
-    def forward(self, x: Tensor, box: Tensor, code: Tensor) -> Tensor:
+    def forward(self, x: Tensor, box: Tensor, code: Tensor, prior: Tensor | None = None
+                ) -> Tensor:
         """Weights at posed points.
 
         Args:
             x: (B, N, 3) points in posed space.
             box: (B, 2, 3) posed body boxes (the margin is added here).
             code: (B, latent_dim) from :meth:`codes`.
+            prior: (B, N, 24) weights of each point's nearest posed body vertex; needed (and
+                only read) when ``cfg.inverse_prior == "body"``.
 
         Returns:
             (B, N, 24), rows sum to 1.
@@ -113,4 +159,9 @@ class InverseSkinningNet(nn.Module):
         box = enlarge_box(box, self.cfg.inverse_box_margin)
         h = self.encoding(normalize_to_box(x, box))
         h = torch.cat([h, code[:, None].expand(-1, x.shape[1], -1)], dim=-1)
-        return torch.softmax(self.mlp(h), dim=-1)
+        logits = self.mlp(h)
+        if self.uses_prior:
+            if prior is None:
+                raise ValueError('inverse_prior "body" needs the nearest body weights')
+            logits = logits + prior.clamp_min(PRIOR_FLOOR).log()
+        return torch.softmax(logits, dim=-1)

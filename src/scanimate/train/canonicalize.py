@@ -110,7 +110,7 @@ def learned_weights_fn(model, scan: PosedScan, refine_iterations: int = 0):
     code = model.codes(index, scan.pose[None])
 
     def fn(x: Tensor) -> Tensor:
-        w = model.inverse_weights(x, scan.box[None], code)
+        w = model.inverse_weights(x, scan.box[None], code, model.scan_prior(scan, x))
         return refine_weights(x, w, scan.transforms[None], model.forward_weights,
                               refine_iterations)
     return fn

@@ -53,6 +53,7 @@ class PosedScan:
     box: Tensor
     colors: Tensor | None
     _tree: KDTree | None = None
+    _vertex_nearest: Tensor | None = None
 
     def nearest_body(self, points: np.ndarray) -> np.ndarray:
         """Index (M,) of the nearest posed body vertex of (M, 3) points."""
@@ -60,6 +61,12 @@ class PosedScan:
             self._tree = KDTree(self.body_vertices.numpy().astype(np.float64))
         _, idx = self._tree.query(np.asarray(points, dtype=np.float64), k=1)
         return idx.astype(np.int64)
+
+    def vertex_nearest_body(self) -> Tensor:
+        """(N,) int64 nearest posed body vertex of each scan vertex (computed once)."""
+        if self._vertex_nearest is None:
+            self._vertex_nearest = torch.as_tensor(self.nearest_body(self.vertices.numpy()))
+        return self._vertex_nearest
 
 
 def unique_edges(faces: Tensor) -> Tensor:

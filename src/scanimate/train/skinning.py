@@ -105,27 +105,34 @@ class SkinningModel(nn.Module):
         self.register_buffer("canonical_body", canonical_body.float())
         self.register_buffer("body_weights", body_weights.float())
         box = torch.stack([canonical_body.amin(0), canonical_body.amax(0)])
-        self.forward_net = ForwardSkinningNet(box, cfg)
+        self.forward_net = ForwardSkinningNet(box, cfg, canonical_body, body_weights)
         self.inverse_net = InverseSkinningNet(num_scans, cfg)
 
     def codes(self, index: Tensor, pose: Tensor) -> Tensor:
         """(B,) scan rows and (B, 72) poses -> (B, D) codes (whichever the mode uses)."""
         return self.inverse_net.codes(scan_index=index, pose=pose)
 
-    def inverse_weights(self, x: Tensor, box: Tensor, code: Tensor, chunk: int = 65536) -> Tensor:
-        """g^s at (B, N, 3) posed points, evaluated in chunks of points."""
-        parts = [self.inverse_net(x[:, s:s + chunk], box, code) for s in
-                 range(0, x.shape[1], chunk)]
+    def inverse_weights(self, x: Tensor, box: Tensor, code: Tensor, prior: Tensor | None = None,
+                        chunk: int = 65536) -> Tensor:
+        """g^s at (B, N, 3) posed points, evaluated in chunks of points; ``prior`` (B, N, 24)
+        as :meth:`InverseSkinningNet.forward` takes it."""
+        parts = [self.inverse_net(x[:, s:s + chunk], box, code,
+                                  None if prior is None else prior[:, s:s + chunk])
+                 for s in range(0, x.shape[1], chunk)]
         return torch.cat(parts, dim=1)
+
+    def scan_prior(self, scan, x: Tensor) -> Tensor | None:
+        """The weights g^s corrects at (1, N, 3) posed points of ``scan`` (its nearest posed
+        body vertex's), or None when g^s has no prior."""
+        if not self.inverse_net.uses_prior:
+            return None
+        idx = torch.as_tensor(scan.nearest_body(x[0].detach().cpu().numpy()))
+        return self.body_weights[idx.to(self.body_weights.device)][None]
 
     def forward_weights(self, x: Tensor, chunk: int = 65536) -> Tensor:
         """g^c at (B, N, 3) canonical points, evaluated in chunks."""
         return torch.cat([self.forward_net(x[:, s:s + chunk]) for s in
                           range(0, x.shape[1], chunk)], dim=1)
-
-    def canonicalize(self, x: Tensor, box: Tensor, code: Tensor, transforms: Tensor) -> Tensor:
-        """Posed points (B, N, 3) -> canonical points via inverse LBS with g^s."""
-        return lbs.inverse_lbs(x, self.inverse_weights(x, box, code), transforms)
 
 
 @dataclass
@@ -141,6 +148,7 @@ class Batch:
     body_idx: Tensor  # (Vb,) body vertices used
     body_posed: Tensor  # (B, Vb, 3)
     corners: Tensor  # (B, T, 3, 3)
+    corner_weights: Tensor  # (B, T, 3, 24) nearest posed body weights of the corners
     keep: Tensor  # (B, T) smoothness mask
 
     def to(self, device: torch.device) -> Batch:
@@ -158,7 +166,7 @@ def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig
         body_idx = perm[: cfg.body_points]
     else:
         body_idx = torch.arange(num_v)
-    pts, near, corners, keep = [], [], [], []
+    pts, near, corners, corner_w, keep = [], [], [], [], []
     for s in scans:
         generator = seeded_generator(seed, iteration, s.index, 1)
         p, _ = sample_surface(s, cfg.scan_points, generator)
@@ -166,6 +174,7 @@ def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig
         near.append(weights[torch.as_tensor(s.nearest_body(p.numpy()))])
         tri = torch.randint(0, s.faces.shape[0], (cfg.smooth_triangles,), generator=generator)
         corners.append(s.vertices[s.faces[tri]])
+        corner_w.append(weights[s.vertex_nearest_body()[s.faces[tri]]])
         keep.append(~s.concave_faces[tri] if cfg.concave_exclusion else
                     torch.ones(cfg.smooth_triangles, dtype=torch.bool))
     return Batch(
@@ -175,7 +184,8 @@ def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig
         transforms=torch.stack([s.transforms for s in scans]),
         points=torch.stack(pts), nearest_weights=torch.stack(near), body_idx=body_idx,
         body_posed=torch.stack([s.body_vertices[body_idx] for s in scans]),
-        corners=torch.stack(corners), keep=torch.stack(keep),
+        corners=torch.stack(corners), corner_weights=torch.stack(corner_w),
+        keep=torch.stack(keep),
     )
 
 
@@ -183,11 +193,12 @@ def loss_terms(model: SkinningModel, batch: Batch, stage: str, cfg: SkinningConf
                ) -> dict[str, Tensor]:
     """All loss terms active in ``stage`` ("pretrain" or "joint") for one batch."""
     code = model.codes(batch.index, batch.pose)
-    w_s = model.inverse_net(batch.points, batch.box, code)
-    w_body_s = model.inverse_net(batch.body_posed, batch.box, code)
+    target = model.body_weights[batch.body_idx]
+    w_s = model.inverse_net(batch.points, batch.box, code, batch.nearest_weights)
+    w_body_s = model.inverse_net(batch.body_posed, batch.box, code,
+                                 target[None].expand(batch.body_posed.shape[0], -1, -1))
     canon_body = model.canonical_body[batch.body_idx][None]
     w_body_c = model.forward_net(canon_body)
-    target = model.body_weights[batch.body_idx]
     terms = {
         "body": L.body_loss(w_body_s, target) + L.body_loss(w_body_c, target),
         "scan_prior": L.scan_prior_loss(w_s, batch.nearest_weights),
@@ -203,7 +214,8 @@ def loss_terms(model: SkinningModel, batch: Batch, stage: str, cfg: SkinningConf
             terms["position_cycle"] = L.position_cycle_loss(reposed, batch.points)
             terms["sparsity"] = terms["sparsity"] + L.sparsity_loss(w_c)
         b, t = batch.corners.shape[:2]
-        w_corners = model.inverse_net(batch.corners.reshape(b, t * 3, 3), batch.box, code)
+        w_corners = model.inverse_net(batch.corners.reshape(b, t * 3, 3), batch.box, code,
+                                      batch.corner_weights.reshape(b, t * 3, -1))
         terms["smoothness"] = L.smoothness_loss(w_corners.reshape(b, t, 3, -1), batch.keep)
     return terms
 

@@ -1,0 +1,72 @@
+"""The body's skinning weights extended to all of canonical space, as a trilinear grid.
+
+A body model only gives weights on its own vertices. Points off the body (clothing) can take
+the weights of their nearest body vertices; sampled once on a regular grid over the canonical
+box, that becomes a continuous field that is cheap to evaluate on any device and differentiable
+in the point. :class:`~scanimate.nets.skinning.ForwardSkinningNet` can learn its weights as a
+correction of this field (``SkinningNetConfig.forward_prior = "body"``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from pykdtree.kdtree import KDTree
+from torch import Tensor
+
+
+def grid_shape(box: Tensor, cell: float) -> tuple[int, int, int]:
+    """Nodes per axis (x, y, z) of a grid with spacing about ``cell`` spanning a (2, 3) box."""
+    size = (box[1] - box[0]).tolist()
+    return tuple(max(2, int(np.ceil(s / cell)) + 1) for s in size)
+
+
+def body_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float,
+                     neighbours: int = 8) -> Tensor:
+    """Body weights blended onto the nodes of a regular grid over ``box``.
+
+    Each node takes the inverse-square-distance blend of its ``neighbours`` nearest body
+    vertices' weights (rows still sum to 1).
+
+    Args:
+        vertices: (V, 3) body vertices (canonical space).
+        weights: (V, J) their skinning weights.
+        box: (2, 3) min/max corners the grid spans exactly.
+        cell: node spacing in metres (about; each axis is divided evenly).
+        neighbours: body vertices blended per node.
+
+    Returns:
+        (J, nz, ny, nx) float32 volume, the layout :func:`sample_weight_grid` reads.
+    """
+    nx, ny, nz = grid_shape(box, cell)
+    lo, hi = box[0].double().cpu().numpy(), box[1].double().cpu().numpy()
+    axes = [np.linspace(lo[i], hi[i], n) for i, n in enumerate((nx, ny, nz))]
+    nodes = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    k = min(neighbours, vertices.shape[0])
+    dist, idx = KDTree(vertices.detach().double().cpu().numpy()).query(nodes, k=k)
+    dist, idx = dist.reshape(len(nodes), k), idx.reshape(len(nodes), k).astype(np.int64)
+    blend = 1.0 / np.maximum(dist, 1e-4) ** 2
+    blend /= blend.sum(axis=1, keepdims=True)
+    table = weights.detach().double().cpu().numpy()
+    node_w = np.einsum("nk,nkj->nj", blend, table[idx])
+    vol = node_w.reshape(nx, ny, nz, -1).transpose(3, 2, 1, 0)
+    return torch.as_tensor(np.ascontiguousarray(vol), dtype=torch.float32)
+
+
+def sample_weight_grid(volume: Tensor, box: Tensor, points: Tensor) -> Tensor:
+    """Trilinear lookup of a weight grid; points outside take the nearest face's values.
+
+    Args:
+        volume: (J, nz, ny, nx) from :func:`body_weight_grid`.
+        box: (2, 3) the box the grid spans.
+        points: (..., 3).
+
+    Returns:
+        (..., J) weights; differentiable in ``points``.
+    """
+    lead = points.shape[:-1]
+    u = 2.0 * (points.reshape(1, -1, 1, 1, 3) - box[0]) / (box[1] - box[0]) - 1.0
+    out = F.grid_sample(volume[None], u.to(volume.dtype), mode="bilinear",
+                        padding_mode="border", align_corners=True)
+    return out[0, :, :, 0, 0].transpose(0, 1).reshape(*lead, volume.shape[0])
