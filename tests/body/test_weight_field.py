@@ -26,8 +26,8 @@ def test_grid_shape_covers_the_box():
 def test_grid_takes_the_nearest_body_weights_and_rows_sum_to_one():
     verts, weights = two_blobs()
     vol = body_weight_grid(verts, weights, BOX, 0.1)
-    assert vol.shape == (3, 6, 11, 21)
-    assert torch.allclose(vol.sum(0), torch.ones(6, 11, 21), atol=1e-6)
+    assert vol.shape == (21, 11, 6, 3)
+    assert torch.allclose(vol.sum(-1), torch.ones(21, 11, 6), atol=1e-6)
     pts = torch.tensor([[-0.9, 0.2, 0.1], [-0.55, 0.0, 0.0], [0.7, -0.3, 0.0], [0.95, 0.4, -0.2]])
     w = sample_weight_grid(vol, BOX, pts)
     assert w.shape == (4, 3)
@@ -38,8 +38,8 @@ def test_grid_takes_the_nearest_body_weights_and_rows_sum_to_one():
 
 def test_lookup_is_trilinear_and_clamps_outside():
     vol = torch.zeros(2, 2, 2, 2)
-    vol[0, :, :, 1] = 1.0  # joint 0 grows along x from 0 at x = lo to 1 at x = hi
-    vol[1] = 1.0 - vol[0]
+    vol[1, :, :, 0] = 1.0  # joint 0 grows along x from 0 at x = lo to 1 at x = hi
+    vol[..., 1] = 1.0 - vol[..., 0]
     pts = torch.tensor([[-1.0, 0.0, 0.0], [-0.5, 0.3, 0.1], [0.0, 0.0, 0.0], [1.0, -0.5, 0.25],
                         [3.0, 0.0, 0.0], [-7.0, 2.0, 2.0]])
     w = sample_weight_grid(vol, BOX, pts)
@@ -50,8 +50,8 @@ def test_lookup_is_trilinear_and_clamps_outside():
 
 def test_lookup_is_differentiable_in_the_points():
     vol = torch.zeros(2, 2, 2, 2)
-    vol[0, :, :, 1] = 1.0
-    vol[1] = 1.0 - vol[0]
+    vol[1, :, :, 0] = 1.0
+    vol[..., 1] = 1.0 - vol[..., 0]
     x = torch.tensor([[0.1, 0.0, 0.0]], requires_grad=True)
     sample_weight_grid(vol, BOX, x)[0, 0].backward()
     # d w0 / dx = 1 / box width = 0.5; nothing along y or z

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from pykdtree.kdtree import KDTree
 from torch import Tensor
 
@@ -37,7 +36,7 @@ def body_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float
         neighbours: body vertices blended per node.
 
     Returns:
-        (J, nz, ny, nx) float32 volume, the layout :func:`sample_weight_grid` reads.
+        (nx, ny, nz, J) float32 node weights, the layout :func:`sample_weight_grid` reads.
     """
     nx, ny, nz = grid_shape(box, cell)
     lo, hi = box[0].double().cpu().numpy(), box[1].double().cpu().numpy()
@@ -50,15 +49,17 @@ def body_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float
     blend /= blend.sum(axis=1, keepdims=True)
     table = weights.detach().double().cpu().numpy()
     node_w = np.einsum("nk,nkj->nj", blend, table[idx])
-    vol = node_w.reshape(nx, ny, nz, -1).transpose(3, 2, 1, 0)
-    return torch.as_tensor(np.ascontiguousarray(vol), dtype=torch.float32)
+    return torch.as_tensor(node_w.reshape(nx, ny, nz, -1), dtype=torch.float32)
 
 
-def sample_weight_grid(volume: Tensor, box: Tensor, points: Tensor) -> Tensor:
+def sample_weight_grid(grid: Tensor, box: Tensor, points: Tensor) -> Tensor:
     """Trilinear lookup of a weight grid; points outside take the nearest face's values.
 
+    A gather of the 8 corner rows, not ``grid_sample``: on the CPU it is about 2x faster, and
+    4x with the gradient in the points (no gradient buffer the size of the grid).
+
     Args:
-        volume: (J, nz, ny, nx) from :func:`body_weight_grid`.
+        grid: (nx, ny, nz, J) from :func:`body_weight_grid`.
         box: (2, 3) the box the grid spans.
         points: (..., 3).
 
@@ -66,7 +67,20 @@ def sample_weight_grid(volume: Tensor, box: Tensor, points: Tensor) -> Tensor:
         (..., J) weights; differentiable in ``points``.
     """
     lead = points.shape[:-1]
-    u = 2.0 * (points.reshape(1, -1, 1, 1, 3) - box[0]) / (box[1] - box[0]) - 1.0
-    out = F.grid_sample(volume[None], u.to(volume.dtype), mode="bilinear",
-                        padding_mode="border", align_corners=True)
-    return out[0, :, :, 0, 0].transpose(0, 1).reshape(*lead, volume.shape[0])
+    nx, ny, nz, num = grid.shape
+    rows = grid.reshape(-1, num)
+    top = torch.tensor([nx - 1, ny - 1, nz - 1], dtype=points.dtype, device=points.device)
+    u = ((points.reshape(-1, 3) - box[0]) / (box[1] - box[0])).clamp(0.0, 1.0) * top
+    corner = torch.minimum(u.detach().floor(), top - 1)
+    frac = u - corner
+    corner = corner.long()
+    base = (corner[:, 0] * ny + corner[:, 1]) * nz + corner[:, 2]
+    out = points.new_zeros(base.shape[0], num)
+    for dx in (0, 1):
+        wx = frac[:, 0] if dx else 1.0 - frac[:, 0]
+        for dy in (0, 1):
+            wxy = wx * (frac[:, 1] if dy else 1.0 - frac[:, 1])
+            for dz in (0, 1):
+                w = wxy * (frac[:, 2] if dz else 1.0 - frac[:, 2])
+                out = out + w[:, None] * rows[base + (dx * ny + dy) * nz + dz]
+    return out.reshape(*lead, num)
