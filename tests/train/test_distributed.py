@@ -17,7 +17,11 @@ from scanimate.train.skinning import train_stage
 
 OVERRIDES = ["skinning.net.widths=[32,32,32]", "skinning.scan_points=300",
              "skinning.body_points=300", "skinning.smooth_triangles=100",
-             "skinning.batch_frames=4", "skinning.pretrain.epochs=3", "skinning.joint.epochs=2"]
+             "skinning.batch_frames=4", "skinning.pretrain.epochs=3", "skinning.joint.epochs=2",
+             # the paper's nets: the fast preset's prior nets start at their priors, where
+             # g^s's gradients are near zero and Adam's normalised steps amplify float noise
+             # (sums of gradients in another order) to 2e-4 relative in the weights
+             "skinning.net.forward_prior=none", "skinning.net.inverse_prior=none"]
 
 
 def _train(subject_dir):
