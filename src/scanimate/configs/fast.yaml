@@ -9,7 +9,9 @@ skinning:
     # (the paper's nets predict them outright): g^c of the body weights on a 2 cm grid over the
     # canonical box, g^s of the nearest posed body vertex's (E_S's target). Default subject,
     # 12 scans scored: canonicalisation error 1.50 / 3.46 mm (mean / p95) -> 0.96 / 2.43 mm,
-    # against 1.01 / 2.62 mm for the nearest-body baseline.
+    # against 1.01 / 2.62 mm for the nearest-body baseline; the untrained priors alone score
+    # 0.92 / 2.31 mm (scripts/bench_skinning.py). Demo D_s2m at 128: interp 1.61 -> 1.51 mm,
+    # extrap 1.96 -> 1.71 mm.
     forward_prior: body
     inverse_prior: body
   batch_frames: 2
