@@ -144,6 +144,5 @@ def refine_weights(x: Tensor, weights: Tensor, transforms: Tensor, forward_fn,
 def nearest_body_weights_fn(body_weights: Tensor, scan: PosedScan):
     """Baseline without learning: each point takes its nearest posed body vertex's weights."""
     def fn(x: Tensor) -> Tensor:
-        idx = torch.as_tensor(scan.nearest_body(x[0].numpy()))
-        return body_weights[idx][None]
+        return scan.nearest_body_weights(body_weights, x[0])[None]
     return fn

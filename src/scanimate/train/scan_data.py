@@ -62,6 +62,12 @@ class PosedScan:
         _, idx = self._tree.query(np.asarray(points, dtype=np.float64), k=1)
         return idx.astype(np.int64)
 
+    def nearest_body_weights(self, body_weights: Tensor, points: Tensor) -> Tensor:
+        """(M, J) rows of ``body_weights`` (V, J) at the nearest posed body vertex of (M, 3)
+        points, on ``body_weights``' device: E_S's target, g^s's prior, the baseline."""
+        idx = torch.as_tensor(self.nearest_body(points.detach().cpu().numpy()))
+        return body_weights[idx.to(body_weights.device)]
+
     def vertex_nearest_body(self) -> Tensor:
         """(N,) int64 nearest posed body vertex of each scan vertex (computed once)."""
         if self._vertex_nearest is None:

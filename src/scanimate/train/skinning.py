@@ -126,8 +126,7 @@ class SkinningModel(nn.Module):
         body vertex's), or None when g^s has no prior."""
         if not self.inverse_net.uses_prior:
             return None
-        idx = torch.as_tensor(scan.nearest_body(x[0].detach().cpu().numpy()))
-        return self.body_weights[idx.to(self.body_weights.device)][None]
+        return scan.nearest_body_weights(self.body_weights, x[0])[None]
 
     def forward_weights(self, x: Tensor, chunk: int = 65536) -> Tensor:
         """g^c at (B, N, 3) canonical points, evaluated in chunks."""
@@ -148,11 +147,11 @@ class Batch:
     body_idx: Tensor  # (Vb,) body vertices used
     body_posed: Tensor  # (B, Vb, 3)
     corners: Tensor  # (B, T, 3, 3)
-    corner_weights: Tensor  # (B, T, 3, 24) nearest posed body weights of the corners
+    corner_weights: Tensor | None  # (B, T, 3, 24) their nearest body weights (g^s's prior)
     keep: Tensor  # (B, T) smoothness mask
 
     def to(self, device: torch.device) -> Batch:
-        return Batch(**{k: v.to(device) for k, v in self.__dict__.items()})
+        return Batch(**{k: None if v is None else v.to(device) for k, v in self.__dict__.items()})
 
 
 def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig,
@@ -171,10 +170,11 @@ def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig
         generator = seeded_generator(seed, iteration, s.index, 1)
         p, _ = sample_surface(s, cfg.scan_points, generator)
         pts.append(p)
-        near.append(weights[torch.as_tensor(s.nearest_body(p.numpy()))])
+        near.append(s.nearest_body_weights(weights, p))
         tri = torch.randint(0, s.faces.shape[0], (cfg.smooth_triangles,), generator=generator)
         corners.append(s.vertices[s.faces[tri]])
-        corner_w.append(weights[s.vertex_nearest_body()[s.faces[tri]]])
+        if model.inverse_net.uses_prior:
+            corner_w.append(weights[s.vertex_nearest_body()[s.faces[tri]]])
         keep.append(~s.concave_faces[tri] if cfg.concave_exclusion else
                     torch.ones(cfg.smooth_triangles, dtype=torch.bool))
     return Batch(
@@ -184,7 +184,8 @@ def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig
         transforms=torch.stack([s.transforms for s in scans]),
         points=torch.stack(pts), nearest_weights=torch.stack(near), body_idx=body_idx,
         body_posed=torch.stack([s.body_vertices[body_idx] for s in scans]),
-        corners=torch.stack(corners), corner_weights=torch.stack(corner_w),
+        corners=torch.stack(corners),
+        corner_weights=torch.stack(corner_w) if corner_w else None,
         keep=torch.stack(keep),
     )
 
@@ -214,8 +215,8 @@ def loss_terms(model: SkinningModel, batch: Batch, stage: str, cfg: SkinningConf
             terms["position_cycle"] = L.position_cycle_loss(reposed, batch.points)
             terms["sparsity"] = terms["sparsity"] + L.sparsity_loss(w_c)
         b, t = batch.corners.shape[:2]
-        w_corners = model.inverse_net(batch.corners.reshape(b, t * 3, 3), batch.box, code,
-                                      batch.corner_weights.reshape(b, t * 3, -1))
+        prior = None if batch.corner_weights is None else batch.corner_weights.reshape(b, t * 3, -1)
+        w_corners = model.inverse_net(batch.corners.reshape(b, t * 3, 3), batch.box, code, prior)
         terms["smoothness"] = L.smoothness_loss(w_corners.reshape(b, t, 3, -1), batch.keep)
     return terms
 
