@@ -51,7 +51,7 @@ class ExtractStats:
     @property
     def dense_evaluations(self) -> int:
         """Evaluations of a dense grid at the same resolution."""
-        return int(np.prod(np.broadcast_to(np.asarray(self.resolution) + 1, 3)))
+        return int(np.prod(_node_shape(_cells_per_axis(self.resolution))))
 
     @property
     def fraction(self) -> float:
