@@ -1,3 +1,4 @@
+import pytest
 import torch
 
 from scanimate.body.skeleton import HAND_FOOT_JOINTS, JOINT_INDEX
@@ -50,3 +51,79 @@ def test_replace_hands_feet_swaps_exactly_the_region_triangles():
     assert torch.all(body_part[..., 0] >= 4.0) and torch.all(body_part[..., 2] == 0.0)
     assert torch.allclose(out.areas.sum(), scan.areas[scan_cent[:, 0] < 3.5].sum() + 2.0)
     assert out.features.shape == (23, 4)
+
+
+class _UniformWeights(torch.nn.Module):
+    """A stand-in g^c: the same weights everywhere."""
+
+    def forward(self, x):
+        return torch.full((*x.shape[:-1], 24), 1.0 / 24)
+
+
+def _sphere_body(radius: float = 0.3):
+    import trimesh
+
+    s = trimesh.creation.icosphere(subdivisions=3, radius=radius)
+    return torch.as_tensor(s.vertices, dtype=torch.float32), torch.as_tensor(s.faces)
+
+
+def _small_geometry_config(prior: str):
+    from scanimate.nets.sdf import SDFNetConfig
+    from scanimate.train.geometry import GeometryConfig
+
+    return GeometryConfig(net=SDFNetConfig(widths=(64, 64, 64), skip_layer=2, skip_reduce=False,
+                                           num_freqs=2, init_radius=0.5),
+                          prior=prior, lr=0.003, lr_milestones=())
+
+
+def test_body_prior_starts_at_the_bodys_signed_distance():
+    from scanimate.train.geometry import GeometryModel
+
+    torch.manual_seed(0)
+    v, f = _sphere_body()
+    model = GeometryModel(v, _small_geometry_config("body"), f)
+    x = torch.rand(1, 500, 3) * 1.2 - 0.6
+    d = model.sdf(x, torch.zeros(1, 23, 4), _UniformWeights())
+    expected = x.norm(dim=-1) - 0.3
+    assert (d - expected).abs().max() < 0.004  # the icosphere's facets, and a ~1e-4 net output
+    # the gradient of the normalised field is the body's unit direction plus a small net part
+    _, grad = model.normalized_gradient(model.normalize(x), model.condition(
+        x, torch.zeros(1, 23, 4), _UniformWeights()))
+    assert ((grad.norm(dim=-1) - 1).abs() < 0.05).all()
+    # without the prior the same net starts as the configured sphere instead
+    plain = GeometryModel(v, _small_geometry_config("none"))
+    assert plain.body_distance is None
+    with pytest.raises(ValueError, match="faces"):
+        GeometryModel(v, _small_geometry_config("body"))
+    with pytest.raises(ValueError, match="prior"):
+        GeometryModel(v, _small_geometry_config("bones"), f)
+
+
+def test_body_prior_learns_the_offset_of_a_larger_surface():
+    from scanimate.train.geometry import GeometryModel, geometry_losses, total_geometry_loss
+
+    torch.manual_seed(0)
+    v, f = _sphere_body(0.3)
+    cfg = _small_geometry_config("body")
+    model = GeometryModel(v, cfg, f)
+    opt = torch.optim.Adam(model.sdf_net.parameters(), lr=cfg.lr)
+    g = torch.Generator().manual_seed(0)
+    feats = torch.zeros(1, 23, 4)
+    fnet = _UniformWeights()
+    probe = torch.nn.functional.normalize(torch.randn(1, 200, 3, generator=g), dim=-1)
+    first = None
+    for _ in range(150):
+        n = torch.nn.functional.normalize(torch.randn(1, 400, 3, generator=g), dim=-1)
+        surface = 0.33 * n  # the "clothing": 3 cm outside the body
+        box = torch.rand(1, 100, 3, generator=g) * 1.4 - 0.7
+        near = surface + 0.05 * torch.randn(1, 400, 3, generator=g)
+        terms = geometry_losses(model, fnet, surface, n, box, near, feats)
+        loss = total_geometry_loss(terms, cfg)
+        first = first if first is not None else terms["surface"].item()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert terms["surface"].item() < 0.3 * first
+    with torch.no_grad():
+        on_clothing = model.sdf(0.33 * probe, feats, fnet)
+    assert on_clothing.abs().mean() < 0.005  # started at 0.03

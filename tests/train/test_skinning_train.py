@@ -83,6 +83,34 @@ def test_nets_with_body_priors_learn_their_corrections(tiny):
         cfg.skinning.net.forward_prior = cfg.skinning.net.inverse_prior = "none"
 
 
+def test_cycle_can_train_the_inverse_net_alone(tiny):
+    from scanimate.train.skinning import loss_terms, make_batch
+
+    cfg, subject, scans = tiny
+    torch.manual_seed(0)
+    model = build_skinning_model(subject, cfg, len(scans))
+    batch = make_batch(scans[:2], model, cfg.skinning, seed=0, iteration=0)
+
+    def cycle_grads(trains_forward):
+        cfg.skinning.cycle_trains_forward = trains_forward
+        model.zero_grad()
+        terms = loss_terms(model, batch, "joint", cfg.skinning)
+        (terms["weight_cycle"] + terms["position_cycle"]).backward()
+        norm = lambda net: sum(float(p.grad.abs().sum()) for p in net.parameters()  # noqa: E731
+                               if p.grad is not None)
+        return norm(model.forward_net), norm(model.inverse_net), terms
+
+    try:
+        fwd_both, inv_both, terms_both = cycle_grads(True)
+        fwd_held, inv_held, terms_held = cycle_grads(False)
+    finally:
+        cfg.skinning.cycle_trains_forward = True
+    assert fwd_both > 0 and inv_both > 0
+    assert fwd_held == 0 and inv_held > 0
+    # the same values: only where the gradients go changes
+    assert terms_held["position_cycle"].item() == pytest.approx(terms_both["position_cycle"].item())
+
+
 def test_same_seed_same_result(tiny):
     cfg, subject, scans = tiny
     _, a = _run("pretrain", cfg, subject, scans, epochs=3)

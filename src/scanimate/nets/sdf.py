@@ -66,6 +66,9 @@ class SDFNetConfig:
     """IGR/SAL sphere initialisation; False keeps PyTorch's default init."""
     use_weight_norm: bool = True
     """Weight-normalise every linear layer (after the initialisation)."""
+    zero_output: bool = False
+    """Start the output near 0 instead of a sphere (last layer ~N(0, 1e-4), zero bias): for a
+    net that learns a correction of a prior signed distance (``geometry.prior``)."""
 
 
 def _init_hidden(layer: nn.Linear, active_inputs: slice | None = None) -> None:
@@ -112,6 +115,10 @@ class SDFNet(nn.Module):
             prev = width
         if cfg.geometric_init:
             self._geometric_init(layers, cfg.init_radius)
+        if cfg.zero_output:
+            with torch.no_grad():
+                nn.init.normal_(layers[-1].weight, 0.0, 1e-4)
+                layers[-1].bias.zero_()
         if cfg.use_weight_norm:
             layers = [weight_norm(layer) for layer in layers]
         self.layers = nn.ModuleList(layers)

@@ -9,13 +9,14 @@ Units: the SDF works in normalised coordinates x_n = (x - centre) / scale with o
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
 from torch import Tensor, nn
 
 from scanimate.body.skeleton import HAND_FOOT_JOINTS
+from scanimate.mesh.distance import MeshDistance
 from scanimate.nets.pose_encoding import (
     GlobalPoseEncoding,
     LocalPoseEncoding,
@@ -57,6 +58,10 @@ class GeometryConfig:
     lr_gamma: float = 0.1
     box_margin: float = 0.15
     """The canonical box is the canonical body's box grown by this fraction per side."""
+    prior: str = "none"
+    """"none" (paper): f learns the whole surface from its initial sphere. "body" (impl): f is
+    the minimal canonical body's signed distance plus a learned correction that starts at 0
+    (:mod:`scanimate.mesh.distance`), so the hands, feet and face start exact."""
     replace_hands_feet: bool = False
     """METHOD.md section 3, optional (impl): the canonical scans' hands and feet, which
     scanners capture badly, are swapped for the minimal body's before sampling."""
@@ -162,12 +167,24 @@ class GeometryModel(nn.Module):
     Args:
         canonical_body: (V, 3) canonical body (defines the box).
         cfg: settings.
+        body_faces: (F, 3) the body's triangles; needed when ``cfg.prior == "body"``.
     """
 
-    def __init__(self, canonical_body: Tensor, cfg: GeometryConfig | None = None):
+    def __init__(self, canonical_body: Tensor, cfg: GeometryConfig | None = None,
+                 body_faces: Tensor | np.ndarray | None = None):
         super().__init__()
         cfg = cfg or GeometryConfig()
         self.cfg = cfg
+        if cfg.prior not in ("none", "body"):
+            raise ValueError(f"geometry.prior must be 'none' or 'body', got {cfg.prior!r}")
+        self.body_distance = None
+        net_cfg = cfg.net
+        if cfg.prior == "body":
+            if body_faces is None:
+                raise ValueError("geometry.prior 'body' needs the body's faces")
+            # rebuilt from the body at construction, not saved in the state dict
+            self.body_distance = MeshDistance(canonical_body, body_faces)
+            net_cfg = replace(cfg.net, zero_output=True)
         lo, hi = canonical_body.amin(0), canonical_body.amax(0)
         size = hi - lo
         lo, hi = lo - cfg.box_margin * size, hi + cfg.box_margin * size
@@ -181,10 +198,27 @@ class GeometryModel(nn.Module):
         else:
             raise ValueError(f"pose_encoding must be 'local' or 'global', "
                              f"got {cfg.pose_encoding!r}")
-        self.sdf_net = SDFNet(cfg.net)
+        self.sdf_net = SDFNet(net_cfg)
 
     def normalize(self, x: Tensor) -> Tensor:
         return (x - self.centre) / self.scale
+
+    def normalized_sdf(self, x_n: Tensor, cond: Tensor) -> tuple[Tensor, Tensor]:
+        """f in normalised units at (B, N, 3) normalised points: (B, N, 1), and the (B, N, H)
+        feature; the body's distance is added when the model has the body prior."""
+        f, h = self.sdf_net(x_n, cond)
+        if self.body_distance is not None:
+            f = f + self.body_distance(self.centre + self.scale * x_n)[..., None] / self.scale
+        return f, h
+
+    def normalized_gradient(self, x_n: Tensor, cond: Tensor, create_graph: bool = True
+                            ) -> tuple[Tensor, Tensor]:
+        """f (B, N, 1) and df/dx_n (B, N, 3) in normalised units, ``cond`` held fixed."""
+        with torch.enable_grad():
+            x_n = x_n.detach().requires_grad_(True)
+            f, _ = self.normalized_sdf(x_n, cond)
+            (grad,) = torch.autograd.grad(f, x_n, torch.ones_like(f), create_graph=create_graph)
+        return f, grad
 
     def condition(self, x: Tensor, features: Tensor, forward_net: nn.Module) -> Tensor:
         """(B, N, 92) pose encoding of canonical points (B, N, 3) for (B, 23, 4) features."""
@@ -195,13 +229,13 @@ class GeometryModel(nn.Module):
     def sdf(self, x: Tensor, features: Tensor, forward_net: nn.Module) -> Tensor:
         """Signed distance in metres at (B, N, 3) canonical points -> (B, N)."""
         cond = self.condition(x, features, forward_net)
-        return self.sdf_net.sdf(self.normalize(x), cond) * self.scale
+        return self.normalized_sdf(self.normalize(x), cond)[0][..., 0] * self.scale
 
     def sdf_with_feature(self, x: Tensor, features: Tensor, forward_net: nn.Module
                          ) -> tuple[Tensor, Tensor]:
         """(B, N) metres and the (B, N, H) second-to-last activation (for the colour net)."""
         cond = self.condition(x, features, forward_net)
-        f, h = self.sdf_net(self.normalize(x), cond)
+        f, h = self.normalized_sdf(self.normalize(x), cond)
         return f[..., 0] * self.scale, h
 
 
@@ -218,7 +252,7 @@ def geometry_losses(model: GeometryModel, forward_net: nn.Module, surface: Tenso
     cfg = model.cfg
     pts = torch.cat([surface, box_pts, perturbed], dim=1)
     cond = model.condition(pts, features, forward_net)  # held fixed: partial derivative in x
-    f, grad = model.sdf_net.gradient(model.normalize(pts), cond, create_graph=True)
+    f, grad = model.normalized_gradient(model.normalize(pts), cond, create_graph=True)
     f = f[..., 0]
     ns, nb = surface.shape[1], box_pts.shape[1]
     f_s, g_s = f[:, :ns], grad[:, :ns]

@@ -255,7 +255,7 @@ def read_canonical_scans(run_dir: Path, subject: Subject):
 def build_geometry_model(subject: Subject, cfg: C.RunConfig):
     from scanimate.train.geometry import GeometryModel
 
-    return GeometryModel(subject.canonical_body(), cfg.geometry)
+    return GeometryModel(subject.canonical_body(), cfg.geometry, subject.body.faces)
 
 
 def body_samples(subject: Subject):

@@ -79,6 +79,10 @@ class SkinningConfig:
     """Ablation switch: False applies E_Sm on concave triangles too."""
     cycle: bool = True
     """Ablation switch: False turns both cycle terms off in stage 2."""
+    cycle_trains_forward: bool = True
+    """True (paper): the cycle terms (and the sparsity of g^c(x_c)) train both nets. False
+    (impl): they train g^s only; g^c enters them with its parameters held, its input x_c
+    still differentiable, so g^s learns to agree with g^c and g^c keeps to E_B."""
     refine_iterations: int = 0
     """Canonicalisation (impl): fixed-point steps w <- g^c(invLBS(x; w)) after g^s, so the
     canonical scans satisfy the position cycle; 0 = g^s alone (paper)."""
@@ -209,7 +213,11 @@ def loss_terms(model: SkinningModel, batch: Batch, stage: str, cfg: SkinningConf
     if stage == "joint":
         if cfg.cycle:
             x_c = lbs.inverse_lbs(batch.points, w_s, batch.transforms)
-            w_c = model.forward_net(x_c)
+            if cfg.cycle_trains_forward:
+                w_c = model.forward_net(x_c)
+            else:
+                held = {n: p.detach() for n, p in model.forward_net.named_parameters()}
+                w_c = torch.func.functional_call(model.forward_net, held, (x_c,))
             reposed = lbs.lbs(x_c, w_c, batch.transforms)
             terms["weight_cycle"] = L.weight_cycle_loss(w_c, w_s)
             terms["position_cycle"] = L.position_cycle_loss(reposed, batch.points)

@@ -1,0 +1,89 @@
+"""Signed distance to a fixed closed triangle mesh, differentiable in the query points.
+
+The geometry stage can learn the clothed surface as a correction of the minimal body's signed
+distance (``geometry.prior: body``); this module gives that distance. The AABB tree is built
+once (libigl), so each query costs only the closest-point search (``igl.signed_distance``
+rebuilds its tree at every call, about 0.1 s on a 27k-face body).
+
+Sign: the side of the closest point's normal, the angle-weighted vertex normals interpolated
+there (the pseudonormal test at a vertex, its smooth blend on a face or an edge). Negative
+inside, as the SDF of :mod:`scanimate.nets.sdf`.
+
+Gradient: the distance is written ``(x - c) . n`` with the closest point ``c`` and the unit
+direction ``n = sign (x - c) / |x - c|`` held constant, so its value is the signed distance
+and its derivative in ``x`` is ``n``, the exact gradient of the distance (away from the medial
+axis). On the surface itself (``|x - c|`` below 1e-9 m) ``n`` is the interpolated normal.
+"""
+
+from __future__ import annotations
+
+import igl
+import numpy as np
+import torch
+from torch import Tensor
+
+
+class MeshDistance:
+    """Signed distance to one mesh.
+
+    Args:
+        vertices: (V, 3) vertices (metres).
+        faces: (F, 3) triangles, closed and consistently oriented (normals outward).
+    """
+
+    def __init__(self, vertices: np.ndarray | Tensor, faces: np.ndarray | Tensor):
+        v = np.ascontiguousarray(_numpy(vertices), dtype=np.float64)
+        f = np.ascontiguousarray(_numpy(faces), dtype=np.int64)
+        if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or not len(f):
+            raise ValueError(f"need (V, 3) vertices and (F, 3) faces, got {v.shape}, {f.shape}")
+        self.vertices, self.faces = v, f
+        self._tree = igl.AABB()
+        self._tree.init(v, f)
+        self.vertex_normals = igl.per_vertex_normals(
+            v, f, igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE)
+
+    def closest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M, 3) points -> (M, 3) closest surface points and (M, 3) unit directions ``n``
+        (the distance's gradient: from the surface towards the point outside, away from it
+        inside)."""
+        p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        if not len(p):
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        _, face, c = self._tree.squared_distance(self.vertices, self.faces, p)
+        tri = self.vertices[self.faces[face]]  # (M, 3, 3)
+        normal = (barycentric(c, tri)[..., None] * self.vertex_normals[self.faces[face]]).sum(1)
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True).clip(1e-12)
+        offset = p - c
+        dist = np.linalg.norm(offset, axis=1)
+        sign = np.where((offset * normal).sum(1) < 0, -1.0, 1.0)
+        on_surface = dist < 1e-9
+        direction = np.where(on_surface[:, None], normal,
+                             sign[:, None] * offset / dist.clip(1e-12)[:, None])
+        return c, direction
+
+    def __call__(self, points: Tensor) -> Tensor:
+        """(..., 3) points -> (...) signed distances, differentiable in ``points``."""
+        flat = points.reshape(-1, 3)
+        c, n = self.closest(flat.detach().cpu().numpy())
+        c = torch.as_tensor(c, dtype=points.dtype, device=points.device)
+        n = torch.as_tensor(n, dtype=points.dtype, device=points.device)
+        return ((flat - c) * n).sum(-1).reshape(points.shape[:-1])
+
+
+def barycentric(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(M, 3) points in the planes of (M, 3, 3) triangles -> (M, 3) barycentric coordinates
+    (degenerate triangles get the centroid's)."""
+    a, b, c = triangles[:, 0], triangles[:, 1], triangles[:, 2]
+    e0, e1, e2 = b - a, c - a, points - a
+    d00, d01, d11 = (e0 * e0).sum(1), (e0 * e1).sum(1), (e1 * e1).sum(1)
+    d20, d21 = (e2 * e0).sum(1), (e2 * e1).sum(1)
+    denom = d00 * d11 - d01 * d01
+    ok = np.abs(denom) > 1e-30
+    safe = np.where(ok, denom, 1.0)
+    v = np.where(ok, (d11 * d20 - d01 * d21) / safe, 1.0 / 3.0)
+    w = np.where(ok, (d00 * d21 - d01 * d20) / safe, 1.0 / 3.0)
+    return np.stack([1.0 - v - w, v, w], axis=1)
+
+
+def _numpy(x: np.ndarray | Tensor) -> np.ndarray:
+    return x.detach().cpu().numpy() if isinstance(x, Tensor) else np.asarray(x)
