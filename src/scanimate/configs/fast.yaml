@@ -22,11 +22,13 @@ skinning:
   # 3/4: at this budget the paper's schedule spends half the steps at 1/10 and 1/100 of the
   # rate. Default subject, 12 scans scored (scripts/bench_skinning.py --frames 12):
   # canonicalisation error 2.42 / 7.67 mm (mean / p95) -> 1.73 / 4.59 mm, same step count.
+  # 15 + 25 epochs (was 20 + 35): canonicalisation error 0.962 / 2.431 -> 0.958 / 2.416 mm,
+  # and the two stages fit in 2 minutes on 2 cores
   pretrain:
-    epochs: 20
+    epochs: 15
     lr_milestones: [0.9]
   joint:
-    epochs: 35
+    epochs: 25
     lr_milestones: [0.9]
   # Canonicalise with g^s, then 2 fixed-point steps w <- g^c(invLBS(x; w)) (METHOD.md uses g^s
   # alone). Default subject, 12 scans scored: canonicalisation error 1.73 / 4.59 mm ->
@@ -34,6 +36,11 @@ skinning:
   # extrap 2.61 -> 2.29 mm; canonicalising 60 scans takes about 15 s more.
   refine_iterations: 2
 geometry:
+  # f is the minimal canonical body's signed distance plus a learned correction that starts
+  # at 0 (the paper's f starts as a sphere and learns the whole surface): the hands, feet and
+  # face, which this small net cannot resolve, start exact. Default subject, 4 frames per
+  # split at 128 (scanimate eval): D_s2m interp 1.51 -> 0.59 mm, extrap 1.71 -> 0.59 mm.
+  prior: body
   net:
     widths: [128, 128, 128, 128, 128]
     skip_layer: 3
