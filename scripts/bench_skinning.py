@@ -1,6 +1,6 @@
 """Skinning figures against ground truth: learned fields vs the nearest-body baseline, and the
 ablations (the body priors alone, no body priors, pose-regression inverse net, no cycle losses,
-smoothness without concave exclusion).
+smoothness without concave exclusion, cycle terms that train g^s only).
 
     python scripts/bench_skinning.py --subject out/bench/subject --out out/bench/skinning.json
 
@@ -26,6 +26,8 @@ VARIANTS = {
     "no body priors": ["skinning.net.forward_prior=none", "skinning.net.inverse_prior=none"],
     "pose regression": ["skinning.net.inverse_mode=pose"],
     "no cycle losses": ["skinning.cycle=false"],
+    # the cycle terms train g^s only; g^c keeps to E_B
+    "cycle trains g^s only": ["skinning.cycle_trains_forward=false"],
     "no concave exclusion": ["skinning.concave_exclusion=false"],
 }
 

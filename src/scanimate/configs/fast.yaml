@@ -39,7 +39,9 @@ geometry:
   # f is the minimal canonical body's signed distance plus a learned correction that starts
   # at 0 (the paper's f starts as a sphere and learns the whole surface): the hands, feet and
   # face, which this small net cannot resolve, start exact. Default subject, 4 frames per
-  # split at 128 (scanimate eval): D_s2m interp 1.51 -> 0.59 mm, extrap 1.71 -> 0.59 mm.
+  # split at 128 (scanimate eval): D_s2m interp 1.51 -> 0.61 mm, extrap 1.71 -> 0.61 mm
+  # (rigged scan 1.38 / 1.41 mm). The body's distance costs about 0.1 s per iteration, hence
+  # 450 iterations (600: 0.58 / 0.58 mm, but 202 s for the stage on 2 cores).
   prior: body
   net:
     widths: [128, 128, 128, 128, 128]
@@ -47,7 +49,7 @@ geometry:
     skip_reduce: false
     num_freqs: 8
     init_radius: 0.5
-  iterations: 600
+  iterations: 450
   batch_frames: 2
   surface_points: 2000
   box_points: 500
