@@ -113,23 +113,47 @@ def test_no_surface_gives_empty_mesh_and_bad_arguments_raise():
     assert empty_v.shape == (0, 3)
 
 
-def test_largest_component_drops_a_floating_piece():
+def test_drop_floating_pieces_keeps_the_largest_piece():
     import trimesh
 
-    from scanimate.mesh.extract import largest_component
+    from scanimate.mesh.extract import drop_floating_pieces
 
     big = trimesh.creation.icosphere(subdivisions=3, radius=0.5)
     small = trimesh.creation.icosphere(subdivisions=1, radius=0.05)
     verts = np.concatenate([np.asarray(small.vertices) + 2.0, np.asarray(big.vertices)])
     faces = np.concatenate([np.asarray(small.faces),
                             np.asarray(big.faces) + len(small.vertices)])
-    v, f = largest_component(verts, faces)
+    v, f = drop_floating_pieces(verts, faces)
     assert len(f) == len(big.faces) and len(v) == len(big.vertices)
     assert np.allclose(v, big.vertices) and np.array_equal(f, big.faces)
     kept = trimesh.Trimesh(v, f, process=False)
     assert kept.is_watertight
-    empty_v, empty_f = largest_component(np.zeros((0, 3)), np.zeros((0, 3), np.int64))
+    empty_v, empty_f = drop_floating_pieces(np.zeros((0, 3)), np.zeros((0, 3), np.int64))
     assert len(empty_f) == 0
+
+
+def test_drop_floating_pieces_keeps_a_cavity_inside_the_surface():
+    import trimesh
+
+    from scanimate.mesh.extract import drop_floating_pieces
+
+    big = trimesh.creation.icosphere(subdivisions=3, radius=0.5)
+    cavity = trimesh.creation.icosphere(subdivisions=1, radius=0.1)  # inside, normals inward
+    blob = trimesh.creation.icosphere(subdivisions=1, radius=0.05)  # outside, normals outward
+    parts = [(np.asarray(big.vertices), np.asarray(big.faces)),
+             (np.asarray(cavity.vertices) + [0.2, 0, 0], np.asarray(cavity.faces)[:, ::-1]),
+             (np.asarray(blob.vertices) + 2.0, np.asarray(blob.faces))]
+    verts, faces, offset = [], [], 0
+    for pv, pf in parts:
+        verts.append(pv)
+        faces.append(pf + offset)
+        offset += len(pv)
+    v, f = drop_floating_pieces(np.concatenate(verts), np.concatenate(faces))
+    assert len(f) == len(big.faces) + len(cavity.faces)
+    kept = trimesh.Trimesh(v, f, process=False)
+    assert kept.is_watertight
+    assert kept.volume == pytest.approx(big.volume - cavity.volume)
+    assert v[:, 0].max() < 1.0  # the blob at x = 2 is gone
 
 
 @pytest.mark.parametrize("scale", [1.0, 2.5])

@@ -18,8 +18,8 @@ from scanimate.errors import InputError
 from scanimate.mesh.extract import (
     ExtractStats,
     cubic_cells,
+    drop_floating_pieces,
     extract_mesh,
-    largest_component,
     project_to_level_set,
 )
 from scanimate.nets.pose_encoding import joint_rotation_features
@@ -117,21 +117,22 @@ class Avatar:
 
     @torch.no_grad()
     def canonical_mesh(self, pose: np.ndarray, resolution: int = 128, coarse: int = 32,
-                       largest_only: bool = True, project_steps: int = 1):
+                       drop_floating: bool = True, project_steps: int = 1):
         """Zero level set of f(., p(theta)) in the canonical box: (V,3), (F,3), stats.
 
         The grid has about ``resolution``^3 cells, shaped as cubes (:func:`cubic_cells`), and
         is refined from a coarse one of about ``coarse``^3.
-        ``largest_only`` keeps the connected piece with the most triangles, dropping the small
-        sheets an under-trained SDF leaves in empty space (the body is one closed piece).
+        ``drop_floating`` keeps the connected piece with the most triangles and the cavities
+        inside it, dropping the small pieces an under-trained SDF leaves in empty space (the
+        body is one closed piece; :func:`scanimate.mesh.extract.drop_floating_pieces`).
         ``project_steps`` Newton steps then move the marching-cubes vertices onto the zero level
         set (at most half a cell each)."""
         fn = self.sdf_function(pose)
         cells, coarse_cells = cubic_cells(self.box, resolution, coarse)
         verts, faces, stats = extract_mesh(fn, self.box, resolution=cells, coarse=coarse_cells,
                                            torch_input=True)
-        if largest_only:
-            verts, faces = largest_component(verts, faces)
+        if drop_floating:
+            verts, faces = drop_floating_pieces(verts, faces)
         if project_steps > 0 and len(verts):
             half_cell = 0.5 * float(np.min((self.box[1] - self.box[0]) / np.asarray(cells)))
             verts = project_to_level_set(verts, fn, project_steps, max_step=half_cell)

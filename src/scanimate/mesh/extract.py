@@ -331,15 +331,21 @@ def project_to_level_set(
     return x.numpy().astype(np.float64)
 
 
-def largest_component(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Keep the connected piece of a mesh with the most triangles (drops the small floating
-    sheets an under-trained SDF leaves in empty space); vertices are re-indexed.
+def drop_floating_pieces(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Keep the connected piece of a mesh with the most triangles and the cavities inside
+    it; drop the floating pieces an under-trained SDF leaves in empty space. Vertices are
+    re-indexed.
+
+    Marching cubes orients every closed piece with its normals towards positive f (outside),
+    so a piece that bounds empty space inside the surface (a cavity, such as a mouth pocket
+    whose opening the grid no longer resolves) has a negative signed volume and a floating
+    piece a positive one.
 
     Args:
         vertices: (V, 3); faces: (F, 3) int.
 
     Returns:
-        vertices (V', 3) and faces (F', 3) of that piece (the inputs when F = 0).
+        vertices (V', 3) and faces (F', 3) of the kept pieces (the inputs when F = 0).
     """
     from scanimate.mesh.topology import compact, face_components
 
@@ -347,5 +353,10 @@ def largest_component(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarr
     if len(faces) == 0:
         return vertices, faces
     labels = face_components(faces, len(vertices))
-    kept, used = compact(faces[labels == np.bincount(labels).argmax()], len(vertices))
+    v = np.asarray(vertices, dtype=np.float64)[faces]  # (F, 3, 3)
+    signed = np.einsum("fi,fi->f", v[:, 0], np.cross(v[:, 1], v[:, 2])) / 6.0
+    volume = np.bincount(labels, weights=signed)
+    keep = volume < 0
+    keep[np.bincount(labels).argmax()] = True
+    kept, used = compact(faces[keep[labels]], len(vertices))
     return vertices[used], kept
