@@ -50,8 +50,9 @@ class MeshDistance:
         if not len(p):
             return np.zeros((0, 3)), np.zeros((0, 3))
         _, face, c = self._tree.squared_distance(self.vertices, self.faces, p)
-        tri = self.vertices[self.faces[face]]  # (M, 3, 3)
-        normal = (barycentric(c, tri)[..., None] * self.vertex_normals[self.faces[face]]).sum(1)
+        corners = self.faces[face]  # (M, 3)
+        bary = barycentric(c, self.vertices[corners])
+        normal = (bary[..., None] * self.vertex_normals[corners]).sum(1)
         normal /= np.linalg.norm(normal, axis=1, keepdims=True).clip(1e-12)
         offset = p - c
         dist = np.linalg.norm(offset, axis=1)

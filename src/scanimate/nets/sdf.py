@@ -218,9 +218,17 @@ class SDFNet(nn.Module):
         Returns:
             sdf (B, N, 1); grad (B, N, 3) = df/dx in normalised units.
         """
-        with torch.enable_grad():
-            if not x.requires_grad:
-                x = x.detach().requires_grad_(True)
-            sdf, _ = self.forward(x, cond)
-            (grad,) = torch.autograd.grad(sdf, x, torch.ones_like(sdf), create_graph=create_graph)
-        return sdf, grad
+        return spatial_gradient(lambda p: self.forward(p, cond)[0], x, create_graph)
+
+
+def spatial_gradient(fn, x: Tensor, create_graph: bool = True) -> tuple[Tensor, Tensor]:
+    """``fn(x)`` (B, N, 1) and its gradient (B, N, 3) in the (B, N, 3) points, by autograd.
+
+    ``x`` is used as given when it already requires grad (so anything ``fn`` computes from it
+    is differentiated through), otherwise a detached copy that requires grad."""
+    with torch.enable_grad():
+        if not x.requires_grad:
+            x = x.detach().requires_grad_(True)
+        f = fn(x)
+        (grad,) = torch.autograd.grad(f, x, torch.ones_like(f), create_graph=create_graph)
+    return f, grad

@@ -52,6 +52,18 @@ class SkinningNetConfig:
     target), the MLP's last layer starting at zero."""
 
 
+def add_log_prior(logits: Tensor, prior: Tensor) -> Tensor:
+    """(..., 24) logits plus the log of (..., 24) prior weights (floored at PRIOR_FLOOR), so
+    the softmax of the sum is the prior when the logits are 0."""
+    return logits + prior.clamp_min(PRIOR_FLOOR).log()
+
+
+def _zero_last_layer(mlp: SkipMLP) -> None:
+    """Zero the output layer: a net that learns a correction starts at none."""
+    nn.init.zeros_(mlp.layers[-1].weight)
+    nn.init.zeros_(mlp.layers[-1].bias)
+
+
 class ForwardSkinningNet(nn.Module):
     """g^c: canonical point -> skinning weights.
 
@@ -76,8 +88,7 @@ class ForwardSkinningNet(nn.Module):
             grid = body_weight_grid(body_vertices, body_weights, self.box, cfg.prior_cell,
                                     cfg.prior_neighbours)
             self.register_buffer("prior_grid", grid, persistent=False)
-            nn.init.zeros_(self.mlp.layers[-1].weight)
-            nn.init.zeros_(self.mlp.layers[-1].bias)
+            _zero_last_layer(self.mlp)
         elif cfg.forward_prior == "none":
             self.prior_grid = None
         else:
@@ -91,7 +102,7 @@ class ForwardSkinningNet(nn.Module):
         """(B, N, 3) or (N, 3) canonical points -> same leading dims x 24, rows sum to 1."""
         logits = self.mlp(self.encoding(normalize_to_box(x, self.box)))
         if self.prior_grid is not None:
-            logits = logits + self.prior(x).clamp_min(PRIOR_FLOOR).log()
+            logits = add_log_prior(logits, self.prior(x))
         return torch.softmax(logits, dim=-1)
 
 
@@ -129,8 +140,7 @@ class InverseSkinningNet(nn.Module):
             raise ValueError(f"inverse_prior must be 'none' or 'body', got {cfg.inverse_prior!r}")
         self.uses_prior = cfg.inverse_prior == "body"
         if self.uses_prior:
-            nn.init.zeros_(self.mlp.layers[-1].weight)
-            nn.init.zeros_(self.mlp.layers[-1].bias)
+            _zero_last_layer(self.mlp)
 
     def codes(self, scan_index: Tensor | None = None, pose: Tensor | None = None) -> Tensor:
         """(B,) scan indices (latent mode) or (B, 72) poses (pose mode) -> (B, latent_dim)."""
@@ -163,5 +173,5 @@ class InverseSkinningNet(nn.Module):
         if self.uses_prior:
             if prior is None:
                 raise ValueError('inverse_prior "body" needs the nearest body weights')
-            logits = logits + prior.clamp_min(PRIOR_FLOOR).log()
+            logits = add_log_prior(logits, prior)
         return torch.softmax(logits, dim=-1)

@@ -22,7 +22,7 @@ from scanimate.nets.pose_encoding import (
     LocalPoseEncoding,
     joint_rotation_features,
 )
-from scanimate.nets.sdf import SDFNet, SDFNetConfig
+from scanimate.nets.sdf import SDFNet, SDFNetConfig, spatial_gradient
 from scanimate.train.loop import (
     adam_with_decays,
     iteration_rows,
@@ -214,11 +214,8 @@ class GeometryModel(nn.Module):
     def normalized_gradient(self, x_n: Tensor, cond: Tensor, create_graph: bool = True
                             ) -> tuple[Tensor, Tensor]:
         """f (B, N, 1) and df/dx_n (B, N, 3) in normalised units, ``cond`` held fixed."""
-        with torch.enable_grad():
-            x_n = x_n.detach().requires_grad_(True)
-            f, _ = self.normalized_sdf(x_n, cond)
-            (grad,) = torch.autograd.grad(f, x_n, torch.ones_like(f), create_graph=create_graph)
-        return f, grad
+        return spatial_gradient(lambda p: self.normalized_sdf(p, cond)[0], x_n.detach(),
+                                create_graph)
 
     def condition(self, x: Tensor, features: Tensor, forward_net: nn.Module) -> Tensor:
         """(B, N, 92) pose encoding of canonical points (B, N, 3) for (B, 23, 4) features."""
