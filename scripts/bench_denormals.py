@@ -24,26 +24,22 @@ import torch
 def _stage_runners(run_dir: Path, iterations: int):
     from dataclasses import replace
 
-    from scanimate.train.checkpoint import load_checkpoint
-    from scanimate.train.config import from_yaml
+    from scanimate.models.posed_scan import prepare_scans
+    from scanimate.models.trained_run import TrainedRun
     from scanimate.train.geometry import train_geometry
-    from scanimate.train.run import (
-        Subject,
-        body_samples,
-        load_geometry,
-        load_skinning,
-        read_canonical_scans,
-    )
-    from scanimate.train.scan_data import prepare_scans
+    from scanimate.train.run import body_samples, read_canonical_scans
     from scanimate.train.skinning import stage_iterations, train_stage
-    from scanimate.train.texture import TextureModel, train_texture
+    from scanimate.train.texture import train_texture
 
-    cfg = from_yaml((run_dir / "config.yaml").read_text())
-    subject = Subject.load(Path(cfg.subject), cfg)
-    skin, _ = load_skinning(run_dir, subject, cfg)
-    posed = prepare_scans(subject.frames, subject.body, cfg.skinning.concave_threshold)
-    canon = read_canonical_scans(run_dir, subject)
-    body = body_samples(subject)
+    run = TrainedRun.open(run_dir)
+    cfg = run.cfg
+    subject = run.subject()
+    space = run.canonical_space(subject)
+    skin, _ = run.load_skinning(subject, space)
+    posed = prepare_scans(subject.frames, subject.body, space.pose,
+                          cfg.skinning.concave_threshold)
+    canon = read_canonical_scans(run, subject)
+    body = body_samples(subject, space)
     per_epoch = stage_iterations(len(posed), replace(cfg.skinning.joint, epochs=1),
                                  cfg.skinning.batch_frames)
     joint = replace(cfg.skinning, joint=replace(cfg.skinning.joint,
@@ -56,15 +52,14 @@ def _stage_runners(run_dir: Path, iterations: int):
         return stage_iterations(len(posed), joint.joint, joint.batch_frames)
 
     def geometry():
-        model = load_geometry(run_dir, subject, cfg).train()
+        model = run.load_geometry(subject, space).train()
         train_geometry(model, skin.forward_net, canon, body,
                        replace(cfg.geometry, iterations=iterations), seed=cfg.seed + 2)
         return iterations
 
     def texture():
-        geo = load_geometry(run_dir, subject, cfg)
-        model = TextureModel(geo, cfg.texture)
-        model.load_state_dict(load_checkpoint(run_dir / "checkpoints" / "texture.pt")["model"])
+        geo = run.load_geometry(subject, space)
+        model = run.load_texture(geo)
         train_texture(model.train(), geo, skin.forward_net, canon,
                       replace(cfg.texture, iterations=iterations), seed=cfg.seed + 3)
         return iterations

@@ -13,7 +13,7 @@ import torch
 from scanimate.cli import main
 from scanimate.data.meshio import Mesh, read_mesh, write_mesh
 from scanimate.errors import InputError
-from scanimate.train.checkpoint import load_checkpoint, save_checkpoint
+from scanimate.models.checkpoint import load_checkpoint, save_checkpoint
 
 TINY = ["--quiet", "skinning.net.widths=[16,16,16]", "skinning.scan_points=200",
         "skinning.body_points=200", "skinning.smooth_triangles=50",

@@ -10,7 +10,7 @@ from scanimate.errors import ConfigError
 from scanimate.eval.skinning import canonicalisation_stats, weight_l1
 from scanimate.eval.skinning_command import evaluate_run
 from scanimate.eval.surface import select_frames
-from scanimate.train.canonicalize import CanonicalScan
+from scanimate.models.canonicalize import CanonicalScan
 
 
 def test_weight_l1_known_values():

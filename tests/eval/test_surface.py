@@ -129,7 +129,7 @@ def test_perfect_prediction_scores_zero(trained):
 def test_rigged_scan_reposed_to_its_own_frame_is_the_scan(trained):
     subject, avatar = trained[0], trained[1]
     frame = SubjectDataset(subject, split="train")[0]
-    rig = RiggedScan(avatar.subject.body, frame)
+    rig = RiggedScan(avatar.subject.body, frame, avatar.space.pose)
     assert 0.5 < rig.kept_area_fraction <= 1.0
     posed = rig.pose(frame.pose, frame.transl, frame.betas)
     np.testing.assert_allclose(posed.vertices, frame.scan.vertices[rig.source_index], atol=1e-4)

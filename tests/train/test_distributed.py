@@ -11,9 +11,8 @@ import torch.distributed as dist
 import torch.multiprocessing as mp
 
 from scanimate.train.config import load_config
-from scanimate.train.run import Subject, build_skinning_model
-from scanimate.train.scan_data import prepare_scans
 from scanimate.train.skinning import train_stage
+from tests.runs import skinning_setup
 
 OVERRIDES = ["skinning.net.widths=[32,32,32]", "skinning.scan_points=300",
              "skinning.body_points=300", "skinning.smooth_triangles=100",
@@ -27,9 +26,8 @@ OVERRIDES = ["skinning.net.widths=[32,32,32]", "skinning.scan_points=300",
 def _train(subject_dir):
     torch.manual_seed(0)
     cfg = load_config("fast", OVERRIDES)
-    subject = Subject.load(subject_dir, cfg)
-    scans = prepare_scans(subject.frames, subject.body)
-    model = build_skinning_model(subject, cfg, len(scans))
+    run, subject, space, scans = skinning_setup(subject_dir, cfg)
+    model = run.build_skinning(subject, space, len(scans))
     out = {}
     for stage in ("pretrain", "joint"):
         out[stage] = train_stage(model, scans, stage, cfg.skinning, seed=0)

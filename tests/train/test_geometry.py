@@ -67,9 +67,17 @@ def _sphere_body(radius: float = 0.3):
     return torch.as_tensor(s.vertices, dtype=torch.float32), torch.as_tensor(s.faces)
 
 
+def _box(v):
+    """The canonical box a run would give a body with vertices ``v``."""
+    from scanimate.config import CanonicalConfig
+    from scanimate.models.canonical import CanonicalSpace
+
+    return torch.as_tensor(CanonicalSpace.for_body(v.numpy(), CanonicalConfig()).box)
+
+
 def _small_geometry_config(prior: str):
     from scanimate.nets.sdf import SDFNetConfig
-    from scanimate.train.geometry import GeometryConfig
+    from scanimate.config import GeometryConfig
 
     return GeometryConfig(net=SDFNetConfig(widths=(64, 64, 64), skip_layer=2, skip_reduce=False,
                                            num_freqs=2, init_radius=0.5),
@@ -77,11 +85,11 @@ def _small_geometry_config(prior: str):
 
 
 def test_body_prior_starts_at_the_bodys_signed_distance():
-    from scanimate.train.geometry import GeometryModel
+    from scanimate.models.geometry import GeometryModel
 
     torch.manual_seed(0)
     v, f = _sphere_body()
-    model = GeometryModel(v, _small_geometry_config("body"), f)
+    model = GeometryModel(_box(v), _small_geometry_config("body"), v, f)
     x = torch.rand(1, 500, 3) * 1.2 - 0.6
     d = model.sdf(x, torch.zeros(1, 23, 4), _UniformWeights())
     expected = x.norm(dim=-1) - 0.3
@@ -91,21 +99,22 @@ def test_body_prior_starts_at_the_bodys_signed_distance():
         x, torch.zeros(1, 23, 4), _UniformWeights()))
     assert ((grad.norm(dim=-1) - 1).abs() < 0.05).all()
     # without the prior the same net starts as the configured sphere instead
-    plain = GeometryModel(v, _small_geometry_config("none"))
+    plain = GeometryModel(_box(v), _small_geometry_config("none"))
     assert plain.body_distance is None
     with pytest.raises(ValueError, match="faces"):
-        GeometryModel(v, _small_geometry_config("body"))
+        GeometryModel(_box(v), _small_geometry_config("body"))
     with pytest.raises(ValueError, match="prior"):
-        GeometryModel(v, _small_geometry_config("bones"), f)
+        GeometryModel(_box(v), _small_geometry_config("bones"), v, f)
 
 
 def test_body_prior_learns_the_offset_of_a_larger_surface():
-    from scanimate.train.geometry import GeometryModel, geometry_losses, total_geometry_loss
+    from scanimate.models.geometry import GeometryModel
+    from scanimate.train.geometry import geometry_losses, total_geometry_loss
 
     torch.manual_seed(0)
     v, f = _sphere_body(0.3)
     cfg = _small_geometry_config("body")
-    model = GeometryModel(v, cfg, f)
+    model = GeometryModel(_box(v), cfg, v, f)
     opt = torch.optim.Adam(model.sdf_net.parameters(), lr=cfg.lr)
     g = torch.Generator().manual_seed(0)
     feats = torch.zeros(1, 23, 4)

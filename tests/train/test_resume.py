@@ -10,7 +10,7 @@ import time
 
 import torch
 
-from scanimate.train.checkpoint import load_checkpoint
+from scanimate.models.checkpoint import load_checkpoint
 
 ARGS = ["--quiet", "--stages", "skinning,geometry", "checkpoint_every=3",
         "skinning.net.widths=[32,32,32]", "skinning.scan_points=300",

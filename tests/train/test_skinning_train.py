@@ -6,9 +6,8 @@ import torch
 
 from scanimate.cli import main
 from scanimate.train.config import load_config
-from scanimate.train.run import Subject, build_skinning_model
-from scanimate.train.scan_data import prepare_scans
 from scanimate.train.skinning import train_stage
+from tests.runs import skinning_setup
 
 
 @pytest.fixture(scope="module")
@@ -22,15 +21,15 @@ def tiny(body_subject):
                                "skinning.net.inverse_prior=none",
                                "skinning.pretrain.lr_milestones=[0.5,0.75]",
                                "skinning.joint.lr_milestones=[0.5,0.75]"])
-    subject = Subject.load(body_subject, cfg)
-    scans = prepare_scans(subject.frames, subject.body)
-    return cfg, subject, scans
+    run, subject, space, scans = skinning_setup(body_subject, cfg)
+    return cfg, (run, subject, space), scans
 
 
 def _run(stage, cfg, subject, scans, epochs, model=None):
     torch.manual_seed(0)
     getattr(cfg.skinning, stage).epochs = epochs
-    model = model or build_skinning_model(subject, cfg, len(scans))
+    run, subj, space = subject
+    model = model or run.build_skinning(subj, space, len(scans))
     history = []
     train_stage(model, scans, stage, cfg.skinning, seed=0,
                 on_step=lambda it, total, losses: history.append(losses))
@@ -59,7 +58,7 @@ def test_a_few_hundred_iterations_lower_every_active_loss(tiny):
     # E_Sm starts near its floor after pretraining (the nets are smooth), so check that it acts:
     # the same stage without it ends less smooth
     model.load_state_dict(state)
-    cfg.skinning.joint.smoothness = 0.0
+    cfg.skinning.joint.smoothness = 1e-9  # off in effect, but still computed and logged
     _, unsmoothed = _run("joint", cfg, subject, scans, epochs=70, model=model)
     cfg.skinning.joint.smoothness = 0.1
     assert _window_means(joint, "smoothness")[1] < _window_means(unsmoothed, "smoothness")[1]
@@ -88,7 +87,7 @@ def test_cycle_can_train_the_inverse_net_alone(tiny):
 
     cfg, subject, scans = tiny
     torch.manual_seed(0)
-    model = build_skinning_model(subject, cfg, len(scans))
+    model = subject[0].build_skinning(subject[1], subject[2], len(scans))
     batch = make_batch(scans[:2], model, cfg.skinning, seed=0, iteration=0)
 
     def cycle_grads(trains_forward):

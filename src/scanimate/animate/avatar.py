@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from scanimate.body import lbs, vitruvian_pose
+from scanimate.body import lbs
 from scanimate.errors import InputError
 from scanimate.mesh.extract import (
     ExtractStats,
@@ -22,6 +22,7 @@ from scanimate.mesh.extract import (
     extract_mesh,
     project_to_level_set,
 )
+from scanimate.models.trained_run import TrainedRun
 from scanimate.nets.pose_encoding import joint_rotation_features
 
 
@@ -40,57 +41,28 @@ class Avatar:
     """Everything needed to pose a trained run (CPU or GPU).
 
     Args:
-        run_dir: a run directory with complete skinning and geometry stages.
+        run: a run directory (or an opened :class:`TrainedRun`) with complete skinning and
+            geometry stages.
         device: torch device for the nets.
+        subject_dir: the subject to read the body and shape from (default: the run's).
     """
 
-    def __init__(self, run_dir: str | Path, device: str | torch.device = "cpu",
+    def __init__(self, run: str | Path | TrainedRun, device: str | torch.device = "cpu",
                  subject_dir: str | Path | None = None):
-        from scanimate.train.checkpoint import load_checkpoint
-        from scanimate.train.config import from_yaml
-        from scanimate.train.run import (
-            Subject,
-            build_geometry_model,
-            geometry_checkpoint_path,
-            load_skinning,
-        )
-
-        run_dir = Path(run_dir)
-        cfg_path = run_dir / "config.yaml"
-        if not cfg_path.is_file():
-            raise InputError("not a run directory (no config.yaml)", run_dir)
-        self.cfg = from_yaml(cfg_path.read_text())
-        self.run_dir = run_dir
-        self.subject = Subject.load(Path(subject_dir or self.cfg.subject), self.cfg,
-                                    all_frames=False)
+        if not isinstance(run, TrainedRun):
+            run = TrainedRun.open(run, subject_dir)
+        self.run = run
+        self.cfg = run.cfg
+        self.run_dir = run.root
+        self.subject = run.subject(all_frames=False)
+        self.space = run.canonical_space(self.subject)
         self.device = torch.device(device)
-        skin, _ = load_skinning(run_dir, self.subject, self.cfg, self.device)
+        skin, _ = run.load_skinning(self.subject, self.space, self.device)
         self.forward_net = skin.forward_net.eval()
-        self.geometry = build_geometry_model(self.subject, self.cfg).to(self.device)
-        ckpt = load_checkpoint(geometry_checkpoint_path(run_dir), map_location=self.device)
-        try:
-            self.geometry.load_state_dict(ckpt["model"])
-        except RuntimeError as exc:
-            raise InputError("geometry checkpoint does not match this configuration",
-                             geometry_checkpoint_path(run_dir)) from exc
-        self.geometry.eval()
-        self.texture = None
-        texture_path = run_dir / "checkpoints" / "texture.pt"
-        if texture_path.is_file():
-            from scanimate.train.texture import TextureModel
-
-            tex = TextureModel(self.geometry, self.cfg.texture).to(self.device)
-            state = load_checkpoint(texture_path, map_location=self.device)
-            try:
-                tex.load_state_dict(state["model"])
-            except RuntimeError as exc:
-                raise InputError("texture checkpoint does not match this configuration",
-                                 texture_path) from exc
-            self.texture = tex.eval()
-        betas = self.subject.betas if self.subject.betas.size else None
-        _, rest = self.subject.body.shape(betas)
-        self.rest_joints = rest[0]
-        self.canonical_pose = torch.as_tensor(vitruvian_pose(), dtype=torch.float32)
+        self.geometry = run.load_geometry(self.subject, self.space, self.device)
+        self.texture = run.load_texture(self.geometry, self.device)
+        self.rest_joints = self.subject.rest_joints()
+        self.canonical_pose = torch.as_tensor(self.space.pose, dtype=torch.float32)
 
     @property
     def box(self) -> np.ndarray:
@@ -146,10 +118,8 @@ class Avatar:
         w = torch.cat([self.forward_net(x[:, s:s + 65536]) for s in range(0, x.shape[1], 65536)],
                       dim=1).cpu()
         pose_t = torch.as_tensor(pose, dtype=torch.float32)[None]
-        local = pose_t.clone()
-        local[:, :3] = 0
-        t = lbs.bone_transforms(local, self.rest_joints, self.subject.body.parents,
-                                self.canonical_pose)
+        t = lbs.posed_space_transforms(pose_t, self.rest_joints, self.subject.body.parents,
+                                       self.canonical_pose)
         posed = lbs.lbs(x.cpu(), w, t)
         world = lbs.apply_global(posed, pose_t[:, :3], self.rest_joints[None, 0],
                                  torch.as_tensor(transl, dtype=torch.float32)[None])

@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     from scanimate.data.meshio import Mesh, write_mesh
     from scanimate.data.motion import load_motion, resample
     from scanimate.export.gltf import write_animated_glb, write_glb
-    from scanimate.train.run import resolve_device
+    from scanimate.utils.device import resolve_device
     from scanimate.utils.io import atomic_write_json
 
     if args.stride < 1:

@@ -129,6 +129,35 @@ def bone_transforms(
     return posed @ invert_rigid(canon)
 
 
+def root_removed(pose: Tensor) -> Tensor:
+    """(B, J*3) axis-angle pose with the root rotation (the first three values) set to zero:
+    the pose in posed space, where the fit's global rotation and translation are removed."""
+    local = pose.clone()
+    local[:, :3] = 0.0
+    return local
+
+
+def posed_space_transforms(
+    pose: Tensor,
+    rest_joints: Tensor,
+    parents: Sequence[int] | np.ndarray,
+    canonical_pose: Tensor,
+) -> Tensor:
+    """Bone transforms canonical -> posed space for a fit's pose: the root rotation removed
+    (:func:`root_removed`), then :func:`bone_transforms` relative to ``canonical_pose``.
+
+    Args:
+        pose: (B, J*3) axis-angle, radians, root rotation included (it is ignored).
+        rest_joints: (B, J, 3) or (J, 3) metres.
+        parents: (J,).
+        canonical_pose: (J*3,) axis-angle.
+
+    Returns:
+        (B, J, 4, 4), canonical -> posed.
+    """
+    return bone_transforms(root_removed(pose), rest_joints, parents, canonical_pose)
+
+
 def blend_transforms(weights: Tensor, transforms: Tensor) -> Tensor:
     """Per-point blended transform sum_j w_j T_j.
 

@@ -19,12 +19,14 @@ from scanimate.data.meshio import read_mesh
 from scanimate.eval.surface import select_frames
 
 
-def canonical_scan_colors(run_dir: Path, frame_ids: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (M, 3) and colours (M, 3) of the kept part of the run's canonical scans."""
+def canonical_scan_colors(run, frame_ids: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (M, 3) and colours (M, 3) of the kept part of a
+    :class:`~scanimate.models.trained_run.TrainedRun`'s canonical scans."""
     pts, cols = [], []
     for fid in frame_ids:
-        mesh = read_mesh(Path(run_dir) / "canonical" / f"{fid}.ply")
-        with np.load(Path(run_dir) / "canonical" / f"{fid}.keep.npz") as data:
+        mesh_path, keep_path = run.canonical_scan_paths(fid)
+        mesh = read_mesh(mesh_path)
+        with np.load(keep_path) as data:
             keep = data["keep"]
         used = np.unique(mesh.faces[keep].reshape(-1))
         if mesh.colors is not None and len(used):
@@ -35,7 +37,7 @@ def canonical_scan_colors(run_dir: Path, frame_ids: list[str]) -> tuple[np.ndarr
     return np.concatenate(pts), np.concatenate(cols)
 
 
-def color_errors(avatar, run_dir: Path, subject_dir: Path, split: str, resolution: int = 128,
+def color_errors(avatar, subject_dir: Path, split: str, resolution: int = 128,
                  max_frames: int | None = None) -> dict | None:
     """{"ours", "nearest_scan": mean |dRGB|, "per_frame": {...}} or None without GT colours
     or without a texture field."""
@@ -44,7 +46,7 @@ def color_errors(avatar, run_dir: Path, subject_dir: Path, split: str, resolutio
     if avatar.texture is None or gt is None or gt[0].colors is None:
         return None
     canon_gt = np.asarray(gt[0].vertices)
-    scan_pts, scan_cols = canonical_scan_colors(run_dir, list(avatar.subject.ids))
+    scan_pts, scan_cols = canonical_scan_colors(avatar.run, list(avatar.subject.ids))
     _, idx = KDTree(scan_pts).query(canon_gt, k=1)
     baseline_cols = scan_cols[idx.astype(np.int64)]
     per_frame = {}

@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     from scanimate.animate.avatar import Avatar
     from scanimate.eval.color import color_errors, format_color_table
     from scanimate.eval.surface import BASELINES, evaluate_split, format_report
-    from scanimate.train.run import resolve_device
+    from scanimate.utils.device import resolve_device
     from scanimate.utils.io import atomic_write_json
 
     _check_args(args)
@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed, baselines=() if args.no_baselines else BASELINES,
             global_avatar=baseline, rig_frame=args.rig_frame, max_frames=args.frames,
             picture=picture)
-        results[split]["color"] = color_errors(avatar, Path(args.run), subject_dir, split,
+        results[split]["color"] = color_errors(avatar, subject_dir, split,
                                                resolution=args.res, max_frames=args.frames)
     print(format_report(results))
     colors = format_color_table(results)

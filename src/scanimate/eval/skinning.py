@@ -21,13 +21,13 @@ from pykdtree.kdtree import KDTree
 
 from scanimate.body import lbs
 from scanimate.eval.metrics import s2m_distance
-from scanimate.train.canonicalize import (
+from scanimate.models.canonicalize import (
     CanonicalScan,
     canonicalize_scan,
     learned_weights_fn,
     nearest_body_weights_fn,
 )
-from scanimate.train.scan_data import PosedScan
+from scanimate.models.posed_scan import PosedScan
 
 
 def weight_l1(predicted: np.ndarray, target: np.ndarray) -> float:

@@ -27,28 +27,25 @@ def evaluate_run(run_dir: Path, data: Path | None = None, frames: int | None = N
         raise ConfigError("--frames must be >= 1")
     from scanimate.eval.skinning import evaluate_skinning, load_gt
     from scanimate.eval.surface import select_frames
-    from scanimate.train.config import from_yaml
-    from scanimate.train.run import Subject, load_skinning
-    from scanimate.train.scan_data import prepare_scans
+    from scanimate.models.posed_scan import prepare_scans
+    from scanimate.models.trained_run import TrainedRun
 
-    cfg_path = Path(run_dir) / "config.yaml"
-    if not cfg_path.is_file():
-        raise InputError("not a run directory (no config.yaml)", run_dir)
-    cfg = from_yaml(cfg_path.read_text())
-    subject_dir = Path(data or cfg.subject)
-    subject = Subject.load(subject_dir, cfg)
-    model, _ = load_skinning(run_dir, subject, cfg)
-    scans = prepare_scans(subject.frames, subject.body, cfg.skinning.concave_threshold)
+    run = TrainedRun.open(run_dir, data)
+    cfg = run.cfg
+    subject = run.subject()
+    space = run.canonical_space(subject)
+    model, _ = run.load_skinning(subject, space)
+    scans = prepare_scans(subject.frames, subject.body, space.pose,
+                          cfg.skinning.concave_threshold)
     scans = select_frames(scans, frames)
-    gt = load_gt(subject_dir, [s.id for s in scans])
+    gt = load_gt(run.subject_dir, [s.id for s in scans])
     if gt is None:
         raise InputError("subject has no ground truth (gt/canonical.ply + gt/weights.npy)",
-                         subject_dir)
-    betas = subject.betas if subject.betas.size else None
-    canon_body = subject.body.canonical(betas).vertices[0].numpy()
-    _, rest_joints = subject.body.shape(betas)
+                         run.subject_dir)
+    canon_body = subject.canonical_body(space.pose).numpy()
+    rest_joints = subject.rest_joints()
     results = evaluate_skinning(model, scans, gt[0], gt[1], gt[2],
-                                subject.body.tensor("weights"), canon_body, rest_joints[0, 0],
+                                subject.body.tensor("weights"), canon_body, rest_joints[0],
                                 cfg.skinning.refine_iterations)
     results["run"] = str(run_dir)
     results["inverse_mode"] = cfg.skinning.net.inverse_mode

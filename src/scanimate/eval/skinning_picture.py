@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from scanimate.eval.metrics import s2m_distance
-from scanimate.train.canonicalize import (
+from scanimate.models.canonicalize import (
     canonicalize_scan,
     learned_weights_fn,
     nearest_body_weights_fn,

@@ -102,7 +102,7 @@ class RiggedScan:
     """The auto-rigging baseline: one scan with nearest-body skinning weights.
 
     The scan is taken to posed space, canonicalised by inverse LBS with the weights of the
-    nearest posed body vertex (:func:`~scanimate.train.canonicalize.nearest_body_weights_fn`),
+    nearest posed body vertex (:func:`~scanimate.models.canonicalize.nearest_body_weights_fn`),
     its distorted triangles dropped, and reposed to any target pose by LBS with the same
     weights (bone transforms canonical -> target, root rotation removed, then the root rotation
     and translation re-applied).
@@ -110,19 +110,18 @@ class RiggedScan:
     Args:
         body: the subject's :class:`~scanimate.body.BodyModel`.
         frame: the dataset frame of the scan to rig.
-        canonical_pose: (72,) canonical pose (default: Vitruvian).
+        canonical_pose: (72,) canonical pose to rig in (the avatar's, so both baselines and
+            the avatar share one canonical space; the rigged scan's poses do not depend on it).
     """
 
-    def __init__(self, body, frame, canonical_pose: np.ndarray | None = None):
-        from scanimate.body import vitruvian_pose
-        from scanimate.train.canonicalize import canonicalize_scan, nearest_body_weights_fn
-        from scanimate.train.scan_data import prepare_scans
+    def __init__(self, body, frame, canonical_pose: np.ndarray):
+        from scanimate.models.canonicalize import canonicalize_scan, nearest_body_weights_fn
+        from scanimate.models.posed_scan import prepare_scans
 
         self.body = body
         self.frame_id = frame.id
-        self.canonical_pose = torch.as_tensor(
-            vitruvian_pose() if canonical_pose is None else canonical_pose, dtype=torch.float32)
-        scan = prepare_scans([frame], body, canonical_pose=self.canonical_pose.numpy())[0]
+        self.canonical_pose = torch.as_tensor(canonical_pose, dtype=torch.float32)
+        scan = prepare_scans([frame], body, self.canonical_pose.numpy())[0]
         canon = canonicalize_scan(scan, nearest_body_weights_fn(body.tensor("weights"), scan))
         faces = canon.faces[canon.keep]
         if len(faces) == 0:
@@ -140,7 +139,7 @@ class RiggedScan:
              ) -> TriMesh:
         """The rigged scan in a pose (72,) axis-angle, transl (3,) metres -> world-space mesh."""
         from scanimate.body import lbs
-        from scanimate.train.scan_data import posed_body
+        from scanimate.models.posed_scan import posed_body
 
         pose_t = torch.as_tensor(pose, dtype=torch.float32)[None]
         betas_t = None if betas is None or not len(betas) else torch.as_tensor(
@@ -234,7 +233,7 @@ def evaluate_split(
         extra["global_encoding_run"] = {"pose_encoding": encoding}
         predictors["global_encoding"] = lambda f: avatar_mesh(global_avatar, f, resolution)
     if "rigged_scan" in baselines:
-        rig = RiggedScan(body, rig_frame_of(subject_dir, rig_frame))
+        rig = RiggedScan(body, rig_frame_of(subject_dir, rig_frame), avatar.space.pose)
         extra["rigged_scan"] = {"frame": rig.frame_id,
                                 "kept_area_fraction": rig.kept_area_fraction}
         predictors["rigged_scan"] = lambda f: rig.pose(f.pose, f.transl, _betas(f, betas))

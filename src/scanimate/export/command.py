@@ -30,9 +30,9 @@ def rigged_avatar(avatar, resolution: int = 128):
     import numpy as np
     import torch
 
-    from scanimate.body import lbs, vitruvian_pose
+    from scanimate.body import lbs
 
-    canon_pose = vitruvian_pose()
+    canon_pose = avatar.space.pose
     verts, faces, _ = avatar.canonical_mesh(canon_pose, resolution)
     x = torch.as_tensor(verts, dtype=torch.float32)[None]
     with torch.no_grad():
@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     from scanimate.animate.command import parse_range
     from scanimate.body import JOINT_NAMES
     from scanimate.export.gltf import write_rigged_glb
-    from scanimate.train.run import resolve_device
+    from scanimate.utils.device import resolve_device
 
     if args.out.suffix.lower() != ".glb":
         raise ConfigError(f"--out must end in .glb, got {args.out.name}")

@@ -29,11 +29,6 @@ def enlarge_box(box: Tensor, fraction: float) -> Tensor:
     return torch.stack([box[..., 0, :] - fraction * size, box[..., 1, :] + fraction * size], -2)
 
 
-def points_box(points: Tensor) -> Tensor:
-    """Axis-aligned bounding box (B, 2, 3) of (B, N, 3) points (or (2, 3) of (N, 3))."""
-    return torch.stack([points.amin(dim=-2), points.amax(dim=-2)], dim=-2)
-
-
 class PositionalEncoding(nn.Module):
     """gamma(x) = (x, sin(b 2^0 x), cos(b 2^0 x), ..., sin(b 2^(L-1) x), cos(b 2^(L-1) x)).
 

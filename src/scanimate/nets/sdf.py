@@ -22,53 +22,13 @@ weight normalisation, geometric initialisation so that f starts as a sphere (IGR
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import torch
 from torch import Tensor, nn
 from torch.nn.utils.parametrizations import weight_norm
 
+from scanimate.config import SDFNetConfig
 from scanimate.nets.encoding import PositionalEncoding
-
-
-@dataclass
-class SDFNetConfig:
-    """Sizes and initialisation of :class:`SDFNet` (paper defaults).
-
-    Skip design: ``skip_layer`` is the index (0-based) of the linear layer whose *input* is
-    ``cat(h, input) / sqrt(2)``, with ``h`` the previous activation. The paper's widths put 343
-    before the skip so that 343 + its input size (169) = 512; hence the default ``skip_layer=4``
-    (the layer after the 343-wide 4th layer, i.e. the input is concatenated to the 4th hidden
-    activation). With ``skip_reduce=True`` that pre-skip width is not taken from ``widths`` but
-    computed as ``widths[skip_layer] - in_dim`` (the IGR/DeepSDF rule), so the concatenation is
-    exactly as wide as the layer it feeds for any input size; the 343 entry then only records
-    the paper's value. With ``skip_reduce=False`` all widths are used literally and the skip
-    layer has ``widths[skip_layer - 1] + in_dim`` inputs.
-    """
-
-    widths: tuple[int, ...] = (512, 512, 512, 343, 512, 512)
-    """Output widths of the hidden layers; a final layer with one output is added."""
-    skip_layer: int | None = 4
-    """Index of the linear layer whose input gets the network input concatenated; None: no skip.
-    Must be a hidden layer, 1..len(widths) - 1."""
-    skip_reduce: bool = True
-    """Replace the pre-skip width by ``widths[skip_layer] - in_dim`` (see the class docstring)."""
-    num_freqs: int = 8
-    """Positional-encoding octaves L of the normalised point (0: xyz only)."""
-    cond_dim: int = 92
-    """Size of the conditioning vector (the pose encoding); 0 for none."""
-    beta: float = 100.0
-    """Softplus sharpness."""
-    init_radius: float = 1.0
-    """Radius r of the initial sphere, normalised units: f(x) ~ |x| - r at initialisation
-    (1 = the sphere inscribed in the box, as in IGR and the authors' code)."""
-    geometric_init: bool = True
-    """IGR/SAL sphere initialisation; False keeps PyTorch's default init."""
-    use_weight_norm: bool = True
-    """Weight-normalise every linear layer (after the initialisation)."""
-    zero_output: bool = False
-    """Start the output near 0 instead of a sphere (last layer ~N(0, 1e-4), zero bias): for a
-    net that learns a correction of a prior signed distance (``geometry.prior``)."""
 
 
 def _init_hidden(layer: nn.Linear, active_inputs: slice | None = None) -> None:

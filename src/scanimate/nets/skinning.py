@@ -3,53 +3,18 @@ in posed space, both predicting softmax weights over the 24 joints (METHOD.md se
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 from torch import Tensor, nn
 
 from scanimate.body import lbs
 from scanimate.body.weight_field import body_weight_grid, sample_weight_grid
+from scanimate.config import SkinningNetConfig
 from scanimate.nets.encoding import PositionalEncoding, enlarge_box, normalize_to_box
 from scanimate.nets.mlp import SkipMLP
 
 NUM_JOINTS = 24
 PRIOR_FLOOR = 1e-6
 """Smallest prior weight before the log: a joint the body field gives 0 starts at -13.8."""
-
-
-@dataclass
-class SkinningNetConfig:
-    """Sizes of the two skinning nets (paper defaults)."""
-
-    widths: tuple[int, ...] = (256, 256, 256)
-    """Hidden widths; a final layer of 24 outputs is added."""
-    skip_layer: int = 1
-    """The encoded input is concatenated again into this layer (1 = the 2nd hidden layer)."""
-    forward_freqs: int = 6
-    """Positional-encoding octaves L of g^c."""
-    inverse_freqs: int = 8
-    """Positional-encoding octaves L of g^s."""
-    latent_dim: int = 64
-    """Size of the per-scan latent code z_i."""
-    inverse_box_margin: float = 0.2
-    """g^s normalises by the posed body's box enlarged by this fraction per side."""
-    forward_box_margin: float = 0.2
-    """g^c normalises by the canonical body's box enlarged by this fraction per side."""
-    inverse_mode: str = "latent"
-    """"latent": auto-decoded per-scan codes; "pose": codes regressed from the pose (ablation)."""
-    forward_prior: str = "none"
-    """"none": g^c = softmax(MLP(x)) as in the paper; "body": g^c = softmax(log w_grid(x) +
-    MLP(x)), a learned correction of the body's weights extended over the canonical box
-    (:mod:`scanimate.body.weight_field`), the MLP's last layer starting at zero."""
-    prior_cell: float = 0.02
-    """Node spacing (metres) of the body-weight grid of ``forward_prior = "body"``."""
-    prior_neighbours: int = 8
-    """Body vertices blended per grid node."""
-    inverse_prior: str = "none"
-    """"none": g^s = softmax(MLP(x, z)) as in the paper; "body": g^s = softmax(log w_near +
-    MLP(x, z)), a learned correction of the weights of the nearest posed body vertex (E_S's
-    target), the MLP's last layer starting at zero."""
 
 
 def add_log_prior(logits: Tensor, prior: Tensor) -> Tensor:
@@ -68,7 +33,8 @@ class ForwardSkinningNet(nn.Module):
     """g^c: canonical point -> skinning weights.
 
     Args:
-        canonical_box: (2, 3) box of the canonical body (before the margin).
+        canonical_box: (2, 3) the canonical box (metres; the run's, margin included): the
+            net's input is normalised by it and the body-weight grid spans it.
         cfg: sizes.
         body_vertices: (V, 3) canonical body, needed when ``cfg.forward_prior == "body"``.
         body_weights: (V, 24) its weights, likewise.
@@ -78,7 +44,7 @@ class ForwardSkinningNet(nn.Module):
                  body_vertices: Tensor | None = None, body_weights: Tensor | None = None):
         super().__init__()
         cfg = cfg or SkinningNetConfig()
-        self.register_buffer("box", enlarge_box(canonical_box.float(), cfg.forward_box_margin))
+        self.register_buffer("box", canonical_box.float().clone())
         self.encoding = PositionalEncoding(cfg.forward_freqs)
         self.mlp = SkipMLP(self.encoding.out_dim, (*cfg.widths, NUM_JOINTS), cfg.skip_layer)
         if cfg.forward_prior == "body":

@@ -25,27 +25,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="config overrides, e.g. skinning.joint.epochs=5 seed=1")
 
 
-def stage_report(stage: str, summary: dict, run_dir: Path) -> str:
+def stage_report(stage: str, summary: dict, canonical_dir: Path) -> str:
     """One line per finished stage: its time and main figures."""
     if stage == "skinning":
         times = ", ".join(f"{k} {v:.1f} s" for k, v in summary["times"].items())
         return (f"skinning done ({times}); kept scan area "
                 f"{100 * summary['kept_area_fraction']:.1f} %; canonical scans in "
-                f"{run_dir / 'canonical'}")
+                f"{canonical_dir}")
     losses = ", ".join(f"{k} {v:.4f}" for k, v in summary["losses"].items() if k != "lr")
     return f"{stage} done ({summary['seconds']:.1f} s); last losses: {losses}"
 
 
 def run(args: argparse.Namespace) -> int:
+    from scanimate.models.trained_run import TrainedRun
+    from scanimate.train import distributed as D
     from scanimate.train.logger import RunLogger
-    from scanimate.train.run import (
-        Subject,
-        prepare_run_dir,
-        stage_complete,
-        train_geometry_stage,
-        train_skinning,
-        train_texture_stage,
-    )
+    from scanimate.train.run import train_geometry_stage, train_skinning, train_texture_stage
+    from scanimate.utils.device import resolve_device
 
     stages = [s.strip() for s in args.stages.split(",") if s.strip()]
     unknown = [s for s in stages if s not in C.STAGES]
@@ -61,28 +57,25 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("subject directory not found", args.subject)
     cfg = C.load_config(args.preset, args.overrides)
     cfg.subject = str(Path(args.subject).resolve())
-    run_dir = Path(args.out)
-    from scanimate.train import distributed as D
-    from scanimate.train.run import resolve_device
-
     D.init_from_env(resolve_device(cfg.device))
     if D.is_main():
-        prepare_run_dir(run_dir, cfg, resume=args.resume, force=args.force)
+        TrainedRun.create(args.out, cfg, resume=args.resume, force=args.force)
     D.barrier()
-    subject = Subject.load(Path(args.subject), cfg)
+    run_ = TrainedRun(args.out, cfg)
+    subject = run_.subject()
     runners = {"skinning": train_skinning, "geometry": train_geometry_stage,
                "texture": train_texture_stage}
     for stage in C.STAGES:
         if stage not in stages:
             continue
-        if args.resume and stage_complete(run_dir, stage):
+        if args.resume and run_.stage_complete(stage):
             if D.is_main():
                 print(f"{stage}: already complete, skipped")
             continue
-        logger = RunLogger(run_dir / "logs", every=cfg.log_every, enabled=D.is_main())
-        summary = runners[stage](run_dir, subject, cfg, resume=args.resume,
-                                 progress=not args.quiet, logger=logger)
+        logger = RunLogger(run_.log_dir, every=cfg.log_every, enabled=D.is_main())
+        summary = runners[stage](run_, subject, resume=args.resume, progress=not args.quiet,
+                                 logger=logger)
         logger.close()
         if D.is_main():
-            print(stage_report(stage, summary, run_dir))
+            print(stage_report(stage, summary, run_.canonical_dir))
     return 0

@@ -1,70 +1,29 @@
-"""Stage 3: the pose-conditioned implicit surface f(x, p(x)) in canonical space
-(METHOD.md section 4). The skinning nets are frozen; only kept triangles of the canonical scans
-are sampled.
-
-Units: the SDF works in normalised coordinates x_n = (x - centre) / scale with one isotropic
-``scale`` (so distances stay distances): f in metres = scale * f_n. Negative inside.
+"""Stage 3: training the pose-conditioned implicit surface f(x, p(x)) in canonical space
+(METHOD.md section 4; the model is :class:`scanimate.models.geometry.GeometryModel`). The
+skinning nets are frozen; only kept triangles of the canonical scans are sampled. The losses
+work in f's normalised units.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import Tensor, nn
 
 from scanimate.body.skeleton import HAND_FOOT_JOINTS
-from scanimate.mesh.distance import MeshDistance
-from scanimate.nets.pose_encoding import (
-    GlobalPoseEncoding,
-    LocalPoseEncoding,
-    joint_rotation_features,
-)
-from scanimate.nets.sdf import SDFNet, SDFNetConfig, spatial_gradient
+from scanimate.config import GeometryConfig
+from scanimate.models.geometry import GeometryModel
+from scanimate.models.posed_scan import face_areas
+from scanimate.nets.pose_encoding import joint_rotation_features
 from scanimate.train.loop import (
     adam_with_decays,
     iteration_rows,
     optimizer_step,
     seeded_generator,
 )
-from scanimate.train.scan_data import face_areas
-
-
-@dataclass
-class GeometryConfig:
-    """Geometry stage settings (paper defaults unless marked)."""
-
-    net: SDFNetConfig = field(default_factory=SDFNetConfig)
-    pose_encoding: str = "local"
-    """"local" (masked by M^T g^c(x)) or "global" (the full 92-vector; ablation)."""
-    iterations: int = 10000
-    """Not stated in the paper; our default for the paper preset."""
-    batch_frames: int = 4
-    surface_points: int = 5000
-    box_points: int = 2000
-    perturbed_points: int = 10000
-    perturb_sigma: float = 0.1
-    """Std of the perturbation around the surface, metres."""
-    normal_weight: float = 1.0
-    """Weight of the normal term inside E_LS."""
-    igr: float = 1.0
-    offsurface: float = 0.1
-    offsurface_alpha: float = 100.0
-    """E_O = exp(-alpha |f_n|) on the box points."""
-    lr: float = 0.001
-    lr_milestones: tuple[float, ...] = (0.5, 0.75)
-    lr_gamma: float = 0.1
-    box_margin: float = 0.15
-    """The canonical box is the canonical body's box grown by this fraction per side."""
-    prior: str = "none"
-    """"none" (paper): f learns the whole surface from its initial sphere. "body" (impl): f is
-    the minimal canonical body's signed distance plus a learned correction that starts at 0
-    (:mod:`scanimate.mesh.distance`), so the hands, feet and face start exact."""
-    replace_hands_feet: bool = False
-    """METHOD.md section 3, optional (impl): the canonical scans' hands and feet, which
-    scanners capture badly, are swapped for the minimal body's before sampling."""
 
 
 @dataclass
@@ -159,81 +118,6 @@ def replace_hands_feet(scans: list[CanonicalSamples], body_vertices: Tensor, bod
             features=scan.features,
         ))
     return out
-
-
-class GeometryModel(nn.Module):
-    """f(x, p(x)) with its normalisation box and pose encoding; g^c is passed in, frozen.
-
-    Args:
-        canonical_body: (V, 3) canonical body (defines the box).
-        cfg: settings.
-        body_faces: (F, 3) the body's triangles; needed when ``cfg.prior == "body"``.
-    """
-
-    def __init__(self, canonical_body: Tensor, cfg: GeometryConfig | None = None,
-                 body_faces: Tensor | np.ndarray | None = None):
-        super().__init__()
-        cfg = cfg or GeometryConfig()
-        self.cfg = cfg
-        if cfg.prior not in ("none", "body"):
-            raise ValueError(f"geometry.prior must be 'none' or 'body', got {cfg.prior!r}")
-        self.body_distance = None
-        net_cfg = cfg.net
-        if cfg.prior == "body":
-            if body_faces is None:
-                raise ValueError("geometry.prior 'body' needs the body's faces")
-            # rebuilt from the body at construction, not saved in the state dict
-            self.body_distance = MeshDistance(canonical_body, body_faces)
-            net_cfg = replace(cfg.net, zero_output=True)
-        lo, hi = canonical_body.amin(0), canonical_body.amax(0)
-        size = hi - lo
-        lo, hi = lo - cfg.box_margin * size, hi + cfg.box_margin * size
-        self.register_buffer("box", torch.stack([lo, hi]).float())
-        self.register_buffer("centre", (0.5 * (lo + hi)).float())
-        self.register_buffer("scale", (0.5 * (hi - lo)).max().float())
-        if cfg.pose_encoding == "local":
-            self.pose_encoding = LocalPoseEncoding()
-        elif cfg.pose_encoding == "global":
-            self.pose_encoding = GlobalPoseEncoding()
-        else:
-            raise ValueError(f"pose_encoding must be 'local' or 'global', "
-                             f"got {cfg.pose_encoding!r}")
-        self.sdf_net = SDFNet(net_cfg)
-
-    def normalize(self, x: Tensor) -> Tensor:
-        return (x - self.centre) / self.scale
-
-    def normalized_sdf(self, x_n: Tensor, cond: Tensor) -> tuple[Tensor, Tensor]:
-        """f in normalised units at (B, N, 3) normalised points: (B, N, 1), and the (B, N, H)
-        feature; the body's distance is added when the model has the body prior."""
-        f, h = self.sdf_net(x_n, cond)
-        if self.body_distance is not None:
-            f = f + self.body_distance(self.centre + self.scale * x_n)[..., None] / self.scale
-        return f, h
-
-    def normalized_gradient(self, x_n: Tensor, cond: Tensor, create_graph: bool = True
-                            ) -> tuple[Tensor, Tensor]:
-        """f (B, N, 1) and df/dx_n (B, N, 3) in normalised units, ``cond`` held fixed."""
-        return spatial_gradient(lambda p: self.normalized_sdf(p, cond)[0], x_n.detach(),
-                                create_graph)
-
-    def condition(self, x: Tensor, features: Tensor, forward_net: nn.Module) -> Tensor:
-        """(B, N, 92) pose encoding of canonical points (B, N, 3) for (B, 23, 4) features."""
-        with torch.no_grad():
-            w = forward_net(x)
-        return self.pose_encoding(w, features)
-
-    def sdf(self, x: Tensor, features: Tensor, forward_net: nn.Module) -> Tensor:
-        """Signed distance in metres at (B, N, 3) canonical points -> (B, N)."""
-        cond = self.condition(x, features, forward_net)
-        return self.normalized_sdf(self.normalize(x), cond)[0][..., 0] * self.scale
-
-    def sdf_with_feature(self, x: Tensor, features: Tensor, forward_net: nn.Module
-                         ) -> tuple[Tensor, Tensor]:
-        """(B, N) metres and the (B, N, H) second-to-last activation (for the colour net)."""
-        cond = self.condition(x, features, forward_net)
-        f, h = self.normalized_sdf(self.normalize(x), cond)
-        return f[..., 0] * self.scale, h
 
 
 def geometry_losses(model: GeometryModel, forward_net: nn.Module, surface: Tensor,

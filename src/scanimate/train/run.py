@@ -1,147 +1,75 @@
-"""A training run: the run directory, the stages in order, checkpoints and canonical scans.
-
-Run directory::
-
-    RUN_DIR/config.yaml                resolved configuration
-    RUN_DIR/checkpoints/skinning.pt    nets, latents, stage progress (resumable)
-    RUN_DIR/canonical/<id>.ply         canonicalised scans (all triangles, colours kept)
-    RUN_DIR/canonical/<id>.keep.npz    keep: (F,) bool, triangles kept by the distortion filter
-    RUN_DIR/checkpoints/geometry.pt    SDF net (stage 3), RUN_DIR/checkpoints/texture.pt (stage 4)
-    RUN_DIR/skinning.json              losses and timings of the skinning stages (and
-                                       geometry.json, texture.json)
-    RUN_DIR/logs/                      TensorBoard event files (every loss and learning rate)
-"""
+"""The training run's stage drivers: each stage in order, resumable, with progress bars,
+TensorBoard logs and periodic atomic checkpoints. Where things are written, and how the models
+are built and loaded, is :class:`~scanimate.models.trained_run.TrainedRun`'s business."""
 
 from __future__ import annotations
 
 import logging
-import os
 import time
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from scanimate.body import BodyModel, load_body_model
+from scanimate.data.subject import Subject
 from scanimate.errors import InputError
-from scanimate.train import config as C
+from scanimate.models.canonical import CanonicalSpace
+from scanimate.models.canonicalize import CanonicalScan, canonicalize_scan, learned_weights_fn
+from scanimate.models.posed_scan import PosedScan, prepare_scans
+from scanimate.models.skinning import SkinningModel
+from scanimate.models.trained_run import TrainedRun
 from scanimate.train import distributed as D
-from scanimate.train.canonicalize import CanonicalScan, canonicalize_scan, learned_weights_fn
-from scanimate.train.checkpoint import load_checkpoint, save_checkpoint
 from scanimate.train.logger import RunLogger
-from scanimate.train.scan_data import PosedScan, prepare_scans
-from scanimate.train.skinning import SkinningModel, train_stage
-from scanimate.utils.io import atomic_save_npz, atomic_write_json, atomic_write_text
+from scanimate.train.skinning import train_stage
+from scanimate.utils.device import resolve_device
+from scanimate.utils.io import atomic_save_npz, atomic_write_json
 
 log = logging.getLogger(__name__)
 SKINNING_STAGES = ("pretrain", "joint")
 
 
-def resolve_device(name: str) -> torch.device:
-    """"auto" -> CUDA when available (this rank's GPU under torchrun), else the CPU."""
-    if name == "auto":
-        if torch.cuda.is_available():
-            return torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
-        return torch.device("cpu")
-    try:
-        return torch.device(name)
-    except RuntimeError as exc:
-        raise InputError(f"unknown device {name!r}") from exc
+def canonical_space(run: TrainedRun, subject: Subject) -> CanonicalSpace:
+    """The run's canonical space, written with the run the first time (rank 0 only)."""
+    space = run.canonical_space(subject)
+    if D.is_main() and not run.canonical_space_path.is_file():
+        run.save_canonical_space(space)
+    return space
 
 
-@dataclass
-class Subject:
-    """What the stages read from a subject directory."""
-
-    root: Path
-    body: BodyModel
-    betas: np.ndarray
-    frames: list  # scanimate.data.dataset.Frame, train split (only the first when not loaded)
-    ids: list[str]  # every frame id of the split, in latent-table order
-
-    @classmethod
-    def load(cls, root: Path, cfg: C.RunConfig, split: str = "train",
-             all_frames: bool = True) -> Subject:
-        """Read the subject; ``all_frames=False`` reads just the first frame's fit (enough
-        for posing a trained avatar: body, shape and ids)."""
-        from scanimate.data.dataset import SubjectDataset
-        from scanimate.data.fitcheck import fit_check
-
-        ds = SubjectDataset(root, split=split)
-        name = ds.meta.get("body_model", "anny24")
-        body = load_body_model(name, path=cfg.body_path or None)
-        if not len(ds):
-            raise InputError(f"no frames in split {split!r}", root)
-        if not all_frames:
-            first = ds[0]
-            return cls(Path(root), body, np.asarray(first.betas, dtype=np.float32), [first],
-                       list(ds.ids))
-        frames = list(ds)  # reads and checks every frame (one-line InputError on bad input)
-        if not frames:
-            raise InputError(f"no frames in split {split!r}", root)
-        check = fit_check(body)
-        messages = [m for frame in frames for m in check(frame)]
-        if messages:  # one line for the lot: the first case and a count
-            more = f" (and {len(messages) - 1} more scans)" if len(messages) > 1 else ""
-            log.warning(messages[0] + more)
-        return cls(Path(root), body, np.asarray(frames[0].betas, dtype=np.float32), frames,
-                   [f.id for f in frames])
-
-    def canonical_body(self) -> torch.Tensor:
-        """(V, 3) the subject's minimal body in the canonical pose."""
-        betas = torch.as_tensor(self.betas) if self.betas.size else None
-        return self.body.canonical(betas).vertices[0]
-
-
-def build_skinning_model(subject: Subject, cfg: C.RunConfig, num_scans: int) -> SkinningModel:
-    weights = subject.body.tensor("weights")
-    return SkinningModel(subject.canonical_body(), weights, num_scans, cfg.skinning.net)
-
-
-def skinning_checkpoint_path(run_dir: Path) -> Path:
-    return Path(run_dir) / "checkpoints" / "skinning.pt"
-
-
-def load_skinning(run_dir: Path, subject: Subject, cfg: C.RunConfig,
-                  device: torch.device | str = "cpu") -> tuple[SkinningModel, dict]:
-    """The trained skinning model of a run (and its checkpoint dict)."""
-    ckpt = load_checkpoint(skinning_checkpoint_path(run_dir))
-    model = build_skinning_model(subject, cfg, int(ckpt["num_scans"]))
-    try:
-        model.load_state_dict(ckpt["model"])
-    except RuntimeError as exc:
-        raise InputError("checkpoint does not match this configuration (net sizes differ)",
-                         skinning_checkpoint_path(run_dir)) from exc
-    return model.to(device), ckpt
-
-
-def train_skinning(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bool,
-                   progress: bool = True, logger: RunLogger | None = None) -> dict:
+def train_skinning(run: TrainedRun, subject: Subject, resume: bool, progress: bool = True,
+                   logger: RunLogger | None = None) -> dict:
     """Stages 1 and 2, resuming from the checkpoint when asked; returns the summary."""
-    logger = logger or RunLogger(Path(run_dir) / "logs", enabled=False)
+    cfg = run.cfg
+    logger = logger or RunLogger(run.log_dir, enabled=False)
     main = D.is_main()  # only rank 0 writes
     device = resolve_device(cfg.device)
-    scans = prepare_scans(subject.frames, subject.body, cfg.skinning.concave_threshold)
+    space = canonical_space(run, subject)
+    scans = prepare_scans(subject.frames, subject.body, space.pose,
+                          cfg.skinning.concave_threshold)
     torch.manual_seed(cfg.seed)  # same seed -> same initial nets (and so the same run)
-    model = build_skinning_model(subject, cfg, len(scans)).to(device)
-    path = skinning_checkpoint_path(run_dir)
+    path = run.checkpoint_path("skinning")
     state = {"stage": 0, "iteration": 0, "optimizer": None, "times": {}, "losses": {}}
     if resume and path.is_file():
-        ckpt = load_checkpoint(path)
-        model.load_state_dict(ckpt["model"])
+        model, ckpt = run.load_skinning(subject, space, device)
         state.update({k: ckpt[k] for k in ("stage", "iteration", "optimizer", "times",
                                            "losses")})
+    else:
+        model = run.build_skinning(subject, space, len(scans)).to(device)
     summary: dict = {"losses": dict(state["losses"]), "times": dict(state["times"])}
+
+    def save(s_idx: int, it: int, opt, complete: bool = False) -> None:
+        run.save("skinning", {"model": model.state_dict(), "num_scans": len(scans),
+                              "stage": s_idx, "iteration": it, "optimizer": opt,
+                              "times": summary["times"], "losses": summary["losses"],
+                              "complete": complete})
+
     for s_idx, stage in enumerate(SKINNING_STAGES):
         if s_idx < state["stage"]:
             continue
         start = state["iteration"] if s_idx == state["stage"] else 0
         opt_state = state["optimizer"] if s_idx == state["stage"] else None
         bar = tqdm(desc=f"skinning/{stage}", disable=not (progress and main), unit="it",
-                   leave=True,
-                   mininterval=1.0)
+                   leave=True, mininterval=1.0)
         t0 = time.perf_counter()
 
         def on_step(it, total, losses, bar=bar, stage=stage):
@@ -154,10 +82,7 @@ def train_skinning(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bo
 
         def checkpoint(it, opt, s_idx=s_idx):
             if main:
-                save_checkpoint(path, {"model": model.state_dict(), "num_scans": len(scans),
-                                       "stage": s_idx, "iteration": it, "optimizer": opt,
-                                       "times": summary["times"],
-                                       "losses": summary["losses"], "complete": False})
+                save(s_idx, it, opt)
 
         last = train_stage(model, scans, stage, cfg.skinning, seed=cfg.seed + s_idx,
                            start_iteration=start, optimizer_state=opt_state, on_step=on_step,
@@ -165,21 +90,17 @@ def train_skinning(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bo
         bar.close()
         summary["times"][stage] = summary["times"].get(stage, 0.0) + time.perf_counter() - t0
         summary["losses"][stage] = last
-        if not main:
-            continue
-        save_checkpoint(path, {"model": model.state_dict(), "num_scans": len(scans),
-                               "stage": s_idx + 1, "iteration": 0, "optimizer": None,
-                               "times": summary["times"], "losses": summary["losses"],
-                               "complete": s_idx == 1})
+        if main:
+            save(s_idx + 1, 0, None, complete=s_idx == len(SKINNING_STAGES) - 1)
     if not main:
         D.barrier()
         return summary
     t0 = time.perf_counter()
     model.eval()
-    canon = write_canonical_scans(run_dir, model.cpu(), scans, cfg.skinning.refine_iterations)
+    canon = write_canonical_scans(run, model.cpu(), scans, cfg.skinning.refine_iterations)
     summary["times"]["canonicalize"] = time.perf_counter() - t0
     summary["kept_area_fraction"] = float(np.mean([c.kept_area_fraction for c in canon]))
-    atomic_write_json(Path(run_dir) / "skinning.json", summary)
+    atomic_write_json(run.summary_path("skinning"), summary)
     D.barrier()
     return summary
 
@@ -190,56 +111,29 @@ def canonicalize_all(model: SkinningModel, scans: list[PosedScan], refine_iterat
             for s in scans]
 
 
-def write_canonical_scans(run_dir: Path, model: SkinningModel, scans: list[PosedScan],
+def write_canonical_scans(run: TrainedRun, model: SkinningModel, scans: list[PosedScan],
                           refine_iterations: int = 0) -> list[CanonicalScan]:
     from scanimate.data.meshio import Mesh, write_mesh
 
-    out = Path(run_dir) / "canonical"
-    out.mkdir(parents=True, exist_ok=True)
+    run.canonical_dir.mkdir(parents=True, exist_ok=True)
     canon = canonicalize_all(model, scans, refine_iterations)
     for c in canon:
+        mesh_path, keep_path = run.canonical_scan_paths(c.id)
         colors = None if c.colors is None else c.colors.numpy()
-        write_mesh(out / f"{c.id}.ply", Mesh(c.vertices.numpy().astype(np.float64),
-                                              c.faces.numpy(), colors))
-        atomic_save_npz(out / f"{c.id}.keep.npz", keep=c.keep.numpy())
+        write_mesh(mesh_path, Mesh(c.vertices.numpy().astype(np.float64), c.faces.numpy(),
+                                   colors))
+        atomic_save_npz(keep_path, keep=c.keep.numpy())
     return canon
 
 
-def skinning_complete(run_dir: Path) -> bool:
-    path = skinning_checkpoint_path(run_dir)
-    if not path.is_file():
-        return False
-    return bool(load_checkpoint(path).get("complete", False))
-
-
-def prepare_run_dir(run_dir: Path, cfg: C.RunConfig, resume: bool, force: bool) -> None:
-    """Create the run dir; an existing one needs ``resume`` or ``force``."""
-    import shutil
-
-    run_dir = Path(run_dir)
-    if run_dir.exists() and any(run_dir.iterdir()):
-        if force:
-            shutil.rmtree(run_dir)
-        elif not resume:
-            raise InputError("run directory exists; pass --resume to continue it or --force "
-                             "to start over", run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(run_dir / "config.yaml", C.to_yaml(cfg))
-
-
-def geometry_checkpoint_path(run_dir: Path) -> Path:
-    return Path(run_dir) / "checkpoints" / "geometry.pt"
-
-
-def read_canonical_scans(run_dir: Path, subject: Subject):
+def read_canonical_scans(run: TrainedRun, subject: Subject):
     """Canonical scans written by the skinning stage, as geometry samples (train split order)."""
     from scanimate.data.meshio import read_mesh
     from scanimate.train.geometry import canonical_samples
 
     out = []
     for frame in subject.frames:
-        mesh_path = Path(run_dir) / "canonical" / f"{frame.id}.ply"
-        keep_path = Path(run_dir) / "canonical" / f"{frame.id}.keep.npz"
+        mesh_path, keep_path = run.canonical_scan_paths(frame.id)
         if not mesh_path.is_file() or not keep_path.is_file():
             raise InputError("canonical scan missing; run the skinning stage first", mesh_path)
         mesh = read_mesh(mesh_path)
@@ -252,31 +146,26 @@ def read_canonical_scans(run_dir: Path, subject: Subject):
     return out
 
 
-def build_geometry_model(subject: Subject, cfg: C.RunConfig):
-    from scanimate.train.geometry import GeometryModel
-
-    return GeometryModel(subject.canonical_body(), cfg.geometry, subject.body.faces)
-
-
-def body_samples(subject: Subject):
+def body_samples(subject: Subject, space: CanonicalSpace):
+    """Every triangle of the canonical minimal body, as geometry samples."""
     from scanimate.train.geometry import canonical_samples
 
     faces = torch.as_tensor(subject.body.faces)
-    return canonical_samples(subject.canonical_body(), faces,
+    return canonical_samples(subject.canonical_body(space.pose), faces,
                              torch.ones(len(faces), dtype=torch.bool), torch.zeros(72))
 
 
-def swap_hands_feet(scans: list, subject: Subject) -> list:
+def swap_hands_feet(scans: list, subject: Subject, space: CanonicalSpace) -> list:
     """The canonical scans with their hands and feet replaced by the minimal body's."""
     from scanimate.train.geometry import hand_foot_vertices, replace_hands_feet
 
     region = hand_foot_vertices(subject.body.tensor("weights"))
-    return replace_hands_feet(scans, subject.canonical_body(),
+    return replace_hands_feet(scans, subject.canonical_body(space.pose),
                               torch.as_tensor(subject.body.faces), region)
 
 
-def _resumable_stage(run_dir: Path, name: str, model: torch.nn.Module, train_fn, iterations: int,
-                     cfg: C.RunConfig, resume: bool, progress: bool, logger: RunLogger | None,
+def _resumable_stage(run: TrainedRun, name: str, model: torch.nn.Module, train_fn,
+                     iterations: int, resume: bool, progress: bool, logger: RunLogger | None,
                      shown: tuple[str, ...], preview=None) -> dict:
     """Shared driver of the geometry and texture stages: resume, progress bar, TensorBoard,
     periodic atomic checkpoints (rank 0 only), final checkpoint + ``<name>.json``.
@@ -285,12 +174,12 @@ def _resumable_stage(run_dir: Path, name: str, model: torch.nn.Module, train_fn,
     runs the stage's loop and returns its last losses. ``preview()`` (optional) returns an
     image of the canonical avatar, logged every ``cfg.preview_every`` iterations.
     """
-    logger = logger or RunLogger(Path(run_dir) / "logs", enabled=False)
+    cfg = run.cfg
+    logger = logger or RunLogger(run.log_dir, enabled=False)
     main = D.is_main()
-    path = Path(run_dir) / "checkpoints" / f"{name}.pt"
     start, opt_state, elapsed = 0, None, 0.0
-    if resume and path.is_file():
-        ckpt = load_checkpoint(path)
+    if resume and run.checkpoint_path(name).is_file():
+        ckpt = run.checkpoint(name)
         model.load_state_dict(ckpt["model"])
         start, opt_state, elapsed = int(ckpt["iteration"]), ckpt["optimizer"], ckpt["seconds"]
     bar = tqdm(desc=name, disable=not (progress and main), unit="it", mininterval=1.0)
@@ -313,31 +202,33 @@ def _resumable_stage(run_dir: Path, name: str, model: torch.nn.Module, train_fn,
 
     def checkpoint(it, opt):
         if main:
-            save_checkpoint(path, state(it, opt))
+            run.save(name, state(it, opt))
 
     last = train_fn(start, opt_state, on_step, checkpoint, cfg.checkpoint_every)
     bar.close()
     summary = {"losses": last, "seconds": elapsed + time.perf_counter() - t0}
     if main:
-        save_checkpoint(path, state(iterations, None, complete=True))
-        atomic_write_json(Path(run_dir) / f"{name}.json", summary)
+        run.save(name, state(iterations, None, complete=True))
+        atomic_write_json(run.summary_path(name), summary)
     D.barrier()
     return summary
 
 
-def train_geometry_stage(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bool,
-                         progress: bool = True, logger: RunLogger | None = None) -> dict:
+def train_geometry_stage(run: TrainedRun, subject: Subject, resume: bool, progress: bool = True,
+                         logger: RunLogger | None = None) -> dict:
     """Stage 3 with the skinning nets frozen; resumable; returns the summary."""
     from scanimate.train.geometry import train_geometry
 
+    cfg = run.cfg
     device = resolve_device(cfg.device)
-    skin, _ = load_skinning(run_dir, subject, cfg, device)
-    scans = read_canonical_scans(run_dir, subject)
+    space = canonical_space(run, subject)
+    skin, _ = run.load_skinning(subject, space, device)
+    scans = read_canonical_scans(run, subject)
     if cfg.geometry.replace_hands_feet:
-        scans = swap_hands_feet(scans, subject)
+        scans = swap_hands_feet(scans, subject, space)
     torch.manual_seed(cfg.seed + 2)
-    model = build_geometry_model(subject, cfg).to(device)
-    body = body_samples(subject)
+    model = run.build_geometry(subject, space).to(device)
+    body = body_samples(subject, space)
 
     def train_fn(start, opt_state, on_step, checkpoint, every):
         return train_geometry(model, skin.forward_net, scans, body, cfg.geometry,
@@ -348,8 +239,8 @@ def train_geometry_stage(run_dir: Path, subject: Subject, cfg: C.RunConfig, resu
     def preview():
         return canonical_preview(model, skin.forward_net)
 
-    return _resumable_stage(run_dir, "geometry", model, train_fn, cfg.geometry.iterations, cfg,
-                            resume, progress, logger, ("total", "surface", "normal", "eikonal"),
+    return _resumable_stage(run, "geometry", model, train_fn, cfg.geometry.iterations, resume,
+                            progress, logger, ("total", "surface", "normal", "eikonal"),
                             preview)
 
 
@@ -376,33 +267,22 @@ def canonical_preview(model, forward_net, resolution: int = 64):
     return np.concatenate(views, axis=1)
 
 
-def load_geometry(run_dir: Path, subject: Subject, cfg: C.RunConfig,
-                  device: torch.device | str = "cpu"):
-    """The trained geometry model of a run."""
-    path = geometry_checkpoint_path(run_dir)
-    ckpt = load_checkpoint(path, map_location=device)
-    model = build_geometry_model(subject, cfg).to(device)
-    try:
-        model.load_state_dict(ckpt["model"])
-    except RuntimeError as exc:
-        raise InputError("checkpoint does not match this configuration", path) from exc
-    return model.eval()
-
-
-def train_texture_stage(run_dir: Path, subject: Subject, cfg: C.RunConfig, resume: bool,
-                        progress: bool = True, logger: RunLogger | None = None) -> dict:
+def train_texture_stage(run: TrainedRun, subject: Subject, resume: bool, progress: bool = True,
+                        logger: RunLogger | None = None) -> dict:
     """Stage 4 with skinning and geometry frozen; resumable; returns the summary."""
-    from scanimate.train.texture import TextureModel, train_texture
+    from scanimate.train.texture import train_texture
 
+    cfg = run.cfg
     device = resolve_device(cfg.device)
-    skin, _ = load_skinning(run_dir, subject, cfg, device)
-    geometry = load_geometry(run_dir, subject, cfg, device)
-    scans = read_canonical_scans(run_dir, subject)
+    space = canonical_space(run, subject)
+    skin, _ = run.load_skinning(subject, space, device)
+    geometry = run.load_geometry(subject, space, device)
+    scans = read_canonical_scans(run, subject)
     if all(s.corner_colors is None for s in scans):
         raise InputError("the scans have no vertex colours; leave out the texture stage",
                          subject.root)
     torch.manual_seed(cfg.seed + 3)
-    model = TextureModel(geometry, cfg.texture).to(device)
+    model = run.build_texture(geometry).to(device)
 
     def train_fn(start, opt_state, on_step, checkpoint, every):
         return train_texture(model, geometry, skin.forward_net, scans, cfg.texture,
@@ -410,10 +290,5 @@ def train_texture_stage(run_dir: Path, subject: Subject, cfg: C.RunConfig, resum
                              optimizer_state=opt_state, on_step=on_step,
                              checkpoint=checkpoint, checkpoint_every=every)
 
-    return _resumable_stage(run_dir, "texture", model, train_fn, cfg.texture.iterations, cfg,
-                            resume, progress, logger, ("color_l1",))
-
-
-def stage_complete(run_dir: Path, stage: str) -> bool:
-    path = Path(run_dir) / "checkpoints" / f"{stage}.pt"
-    return path.is_file() and bool(load_checkpoint(path).get("complete", False))
+    return _resumable_stage(run, "texture", model, train_fn, cfg.texture.iterations, resume,
+                            progress, logger, ("color_l1",))

@@ -11,13 +11,15 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import torch
-from torch import Tensor, nn
+from torch import Tensor
 
 from scanimate.body import lbs
-from scanimate.nets.skinning import ForwardSkinningNet, InverseSkinningNet, SkinningNetConfig
+from scanimate.config import SkinningConfig, SkinningStageConfig
+from scanimate.models.posed_scan import PosedScan, sample_surface
+from scanimate.models.skinning import SkinningModel
 from scanimate.train import skinning_losses as L
 from scanimate.train.loop import (
     adam_with_decays,
@@ -25,117 +27,8 @@ from scanimate.train.loop import (
     optimizer_step,
     seeded_generator,
 )
-from scanimate.train.scan_data import PosedScan, sample_surface
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class SkinningStageConfig:
-    """One skinning stage: epochs, learning rate and loss weights."""
-
-    epochs: int = 80
-    lr: float = 0.004
-    body: float = 10.0
-    scan_prior: float = 1.0
-    weight_cycle: float = 0.0
-    position_cycle: float = 0.0
-    sparsity: float = 0.001
-    smoothness: float = 0.0
-    latent: float = 0.01
-    position_cycle_boost: float = 1.0
-    """Factor on lambda_C'' in the second half of the stage (10 in stage 2)."""
-    lr_milestones: tuple[float, ...] = (0.5, 0.75)
-    lr_gamma: float = 0.1
-
-    def loss_weights(self, progress: float) -> dict[str, float]:
-        w = {k: getattr(self, k) for k in ("body", "scan_prior", "weight_cycle",
-                                           "position_cycle", "sparsity", "smoothness", "latent")}
-        if progress >= 0.5:
-            w["position_cycle"] *= self.position_cycle_boost
-        return w
-
-
-def _joint_stage() -> SkinningStageConfig:
-    return SkinningStageConfig(epochs=200, lr=0.001, weight_cycle=1.0, position_cycle=1.0,
-                               smoothness=0.1, position_cycle_boost=10.0)
-
-
-@dataclass
-class SkinningConfig:
-    """Everything the skinning stages need (paper defaults)."""
-
-    net: SkinningNetConfig = field(default_factory=SkinningNetConfig)
-    pretrain: SkinningStageConfig = field(default_factory=SkinningStageConfig)
-    joint: SkinningStageConfig = field(default_factory=_joint_stage)
-    batch_frames: int = 4
-    scan_points: int = 8000
-    body_points: int = 0
-    """Body vertices per frame and iteration; 0 = all of them (paper)."""
-    smooth_triangles: int = 2000
-    """Scan triangles sampled per frame for E_Sm."""
-    concave_threshold: float = 0.2
-    concave_exclusion: bool = True
-    """Ablation switch: False applies E_Sm on concave triangles too."""
-    cycle: bool = True
-    """Ablation switch: False turns both cycle terms off in stage 2."""
-    cycle_trains_forward: bool = True
-    """True (paper): the cycle terms (and the sparsity of g^c(x_c)) train both nets. False
-    (impl): they train g^s only; g^c enters them with its parameters held, its input x_c
-    still differentiable, so g^s learns to agree with g^c and g^c keeps to E_B."""
-    refine_iterations: int = 0
-    """Canonicalisation (impl): fixed-point steps w <- g^c(invLBS(x; w)) after g^s, so the
-    canonical scans satisfy the position cycle; 0 = g^s alone (paper)."""
-    clip_norm: float = 1.0
-    """Total gradient norm clipped to this (0 = off). METHOD.md is silent; without it a few
-    near-singular inverse-LBS points in E_C'' can throw the nets off in one step (seen on the
-    default subject: E_B jumped from 0.025 to 0.13 in mid stage 2 and never came back)."""
-
-
-class SkinningModel(nn.Module):
-    """The two skinning nets of one subject plus the canonical body they are anchored to.
-
-    Args:
-        canonical_body: (V, 3) body vertices in the canonical pose.
-        body_weights: (V, 24) body-model skinning weights.
-        num_scans: rows of the latent table.
-        cfg: net sizes.
-    """
-
-    def __init__(self, canonical_body: Tensor, body_weights: Tensor, num_scans: int,
-                 cfg: SkinningNetConfig | None = None):
-        super().__init__()
-        cfg = cfg or SkinningNetConfig()
-        self.register_buffer("canonical_body", canonical_body.float())
-        self.register_buffer("body_weights", body_weights.float())
-        box = torch.stack([canonical_body.amin(0), canonical_body.amax(0)])
-        self.forward_net = ForwardSkinningNet(box, cfg, canonical_body, body_weights)
-        self.inverse_net = InverseSkinningNet(num_scans, cfg)
-
-    def codes(self, index: Tensor, pose: Tensor) -> Tensor:
-        """(B,) scan rows and (B, 72) poses -> (B, D) codes (whichever the mode uses)."""
-        return self.inverse_net.codes(scan_index=index, pose=pose)
-
-    def inverse_weights(self, x: Tensor, box: Tensor, code: Tensor, prior: Tensor | None = None,
-                        chunk: int = 65536) -> Tensor:
-        """g^s at (B, N, 3) posed points, evaluated in chunks of points; ``prior`` (B, N, 24)
-        as :meth:`InverseSkinningNet.forward` takes it."""
-        parts = [self.inverse_net(x[:, s:s + chunk], box, code,
-                                  None if prior is None else prior[:, s:s + chunk])
-                 for s in range(0, x.shape[1], chunk)]
-        return torch.cat(parts, dim=1)
-
-    def scan_prior(self, scan, x: Tensor) -> Tensor | None:
-        """The weights g^s corrects at (1, N, 3) posed points of ``scan`` (its nearest posed
-        body vertex's), or None when g^s has no prior."""
-        if not self.inverse_net.uses_prior:
-            return None
-        return scan.nearest_body_weights(self.body_weights, x[0])[None]
-
-    def forward_weights(self, x: Tensor, chunk: int = 65536) -> Tensor:
-        """g^c at (B, N, 3) canonical points, evaluated in chunks."""
-        return torch.cat([self.forward_net(x[:, s:s + chunk]) for s in
-                          range(0, x.shape[1], chunk)], dim=1)
 
 
 @dataclass
@@ -196,7 +89,9 @@ def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig
 
 def loss_terms(model: SkinningModel, batch: Batch, stage: str, cfg: SkinningConfig
                ) -> dict[str, Tensor]:
-    """All loss terms active in ``stage`` ("pretrain" or "joint") for one batch."""
+    """The loss terms of ``stage`` ("pretrain" or "joint") for one batch: E_B, E_S, E_Sp and
+    the latent term always; the cycle terms (E_C', E_C'' and the sparsity of g^c(x_c)) when
+    the stage weights either of them and ``cfg.cycle`` is on; E_Sm when the stage weights it."""
     code = model.codes(batch.index, batch.pose)
     target = model.body_weights[batch.body_idx]
     w_s = model.inverse_net(batch.points, batch.box, code, batch.nearest_weights)
@@ -210,18 +105,19 @@ def loss_terms(model: SkinningModel, batch: Batch, stage: str, cfg: SkinningConf
         "sparsity": L.sparsity_loss(w_s),
         "latent": L.latent_loss(code),
     }
-    if stage == "joint":
-        if cfg.cycle:
-            x_c = lbs.inverse_lbs(batch.points, w_s, batch.transforms)
-            if cfg.cycle_trains_forward:
-                w_c = model.forward_net(x_c)
-            else:
-                held = {n: p.detach() for n, p in model.forward_net.named_parameters()}
-                w_c = torch.func.functional_call(model.forward_net, held, (x_c,))
-            reposed = lbs.lbs(x_c, w_c, batch.transforms)
-            terms["weight_cycle"] = L.weight_cycle_loss(w_c, w_s)
-            terms["position_cycle"] = L.position_cycle_loss(reposed, batch.points)
-            terms["sparsity"] = terms["sparsity"] + L.sparsity_loss(w_c)
+    weights: SkinningStageConfig = getattr(cfg, stage)
+    if cfg.cycle and (weights.weight_cycle > 0 or weights.position_cycle > 0):
+        x_c = lbs.inverse_lbs(batch.points, w_s, batch.transforms)
+        if cfg.cycle_trains_forward:
+            w_c = model.forward_net(x_c)
+        else:
+            held = {n: p.detach() for n, p in model.forward_net.named_parameters()}
+            w_c = torch.func.functional_call(model.forward_net, held, (x_c,))
+        reposed = lbs.lbs(x_c, w_c, batch.transforms)
+        terms["weight_cycle"] = L.weight_cycle_loss(w_c, w_s)
+        terms["position_cycle"] = L.position_cycle_loss(reposed, batch.points)
+        terms["sparsity"] = terms["sparsity"] + L.sparsity_loss(w_c)
+    if weights.smoothness > 0:
         b, t = batch.corners.shape[:2]
         prior = None if batch.corner_weights is None else batch.corner_weights.reshape(b, t * 3, -1)
         w_corners = model.inverse_net(batch.corners.reshape(b, t * 3, 3), batch.box, code, prior)

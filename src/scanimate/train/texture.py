@@ -5,56 +5,20 @@ scan colours at points sampled on kept triangles of the canonical scans."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import torch
-from torch import Tensor, nn
+from torch import nn
 
-from scanimate.nets.color import ColorNet
-from scanimate.train.geometry import CanonicalSamples, GeometryModel, sample_colored
+from scanimate.config import TextureConfig
+from scanimate.models.geometry import GeometryModel
+from scanimate.models.texture import TextureModel
+from scanimate.train.geometry import CanonicalSamples, sample_colored
 from scanimate.train.loop import (
     adam_with_decays,
     iteration_rows,
     optimizer_step,
     seeded_generator,
 )
-
-
-@dataclass
-class TextureConfig:
-    """Texture stage settings (paper defaults unless marked)."""
-
-    widths: tuple[int, ...] = (512, 512, 512, 343, 512, 512)
-    """Hidden widths (the paper uses the SDF net's)."""
-    skip_layer: int | None = 4
-    iterations: int = 5000
-    """Not stated in the paper; our default for the paper preset."""
-    batch_frames: int = 4
-    surface_points: int = 5000
-    lr: float = 0.001
-    lr_milestones: tuple[float, ...] = (0.5, 0.75)
-    lr_gamma: float = 0.1
-
-
-class TextureModel(nn.Module):
-    """f^c on top of a (frozen) geometry model."""
-
-    def __init__(self, geometry: GeometryModel, cfg: TextureConfig | None = None):
-        super().__init__()
-        cfg = cfg or TextureConfig()
-        self.cfg = cfg
-        sdf = geometry.sdf_net
-        self.color_net = ColorNet(sdf.in_dim, sdf.feature_dim, cfg.widths, cfg.skip_layer)
-
-    def forward(self, geometry: GeometryModel, forward_net: nn.Module, x: Tensor,
-                features: Tensor) -> Tensor:
-        """Colours (B, N, 3) at canonical points (B, N, 3) for pose features (B, 23, 4)."""
-        with torch.no_grad():
-            cond = geometry.condition(x, features, forward_net)
-            x_n = geometry.normalize(x)
-            inp = geometry.sdf_net.net_input(x_n, cond)
-            _, feature = geometry.sdf_net(x_n, cond)
-        return self.color_net(inp, feature)
 
 
 def train_texture(model: TextureModel, geometry: GeometryModel, forward_net: nn.Module,

@@ -2,7 +2,7 @@ import torch
 from pykdtree.kdtree import KDTree
 
 from scanimate.body import lbs, load_body_model, vitruvian_pose
-from scanimate.train.canonicalize import distortion_mask, kept_area_fraction, refine_weights
+from scanimate.models.canonicalize import distortion_mask, kept_area_fraction, refine_weights
 
 
 def test_filter_removes_exactly_the_stretched_triangles():

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from scanimate.train.scan_data import PosedScan
+from scanimate.models.posed_scan import PosedScan
 
 
 @dataclass

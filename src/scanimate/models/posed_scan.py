@@ -1,4 +1,4 @@
-"""Scans in posed space, ready for the skinning stages: tensors, samplers, nearest-body priors.
+"""Scans in posed space, ready for the skinning nets: tensors, samplers, nearest-body priors.
 
 Posed space = world space with the fit's global rotation (about the rest root joint) and
 translation removed (METHOD.md section 1). Bone transforms map the canonical (Vitruvian) body to
@@ -14,7 +14,7 @@ import torch
 from pykdtree.kdtree import KDTree
 from torch import Tensor
 
-from scanimate.body import BodyModel, lbs, vitruvian_pose
+from scanimate.body import BodyModel, lbs
 from scanimate.mesh.topology import edge_keys
 from scanimate.train.skinning_losses import concave_vertices
 
@@ -119,21 +119,18 @@ def posed_body(
     Returns:
         body_vertices (B, V, 3), transforms (B, 24, 4, 4) canonical -> posed, rest_joints (J, 3).
     """
-    local = pose.clone()
-    local[:, :3] = 0.0
-    out = body.forward(local, betas)
+    out = body.forward(lbs.root_removed(pose), betas)
     rest_joints = out.rest_joints[0]
-    transforms = lbs.bone_transforms(local, rest_joints, body.parents, canonical_pose)
+    transforms = lbs.posed_space_transforms(pose, rest_joints, body.parents, canonical_pose)
     return out.vertices, transforms, rest_joints
 
 
 def prepare_scans(
-    frames, body: BodyModel, concave_threshold: float = 0.2,
-    canonical_pose: np.ndarray | None = None,
+    frames, body: BodyModel, canonical_pose: np.ndarray, concave_threshold: float = 0.2,
 ) -> list[PosedScan]:
-    """Turn dataset frames (``scanimate.data.dataset.Frame``) into :class:`PosedScan` s."""
-    canon = torch.as_tensor(vitruvian_pose() if canonical_pose is None else canonical_pose,
-                            dtype=torch.float32)
+    """Turn dataset frames (``scanimate.data.dataset.Frame``) into :class:`PosedScan` s, with
+    bone transforms relative to the run's (72,) ``canonical_pose``."""
+    canon = torch.as_tensor(canonical_pose, dtype=torch.float32)
     scans = []
     for i, frame in enumerate(frames):
         pose = torch.as_tensor(frame.pose, dtype=torch.float32)[None]

@@ -1,0 +1,86 @@
+"""The geometry model of a run: the pose-conditioned implicit surface f(x, p(x)) in canonical
+space with its normalisation and pose encoding (METHOD.md section 4).
+
+Units: f works in normalised coordinates x_n = (x - centre) / scale with one isotropic
+``scale`` (so distances stay distances): f in metres = scale * f_n. Negative inside.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from scanimate.config import GeometryConfig
+from scanimate.mesh.distance import MeshDistance
+from scanimate.nets.pose_encoding import GlobalPoseEncoding, LocalPoseEncoding
+from scanimate.nets.sdf import SDFNet, spatial_gradient
+
+
+class GeometryModel(nn.Module):
+    """f(x, p(x)) with its normalisation box and pose encoding; g^c is passed in, frozen.
+
+    Args:
+        canonical_box: (2, 3) the run's canonical box (metres): f's normalisation and domain.
+        cfg: settings.
+        canonical_body: (V, 3) canonical body vertices and body_faces: (F, 3) its triangles;
+            needed when ``cfg.prior == "body"``.
+    """
+
+    def __init__(self, canonical_box: Tensor, cfg: GeometryConfig,
+                 canonical_body: Tensor | None = None,
+                 body_faces: Tensor | np.ndarray | None = None):
+        super().__init__()
+        self.cfg = cfg
+        if cfg.prior not in ("none", "body"):
+            raise ValueError(f"geometry.prior must be 'none' or 'body', got {cfg.prior!r}")
+        self.body_distance = None
+        net_cfg = cfg.net
+        if cfg.prior == "body":
+            if body_faces is None or canonical_body is None:
+                raise ValueError("geometry.prior 'body' needs the canonical body and its faces")
+            # rebuilt from the body at construction, not saved in the state dict
+            self.body_distance = MeshDistance(canonical_body, body_faces)
+            net_cfg = replace(cfg.net, zero_output=True)
+        lo, hi = canonical_box[0].float(), canonical_box[1].float()
+        self.register_buffer("box", torch.stack([lo, hi]).float())
+        self.register_buffer("centre", (0.5 * (lo + hi)).float())
+        self.register_buffer("scale", (0.5 * (hi - lo)).max().float())
+        if cfg.pose_encoding == "local":
+            self.pose_encoding = LocalPoseEncoding()
+        elif cfg.pose_encoding == "global":
+            self.pose_encoding = GlobalPoseEncoding()
+        else:
+            raise ValueError(f"pose_encoding must be 'local' or 'global', "
+                             f"got {cfg.pose_encoding!r}")
+        self.sdf_net = SDFNet(net_cfg)
+
+    def normalize(self, x: Tensor) -> Tensor:
+        return (x - self.centre) / self.scale
+
+    def normalized_sdf(self, x_n: Tensor, cond: Tensor) -> tuple[Tensor, Tensor]:
+        """f in normalised units at (B, N, 3) normalised points: (B, N, 1), and the (B, N, H)
+        feature; the body's distance is added when the model has the body prior."""
+        f, h = self.sdf_net(x_n, cond)
+        if self.body_distance is not None:
+            f = f + self.body_distance(self.centre + self.scale * x_n)[..., None] / self.scale
+        return f, h
+
+    def normalized_gradient(self, x_n: Tensor, cond: Tensor, create_graph: bool = True
+                            ) -> tuple[Tensor, Tensor]:
+        """f (B, N, 1) and df/dx_n (B, N, 3) in normalised units, ``cond`` held fixed."""
+        return spatial_gradient(lambda p: self.normalized_sdf(p, cond)[0], x_n.detach(),
+                                create_graph)
+
+    def condition(self, x: Tensor, features: Tensor, forward_net: nn.Module) -> Tensor:
+        """(B, N, 92) pose encoding of canonical points (B, N, 3) for (B, 23, 4) features."""
+        with torch.no_grad():
+            w = forward_net(x)
+        return self.pose_encoding(w, features)
+
+    def sdf(self, x: Tensor, features: Tensor, forward_net: nn.Module) -> Tensor:
+        """Signed distance in metres at (B, N, 3) canonical points -> (B, N)."""
+        cond = self.condition(x, features, forward_net)
+        return self.normalized_sdf(self.normalize(x), cond)[0][..., 0] * self.scale

@@ -1,0 +1,209 @@
+"""A run directory and everything in it: :class:`TrainedRun` is the one place that knows the
+layout, reads and writes the resolved configuration and the canonical space, and builds, saves
+and loads the three models. Training fills a run through it; inference (animate, eval, export,
+the benchmarks) reads a run through it, and never imports the training code.
+
+Layout::
+
+    RUN/config.yaml                resolved configuration (scanimate.config.RunConfig)
+    RUN/canonical.json             canonical pose (72,) and canonical box (2, 3), metres
+    RUN/checkpoints/skinning.pt    g^c, g^s and the latents, stage progress (resumable)
+    RUN/checkpoints/geometry.pt    f (stage 3);  RUN/checkpoints/texture.pt  f^c (stage 4)
+    RUN/canonical/<id>.ply         canonicalised scans (all triangles, colours kept)
+    RUN/canonical/<id>.keep.npz    keep: (F,) bool, triangles kept by the distortion filter
+    RUN/<stage>.json               losses and timings of each stage
+    RUN/logs/                      TensorBoard event files
+
+Runs written before ``canonical.json`` existed still load: their canonical pose is the config's
+(the Vitruvian pose of the time), their box the one the formula gives, and each loaded net keeps
+the normalisation box stored in its own checkpoint.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from scanimate.config import STAGES, RunConfig, from_yaml, to_yaml
+from scanimate.data.subject import Subject
+from scanimate.errors import InputError
+from scanimate.models.canonical import CanonicalSpace
+from scanimate.models.checkpoint import load_checkpoint, save_checkpoint
+from scanimate.models.geometry import GeometryModel
+from scanimate.models.skinning import SkinningModel
+from scanimate.models.texture import TextureModel
+from scanimate.utils.io import atomic_write_text
+
+
+class TrainedRun:
+    """One run directory.
+
+    Args:
+        root: the run directory.
+        cfg: its resolved configuration.
+        subject_dir: the subject to read (default: the one the run was trained on,
+            ``cfg.subject``).
+    """
+
+    def __init__(self, root: str | Path, cfg: RunConfig, subject_dir: str | Path | None = None):
+        self.root = Path(root)
+        self.cfg = cfg
+        self.subject_dir = Path(subject_dir or cfg.subject)
+
+    # -- opening and creating ---------------------------------------------------------------
+
+    @classmethod
+    def open(cls, root: str | Path, subject_dir: str | Path | None = None) -> TrainedRun:
+        """An existing run (its ``config.yaml`` read back)."""
+        path = Path(root) / "config.yaml"
+        if not path.is_file():
+            raise InputError("not a run directory (no config.yaml)", root)
+        return cls(root, from_yaml(path.read_text()), subject_dir)
+
+    @classmethod
+    def create(cls, root: str | Path, cfg: RunConfig, resume: bool = False,
+               force: bool = False) -> TrainedRun:
+        """Make the run directory and write ``config.yaml``; an existing non-empty directory
+        needs ``resume`` (continue it) or ``force`` (delete it first)."""
+        root = Path(root)
+        if root.exists() and any(root.iterdir()):
+            if force:
+                shutil.rmtree(root)
+            elif not resume:
+                raise InputError("run directory exists; pass --resume to continue it or --force "
+                                 "to start over", root)
+        root.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(root / "config.yaml", to_yaml(cfg))
+        return cls(root, cfg)
+
+    # -- layout -----------------------------------------------------------------------------
+
+    @property
+    def config_path(self) -> Path:
+        return self.root / "config.yaml"
+
+    @property
+    def canonical_space_path(self) -> Path:
+        return self.root / "canonical.json"
+
+    @property
+    def log_dir(self) -> Path:
+        return self.root / "logs"
+
+    @property
+    def canonical_dir(self) -> Path:
+        return self.root / "canonical"
+
+    def checkpoint_path(self, stage: str) -> Path:
+        """``RUN/checkpoints/<stage>.pt`` for stage "skinning", "geometry" or "texture"."""
+        if stage not in STAGES:
+            raise ValueError(f"unknown stage {stage!r}")
+        return self.root / "checkpoints" / f"{stage}.pt"
+
+    def summary_path(self, stage: str) -> Path:
+        return self.root / f"{stage}.json"
+
+    def canonical_scan_paths(self, frame_id: str) -> tuple[Path, Path]:
+        """(mesh .ply, keep mask .keep.npz) of one canonicalised scan."""
+        return (self.canonical_dir / f"{frame_id}.ply",
+                self.canonical_dir / f"{frame_id}.keep.npz")
+
+    def stage_complete(self, stage: str) -> bool:
+        path = self.checkpoint_path(stage)
+        return path.is_file() and bool(load_checkpoint(path).get("complete", False))
+
+    # -- subject and canonical space ----------------------------------------------------------
+
+    def subject(self, split: str = "train", all_frames: bool = True) -> Subject:
+        """The run's subject (every frame of ``split``, or just the first fit)."""
+        if not str(self.subject_dir) or str(self.subject_dir) == ".":
+            raise InputError("the run names no subject; pass the subject directory", self.root)
+        return Subject.load(self.subject_dir, self.cfg.body_path, split, all_frames)
+
+    def canonical_space(self, subject: Subject) -> CanonicalSpace:
+        """The space saved with the run, or (a new run, or one written before it was saved)
+        the one its configuration gives for the subject's body."""
+        if self.canonical_space_path.is_file():
+            return CanonicalSpace.load(self.canonical_space_path)
+        from scanimate.models.canonical import canonical_pose
+
+        pose = canonical_pose(self.cfg.canonical)
+        return CanonicalSpace.for_body(subject.canonical_body(pose).numpy(), self.cfg.canonical)
+
+    def save_canonical_space(self, space: CanonicalSpace) -> None:
+        space.save(self.canonical_space_path)
+
+    # -- building -------------------------------------------------------------------------
+
+    def build_skinning(self, subject: Subject, space: CanonicalSpace, num_scans: int,
+                       box: torch.Tensor | None = None) -> SkinningModel:
+        """Untrained skinning nets (``box``: g^c's, default the canonical space's)."""
+        box = torch.as_tensor(space.box, dtype=torch.float32) if box is None else box
+        return SkinningModel(subject.canonical_body(space.pose), subject.body.tensor("weights"),
+                             num_scans, self.cfg.skinning.net, box)
+
+    def build_geometry(self, subject: Subject, space: CanonicalSpace,
+                       box: torch.Tensor | None = None) -> GeometryModel:
+        """An untrained implicit surface (``box``: f's, default the canonical space's)."""
+        box = torch.as_tensor(space.box, dtype=torch.float32) if box is None else box
+        return GeometryModel(box, self.cfg.geometry, subject.canonical_body(space.pose),
+                             subject.body.faces)
+
+    def build_texture(self, geometry: GeometryModel) -> TextureModel:
+        return TextureModel(geometry, self.cfg.texture)
+
+    # -- saving and loading -------------------------------------------------------------------
+
+    def save(self, stage: str, state: dict) -> None:
+        """Write a stage's checkpoint (``state["model"]`` the state dict) atomically."""
+        save_checkpoint(self.checkpoint_path(stage), state)
+
+    def checkpoint(self, stage: str, map_location: str | torch.device = "cpu") -> dict:
+        return load_checkpoint(self.checkpoint_path(stage), map_location=map_location)
+
+    def _load_state(self, model: torch.nn.Module, state: dict, stage: str) -> None:
+        try:
+            model.load_state_dict(state)
+        except RuntimeError as exc:
+            raise InputError(f"{stage} checkpoint does not match this configuration (net sizes "
+                             "differ)", self.checkpoint_path(stage)) from exc
+
+    def load_skinning(self, subject: Subject, space: CanonicalSpace,
+                      device: torch.device | str = "cpu") -> tuple[SkinningModel, dict]:
+        """The trained skinning model and its checkpoint dict."""
+        ckpt = self.checkpoint("skinning")
+        box = _saved_box(ckpt["model"], "forward_net.box")
+        model = self.build_skinning(subject, space, int(ckpt["num_scans"]), box)
+        self._load_state(model, ckpt["model"], "skinning")
+        return model.to(device), ckpt
+
+    def load_geometry(self, subject: Subject, space: CanonicalSpace,
+                      device: torch.device | str = "cpu") -> GeometryModel:
+        """The trained implicit surface, in eval mode."""
+        ckpt = self.checkpoint("geometry", map_location=device)
+        model = self.build_geometry(subject, space, _saved_box(ckpt["model"], "box"))
+        model = model.to(device)
+        self._load_state(model, ckpt["model"], "geometry")
+        return model.eval()
+
+    def load_texture(self, geometry: GeometryModel, device: torch.device | str = "cpu"
+                     ) -> TextureModel | None:
+        """The trained colour field, in eval mode; None when the run has no texture stage."""
+        if not self.checkpoint_path("texture").is_file():
+            return None
+        model = self.build_texture(geometry).to(device)
+        self._load_state(model, self.checkpoint("texture", map_location=device)["model"],
+                         "texture")
+        return model.eval()
+
+
+def _saved_box(state: dict, key: str) -> torch.Tensor | None:
+    """The (2, 3) normalisation box a checkpoint's state dict holds under ``key``, on the CPU."""
+    box = state.get(key)
+    if box is None:
+        return None
+    box = torch.as_tensor(box).detach().cpu().float()
+    return box if box.shape == (2, 3) and bool(np.all((box[1] > box[0]).numpy())) else None
