@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from scanimate.data import meshio
-from scanimate.data.meshio import Mesh, count_boundary_loops, read_mesh, write_mesh
+from scanimate.data.meshio import Mesh, read_mesh, write_mesh
 from scanimate.errors import InputError
 from scanimate.utils.io import (
     atomic_save_npz,
@@ -102,15 +102,19 @@ def test_trimesh_conversion_keeps_vertices():
 
 
 def test_boundary_loops():
-    faces = icosphere(subdivisions=2).faces
-    assert count_boundary_loops(faces) == 0
-    assert count_boundary_loops(faces[1:]) == 1
-    # two faces far apart -> two holes
     mesh = icosphere(subdivisions=2)
+    faces = mesh.faces
+
+    def loops(f):
+        return Mesh(mesh.vertices, f).boundary_loops()
+
+    assert loops(faces) == 0
+    assert loops(faces[1:]) == 1
+    # two faces far apart -> two holes
     far = int(np.argmax(mesh.triangles_center @ mesh.triangles_center[0]))
     near_opposite = int(np.argmin(mesh.triangles_center @ mesh.triangles_center[0]))
     keep = np.setdiff1d(np.arange(len(faces)), [far, near_opposite])
-    assert count_boundary_loops(faces[keep]) == 2
+    assert loops(faces[keep]) == 2
 
 
 @pytest.mark.parametrize(

@@ -4,12 +4,18 @@ import trimesh
 
 from scanimate.eval.metrics import (
     chamfer,
-    face_normals,
     normal_error,
     s2m_distance,
-    sample_surface,
     surface_report,
 )
+from scanimate.mesh.normals import face_normals
+from scanimate.mesh.sampling import sample_surface as sample_points
+
+
+def sample_surface(v, f, n, seed):
+    """Area-weighted points and the unit normals of their faces."""
+    points, face = sample_points(v, f, n, seed)
+    return points, face_normals(v, f, unit=True)[face]
 
 RADIUS = 0.3  # metres, about a torso
 
@@ -67,13 +73,6 @@ def test_flipped_normals_give_two():
     # flipping the predicted mesh's winding instead does the same
     mean_faces, _ = normal_error(normals, points, v, f[:, ::-1])
     assert abs(mean_faces - 2.0) < 1e-6
-
-
-def test_face_normals_follow_the_winding():
-    v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [2.0, 0.0, 0.0]])
-    f = np.array([[0, 1, 2], [0, 1, 3]])  # the second is degenerate
-    normals, areas = face_normals(v, f)
-    assert np.allclose(normals, [[0, 0, 1], [0, 0, 0]]) and np.allclose(areas, [0.5, 0.0])
 
 
 def test_bad_inputs_raise():

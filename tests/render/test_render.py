@@ -16,6 +16,7 @@ from scanimate import cli
 from scanimate.body import load_body_model
 from scanimate.data.meshio import Mesh, write_mesh
 from scanimate.render import offscreen
+from scanimate.render.raster import contact_sheet
 from scanimate.render.video import read_video_frames, read_video_info, side_by_side, write_video
 
 COLOUR = np.array([0.8, 0.3, 0.2])
@@ -89,7 +90,7 @@ def test_turntable_views_differ(body):
     for i in range(4):
         for j in range(i + 1, 4):
             assert np.abs(views[i].astype(int) - views[j]).mean() > 1.0, (i, j)
-    sheet = offscreen.contact_sheet(views, offscreen.grid_labels(4), columns=2)
+    sheet = contact_sheet(views, offscreen.grid_labels(4), columns=2)
     assert sheet.shape[1] == 128
 
 

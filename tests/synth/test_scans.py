@@ -4,7 +4,9 @@ import igl
 import numpy as np
 
 from scanimate.data.meshio import read_mesh
-from scanimate.synth import meshops
+from scanimate.mesh.boundary import boundary_edges, boundary_loop_count
+from scanimate.mesh.normals import face_normals
+from scanimate.mesh.subdivide import subdivide
 from scanimate.synth.scanner import ScannerConfig, cancel_duplicates, cluster
 
 
@@ -12,8 +14,8 @@ def test_scans_have_holes_and_new_topology(tiny_subject):
     a = read_mesh(tiny_subject / "frames" / "walk_0000.ply")
     b = read_mesh(tiny_subject / "frames" / "walk_0001.ply")
     for scan in (a, b):
-        assert len(meshops.boundary_edges(scan.faces)) > 0
-        assert meshops.boundary_loop_count(scan.faces) >= 3  # soles, crotch, ...
+        assert len(boundary_edges(scan.faces)) > 0
+        assert boundary_loop_count(scan.faces) >= 3  # soles, crotch, ...
     assert a.n_vertices != b.n_vertices or not np.array_equal(a.faces, b.faces)
     gt = read_mesh(tiny_subject / "gt" / "walk_0000.ply")
     assert a.n_vertices != gt.n_vertices
@@ -21,7 +23,7 @@ def test_scans_have_holes_and_new_topology(tiny_subject):
 
 def _sole_area(mesh, floor: float) -> float:
     """Area of faces near the floor that face down (m^2)."""
-    fn = meshops.face_normals(mesh.vertices, mesh.faces)
+    fn = face_normals(mesh.vertices, mesh.faces, unit=False)
     area = 0.5 * np.linalg.norm(fn, axis=1)
     down = fn[:, 1] < -0.8 * 2 * area
     low = mesh.vertices[mesh.faces, 1].max(1) < floor + 0.01
@@ -51,11 +53,11 @@ def test_cluster_keeps_a_closed_surface_closed():
     import trimesh
 
     sphere = trimesh.creation.icosphere(5, radius=0.2)
-    faces, s = meshops.subdivide(np.asarray(sphere.faces), len(sphere.vertices))
+    faces, s = subdivide(np.asarray(sphere.faces), len(sphere.vertices))
     points = s @ np.asarray(sphere.vertices)
     verts, _, out = cluster(points, np.zeros_like(points), faces, 0.02, np.array([0.003] * 3))
     assert len(verts) < len(points) / 5
-    assert len(meshops.boundary_edges(out)) == 0
+    assert len(boundary_edges(out)) == 0
     norms = np.linalg.norm(verts, axis=1)
     assert np.abs(norms - 0.2).max() < 0.002
 
@@ -66,28 +68,33 @@ def test_cancel_duplicates_by_orientation():
     assert out.tolist() == [[0, 1, 2]]
 
 
-def test_fill_small_holes_restores_closed_mesh():
+class _NothingInTheWay:
+    """An occluder that blocks no ray: visibility then depends on the cameras alone."""
+
+    def blocked(self, origins, directions, distances):
+        return np.zeros(len(origins), dtype=bool)
+
+
+def test_scanner_cameras_see_every_direction_but_down_at_the_floor():
+    """Small balls of outward normals at heights along the body: from the cameras'
+    rings every direction within 64 degrees of horizontal is seen at every height, nearly
+    all directions at mid-height, and none facing the floor at the soles (they are holes)."""
     import trimesh
 
-    sphere = trimesh.creation.icosphere(3)
-    faces = np.asarray(sphere.faces)[1:]
-    assert meshops.boundary_loop_count(faces) == 1
-    filled = meshops.fill_small_holes(faces, 8)
-    assert len(meshops.boundary_edges(filled)) == 0
-    mesh = trimesh.Trimesh(sphere.vertices, filled, process=False)
-    assert mesh.is_winding_consistent
+    from scanimate.body import load_body_model
+    from scanimate.synth.scanner import camera_positions, visible
 
-
-def test_subdivision_matrix_interpolates():
-    faces = np.array([[0, 1, 2]])
-    new_faces, s = meshops.subdivide(faces, 3)
-    assert new_faces.shape == (4, 3) and s.shape == (6, 3)
-    assert np.allclose(s.sum(1), 1.0)
-    points = s @ np.eye(3)
-    assert sorted(map(tuple, points[3:].tolist())) == sorted(
-        [(0.5, 0.5, 0.0), (0.0, 0.5, 0.5), (0.5, 0.0, 0.5)])
-
-
-def test_scanner_config_cameras():
     cfg = ScannerConfig()
-    assert cfg.n_cameras == 40
+    body = load_body_model("anny24-small").v_template.astype(np.float64)
+    cameras = camera_positions(body, cfg)
+    assert len(cameras) == cfg.n_cameras
+    n = np.asarray(trimesh.creation.icosphere(4).vertex_normals)
+    lo, hi = body.min(0), body.max(0)
+    for f in np.linspace(0.0, 1.0, 6):
+        centre = np.array([0.0, lo[1] + f * (hi[1] - lo[1]), 0.0])
+        seen = visible(centre + 0.1 * n, n, _NothingInTheWay(), cameras, cfg)
+        assert seen[np.abs(n[:, 1]) < 0.9].all()
+        if 0.4 < f < 0.9:
+            assert seen[n[:, 1] > -0.98].all()
+        if f < 0.1:
+            assert not seen[n[:, 1] < -0.93].any()

@@ -1,4 +1,5 @@
-"""A small BVH (Biovision hierarchy) reader and its forward kinematics.
+"""A small BVH (Biovision hierarchy) reader; its forward kinematics are those of
+:func:`scanimate.body.lbs_numpy.forward_kinematics_offsets`.
 
 Supported: one ``ROOT`` hierarchy of ``JOINT`` and ``End Site`` blocks with ``OFFSET`` and
 ``CHANNELS`` (any order and any subset of ``Xposition Yposition Zposition Xrotation Yrotation
@@ -21,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from scanimate.body.lbs_numpy import forward_kinematics_offsets
 from scanimate.errors import InputError
 
 POSITION_CHANNELS = {"xposition": 0, "yposition": 1, "zposition": 2}
@@ -113,42 +115,16 @@ def euler_to_matrices(orders: list[int], degrees: np.ndarray) -> np.ndarray:
     return out
 
 
-def forward_kinematics(
-    rotations: np.ndarray, translations: np.ndarray, parents: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """World rotations and positions of the joints.
-
-    Args:
-        rotations: (F, J, 3, 3) local rotations.
-        translations: (F, J, 3) local translations (offset + position channels).
-        parents: (J,) parent per joint, -1 for the root; parents precede children.
-
-    Returns:
-        world_rotations: (F, J, 3, 3); world_positions: (F, J, 3), file units.
-    """
-    world_rot = np.empty_like(rotations)
-    world_pos = np.empty_like(translations)
-    for j, p in enumerate(parents):
-        if p < 0:
-            world_rot[:, j] = rotations[:, j]
-            world_pos[:, j] = translations[:, j]
-        else:
-            world_rot[:, j] = world_rot[:, p] @ rotations[:, j]
-            world_pos[:, j] = world_pos[:, p] + (world_rot[:, p] @ translations[:, j, :, None])[
-                ..., 0
-            ]
-    return world_rot, world_pos
-
-
 def rest_positions(bvh: BVHData) -> np.ndarray:
     """(J, 3) world joint positions at the rest pose (all channels zero), file units."""
     eye = np.broadcast_to(np.eye(3), (1, bvh.num_joints, 3, 3))
-    return forward_kinematics(eye, bvh.offsets[None], bvh.parents)[1][0]
+    return forward_kinematics_offsets(eye, bvh.offsets[None], bvh.parents)[1][0]
 
 
 def world_pose(bvh: BVHData) -> tuple[np.ndarray, np.ndarray]:
-    """(F, J, 3, 3) world rotations and (F, J, 3) world positions of every frame."""
-    return forward_kinematics(bvh.rotations, bvh.translations, bvh.parents)
+    """(F, J, 3, 3) world rotations and (F, J, 3) world positions of every frame, file units
+    (:func:`scanimate.body.lbs_numpy.forward_kinematics_offsets`)."""
+    return forward_kinematics_offsets(bvh.rotations, bvh.translations, bvh.parents)
 
 
 # ------------------------------------------------------------------------------- parsing

@@ -8,16 +8,9 @@ from collections.abc import Callable
 import numpy as np
 
 from scanimate.errors import InputError
+from scanimate.mesh.topology import count_nonmanifold_edges
 
 MAX_MEDIAN_DISTANCE = 0.12  # metres; clothing sits 0.5-4 cm off the body, a skirt up to ~15 cm
-
-
-def non_manifold_edges(faces: np.ndarray) -> int:
-    """Number of undirected edges shared by more than two triangles."""
-    from scanimate.mesh.topology import edge_keys
-
-    _, counts = np.unique(edge_keys(faces)[0], return_counts=True)
-    return int((counts > 2).sum())
 
 
 def fit_check(body, max_median: float = MAX_MEDIAN_DISTANCE, samples: int = 2000
@@ -42,7 +35,7 @@ def fit_check(body, max_median: float = MAX_MEDIAN_DISTANCE, samples: int = 2000
             raise InputError(f"scan is far from its body fit (median distance "
                              f"{100 * median:.1f} cm > {100 * max_median:.0f} cm): wrong fit, "
                              f"wrong frame or wrong units?", name)
-        bad = non_manifold_edges(np.asarray(frame.scan.faces))
+        bad = count_nonmanifold_edges(np.asarray(frame.scan.faces))
         return [f"{name}: {bad} non-manifold edge(s); going on"] if bad else []
 
     return check

@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from scanimate.errors import InputError
+from scanimate.mesh.boundary import boundary_loop_count
+from scanimate.mesh.normals import face_areas
 from scanimate.utils.io import atomic_write
 
 MESH_SUFFIXES = (".ply", ".obj")
@@ -77,16 +79,14 @@ class Mesh:
         return float(np.linalg.norm(hi - lo))
 
     def face_areas(self) -> np.ndarray:
-        """(F,) float64 triangle areas (square units of the vertices)."""
-        if not self.n_faces:
-            return np.zeros(0)
-        tri = self.vertices[self.faces]
-        cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        return 0.5 * np.linalg.norm(cross, axis=1)
+        """(F,) float64 triangle areas (square units of the vertices), by
+        :func:`scanimate.mesh.normals.face_areas`."""
+        return face_areas(self.vertices, self.faces)
 
     def boundary_loops(self) -> int:
-        """Number of boundary loops (holes and open rims); 0 for a closed mesh."""
-        return count_boundary_loops(self.faces)
+        """Number of boundary loops (holes and open rims); 0 for a closed mesh
+        (:func:`scanimate.mesh.boundary.boundary_loop_count`)."""
+        return boundary_loop_count(self.faces)
 
     def copy(self) -> Mesh:
         """A deep copy."""
@@ -135,33 +135,6 @@ def _colors_to_float(colors: np.ndarray) -> np.ndarray:
         if finite.size and finite.max() > 1.0 + 1e-6:  # floats written on a 0..255 scale
             out = out / 255.0
     return np.ascontiguousarray(np.clip(np.nan_to_num(out), 0.0, 1.0), dtype=np.float32)
-
-
-def boundary_edges(faces: np.ndarray) -> np.ndarray:
-    """(E, 2) int64 undirected edges (sorted pairs) used by exactly one of the (F, 3) faces."""
-    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    if not len(faces):
-        return np.zeros((0, 2), dtype=np.int64)
-    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    base = int(edges.max()) + 1  # 1-D keys: much faster than np.unique(axis=0)
-    keys, counts = np.unique(edges[:, 0] * base + edges[:, 1], return_counts=True)
-    once = keys[counts == 1]
-    return np.stack([once // base, once % base], axis=1)
-
-
-def count_boundary_loops(faces: np.ndarray) -> int:
-    """Number of boundary loops (holes) of the (F, 3) faces: connected components of the
-    boundary-edge graph; two holes touching at a non-manifold vertex count as one."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    edges = boundary_edges(faces)
-    if not len(edges):
-        return 0
-    used, inverse = np.unique(edges, return_inverse=True)
-    inverse, n = inverse.reshape(-1, 2), len(used)
-    graph = coo_matrix((np.ones(len(edges)), (inverse[:, 0], inverse[:, 1])), shape=(n, n))
-    return int(connected_components(graph, directed=False)[0])
 
 
 # ----------------------------------------------------------------------------------------- read

@@ -13,6 +13,9 @@ from dataclasses import asdict, dataclass
 import igl
 import numpy as np
 
+from scanimate.mesh.normals import face_normals
+from scanimate.mesh.sampling import sample_surface
+
 MM_PER_M = 1000.0
 
 
@@ -34,40 +37,14 @@ def _as_points(points: np.ndarray, name: str = "points") -> np.ndarray:
     return p
 
 
-def face_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit face normals (F, 3) (zero for degenerate faces) and face areas (F,) in m^2."""
-    v, f = _as_mesh(vertices, faces)
-    cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    norm = np.linalg.norm(cross, axis=1)
-    normals = np.divide(cross, norm[:, None], out=np.zeros_like(cross), where=norm[:, None] > 0)
-    return normals, 0.5 * norm
-
-
-def sample_surface(
-    vertices: np.ndarray, faces: np.ndarray, n: int, seed: int = 0
+def _surface_samples(
+    vertices: np.ndarray, faces: np.ndarray, n: int, seed: int
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Points uniformly distributed over the surface (area-weighted) and their face normals.
-
-    Args:
-        vertices: (V, 3) metres.
-        faces: (F, 3) vertex indices.
-        n: number of points.
-        seed: numpy random seed.
-
-    Returns:
-        points (n, 3) float64 metres, normals (n, 3) unit face normals of the sampled faces.
-    """
-    normals, areas = face_normals(vertices, faces)
+    """``n`` area-weighted points (n, 3) of :func:`scanimate.mesh.sampling.sample_surface` and
+    the unit normals (n, 3) of the faces they lie on."""
     v, f = _as_mesh(vertices, faces)
-    if areas.sum() <= 0:
-        raise ValueError("the mesh has zero area")
-    rng = np.random.default_rng(seed)
-    face = rng.choice(len(f), size=n, p=areas / areas.sum())
-    u, w = rng.random(n), rng.random(n)
-    su = np.sqrt(u)  # uniform barycentrics: (1 - sqrt(u), sqrt(u) (1 - w), sqrt(u) w)
-    bary = np.stack([1.0 - su, su * (1.0 - w), su * w], axis=1)
-    points = np.einsum("nk,nkd->nd", bary, v[f[face]])
-    return points, normals[face]
+    points, face = sample_surface(v, f, n, seed)
+    return points, face_normals(v, f[face], unit=True)
 
 
 def closest_points(
@@ -122,8 +99,9 @@ def normal_error(
         raise ValueError(f"{len(n_ref)} normals for {len(ref_points)} points")
     n_ref = n_ref / np.maximum(np.linalg.norm(n_ref, axis=1, keepdims=True), 1e-12)
     _, face, _ = closest_points(ref_points, pred_vertices, pred_faces)
-    n_pred, _ = face_normals(pred_vertices, pred_faces)
-    per_point = 1.0 - np.einsum("nd,nd->n", n_ref, n_pred[face])
+    v, f = _as_mesh(pred_vertices, pred_faces)
+    n_pred = face_normals(v, f[face], unit=True)
+    per_point = 1.0 - np.einsum("nd,nd->n", n_ref, n_pred)
     per_point = np.clip(per_point, 0.0, 2.0)
     return float(per_point.mean()), per_point
 
@@ -141,8 +119,8 @@ def chamfer(
     ``n`` points are sampled on each mesh; the result is the mean of the mean a->b and the mean
     b->a point-to-mesh distances (not squared).
     """
-    pa, _ = sample_surface(a_vertices, a_faces, n, seed)
-    pb, _ = sample_surface(b_vertices, b_faces, n, seed + 1)
+    pa, _ = sample_surface(*_as_mesh(a_vertices, a_faces), n, seed)
+    pb, _ = sample_surface(*_as_mesh(b_vertices, b_faces), n, seed + 1)
     a_to_b = s2m_distance(pa, b_vertices, b_faces).mean()
     b_to_a = s2m_distance(pb, a_vertices, a_faces).mean()
     return float(0.5 * (a_to_b + b_to_a))
@@ -178,10 +156,10 @@ def surface_report(
     The reference samples of D_s2m and D_n are the same ``n`` points (seeded); Chamfer adds
     ``n`` samples on the prediction.
     """
-    points, normals = sample_surface(ref_vertices, ref_faces, n, seed)
+    points, normals = _surface_samples(ref_vertices, ref_faces, n, seed)
     s2m = s2m_distance(points, pred_vertices, pred_faces)
     d_n, _ = normal_error(normals, points, pred_vertices, pred_faces)
-    pred_points, _ = sample_surface(pred_vertices, pred_faces, n, seed + 1)
+    pred_points, _ = sample_surface(*_as_mesh(pred_vertices, pred_faces), n, seed + 1)
     back = s2m_distance(pred_points, ref_vertices, ref_faces)
     return SurfaceReport(
         s2m_mm=float(s2m.mean() * MM_PER_M),

@@ -9,7 +9,8 @@ import numpy as np
 
 from scanimate.data.dataset import SubjectDataset
 from scanimate.eval.metrics import s2m_distance
-from scanimate.eval.surface import heat_colors, reference_mesh, select_frames
+from scanimate.eval.surface import reference_mesh, select_frames
+from scanimate.render.colormap import HEAT, colormap
 
 
 def split_video(path: Path, avatar, subject_dir: Path, split: str, resolution: int = 128,
@@ -32,8 +33,8 @@ def split_video(path: Path, avatar, subject_dir: Path, split: str, resolution: i
         err = s2m_distance(pred.vertices, ref.vertices, ref.faces) * 1e3
         tiles = [render_mesh(ref.vertices, ref.faces, ref.colors, size=size, bounds=bounds),
                  render_mesh(pred.vertices, pred.faces, pred.colors, size=size, bounds=bounds),
-                 render_mesh(pred.vertices, pred.faces, heat_colors(err, max_error_mm),
-                             size=size, bounds=bounds)]
+                 render_mesh(pred.vertices, pred.faces,
+                             colormap(err, max_error_mm, stops=HEAT), size=size, bounds=bounds)]
         images.append(side_by_side(tiles, labels=[f"{fid} GT", "prediction",
                                                   f"error, mean {err.mean():.1f} mm"]))
     return write_video(path, images, float(ds.meta.get("fps", 10.0)))

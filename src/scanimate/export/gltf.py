@@ -34,7 +34,7 @@ from scanimate.export.glb import (
     srgb_to_linear,
 )
 from scanimate.export.gltf_read import RiggedGlb, read_glb_mesh, read_rigged_glb
-from scanimate.synth.meshops import vertex_normals
+from scanimate.mesh.normals import vertex_normals
 
 __all__ = [
     "RiggedGlb", "linear_to_srgb", "read_glb_mesh", "read_rigged_glb", "renormalised_dense",

@@ -1,4 +1,4 @@
-"""Scans in posed space, ready for the skinning nets: tensors, samplers, nearest-body priors.
+"""Scans in posed space, ready for the skinning nets: tensors and nearest-body priors.
 
 Posed space = world space with the fit's global rotation (about the rest root joint) and
 translation removed (METHOD.md section 1). Bone transforms map the canonical (Vitruvian) body to
@@ -15,8 +15,10 @@ from pykdtree.kdtree import KDTree
 from torch import Tensor
 
 from scanimate.body import BodyModel, lbs
-from scanimate.mesh.topology import edge_keys
-from scanimate.train.skinning_losses import concave_vertices
+from scanimate.mesh.boundary import boundary_vertex_mask_torch
+from scanimate.mesh.curvature import concave_vertices
+from scanimate.mesh.normals import face_areas_torch, vertex_normals_torch
+from scanimate.mesh.topology import unique_edges_torch
 
 
 @dataclass
@@ -75,39 +77,6 @@ class PosedScan:
         return self._vertex_nearest
 
 
-def unique_edges(faces: Tensor) -> Tensor:
-    """(E, 2) unique undirected edges of (F, 3) triangles."""
-    keys, n = edge_keys(faces.numpy())
-    u = np.unique(keys)
-    return torch.as_tensor(np.stack([u // n, u % n], axis=1))
-
-
-def boundary_vertex_mask(faces: Tensor, num_vertices: int) -> Tensor:
-    """(N,) bool: vertices on an edge used by exactly one triangle (a hole's rim)."""
-    keys, n = edge_keys(faces.numpy())
-    u, counts = np.unique(keys, return_counts=True)
-    border = u[counts == 1]
-    mask = np.zeros(num_vertices, dtype=bool)
-    mask[border // n] = True
-    mask[border % n] = True
-    return torch.as_tensor(mask)
-
-
-def vertex_normals(vertices: Tensor, faces: Tensor) -> Tensor:
-    """(N, 3) area-weighted unit vertex normals."""
-    v0, v1, v2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
-    fn = torch.cross(v1 - v0, v2 - v0, dim=-1)
-    normals = torch.zeros_like(vertices)
-    for k in range(3):
-        normals.index_add_(0, faces[:, k], fn)
-    return torch.nn.functional.normalize(normals, dim=-1)
-
-
-def face_areas(vertices: Tensor, faces: Tensor) -> Tensor:
-    v0, v1, v2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
-    return 0.5 * torch.cross(v1 - v0, v2 - v0, dim=-1).norm(dim=-1)
-
-
 def posed_body(
     body: BodyModel, pose: Tensor, betas: Tensor | None, canonical_pose: Tensor
 ) -> tuple[Tensor, Tensor, Tensor]:
@@ -140,35 +109,17 @@ def prepare_scans(
         world = torch.as_tensor(frame.scan.vertices, dtype=torch.float32)[None]
         verts = lbs.remove_global(world, pose[:, :3], rest_joints[None, 0], transl)[0]
         faces = torch.as_tensor(frame.scan.faces, dtype=torch.int64)
-        normals = vertex_normals(verts, faces)
-        concave_v = concave_vertices(verts, normals, unique_edges(faces), concave_threshold)
+        normals = vertex_normals_torch(verts, faces)
+        concave_v = concave_vertices(verts, normals, unique_edges_torch(faces),
+                                     concave_threshold)
         colors = None
         if frame.scan.colors is not None:
             colors = torch.as_tensor(frame.scan.colors, dtype=torch.float32)
         scans.append(PosedScan(
             id=frame.id, index=i, vertices=verts, faces=faces,
-            face_areas=face_areas(verts, faces), concave_faces=concave_v[faces].any(dim=1),
-            boundary_vertices=boundary_vertex_mask(faces, verts.shape[0]),
+            face_areas=face_areas_torch(verts, faces), concave_faces=concave_v[faces].any(dim=1),
+            boundary_vertices=boundary_vertex_mask_torch(faces, verts.shape[0]),
             pose=pose[0], transl=transl[0], transforms=transforms[0], body_vertices=body_v[0],
             box=torch.stack([body_v[0].amin(0), body_v[0].amax(0)]), colors=colors,
         ))
     return scans
-
-
-def sample_surface(
-    scan: PosedScan, num_points: int, generator: torch.Generator
-) -> tuple[Tensor, Tensor]:
-    """Uniform area-weighted samples on a scan.
-
-    Returns:
-        points (num_points, 3) and their triangle indices (num_points,).
-    """
-    tri = torch.multinomial(scan.face_areas, num_points, replacement=True, generator=generator)
-    u = torch.rand(num_points, 2, generator=generator)
-    flip = u.sum(1) > 1
-    u[flip] = 1 - u[flip]
-    corners = scan.vertices[scan.faces[tri]]  # (n, 3, 3)
-    points = corners[:, 0] + u[:, :1] * (corners[:, 1] - corners[:, 0]) + u[:, 1:] * (
-        corners[:, 2] - corners[:, 0]
-    )
-    return points, tri

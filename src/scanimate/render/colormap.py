@@ -1,10 +1,15 @@
-"""Colour maps for error heat maps (no matplotlib): a viridis-like ramp and a colour bar."""
+"""Colour ramps for error heat maps (no matplotlib), and a colour bar.
+
+A ramp is an (S, 3) array of sRGB stops in [0, 1], spaced evenly over [vmin, vmax];
+:func:`colormap` interpolates linearly between them. Every error colouring in scanimate goes
+through :func:`colormap` with one of the ramps below.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-# viridis sampled at 0, 0.25, 0.5, 0.75, 1 (sRGB in [0, 1])
+# viridis sampled at 0, 0.25, 0.5, 0.75, 1: the render command's error views
 VIRIDIS = np.array([
     [0.267, 0.005, 0.329],
     [0.229, 0.322, 0.546],
@@ -13,15 +18,32 @@ VIRIDIS = np.array([
     [0.993, 0.906, 0.144],
 ])
 
+# blue, cyan, green, yellow, red: the evaluation's error pictures and videos
+HEAT = np.array([
+    [0.15, 0.25, 0.85],
+    [0.1, 0.7, 0.9],
+    [0.2, 0.8, 0.3],
+    [0.95, 0.85, 0.1],
+    [0.85, 0.1, 0.1],
+])
+
+# blue, yellow, red: the canonicalisation error picture
+BLUE_YELLOW_RED = np.array([
+    [0.2, 0.35, 0.9],
+    [0.95, 0.85, 0.2],
+    [0.85, 0.1, 0.1],
+])
+
 
 def colormap(values: np.ndarray, vmax: float, vmin: float = 0.0,
              stops: np.ndarray = VIRIDIS) -> np.ndarray:
     """Map values to colours by linear interpolation between ``stops``.
 
     Args:
-        values: (N,) values (e.g. errors in metres); NaN maps to grey.
-        vmax, vmin: the values mapped to the last and first stop (clipped outside).
-        stops: (S, 3) colours in [0, 1].
+        values: (N,) values in any unit (e.g. errors in metres or mm); NaN maps to grey (0.5).
+        vmax, vmin: the values mapped to the last and first stop (clipped outside), in the
+            unit of ``values``.
+        stops: (S, 3) colours in [0, 1], S >= 2, placed at vmin + k (vmax - vmin) / (S - 1).
 
     Returns:
         (N, 3) float64 colours in [0, 1].

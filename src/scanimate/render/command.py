@@ -134,8 +134,8 @@ def _check_out(path: Path, suffix: str) -> None:
 # ------------------------------------------------------------------------------- modes
 def run_turntable(args: argparse.Namespace) -> int:
     from scanimate.data.meshio import read_mesh
-    from scanimate.render.offscreen import backend, contact_sheet, grid_labels, turntable
-    from scanimate.synth.preview import write_png
+    from scanimate.render.offscreen import backend, grid_labels, turntable
+    from scanimate.render.raster import contact_sheet, write_png
 
     view = _view(args)
     _check_out(args.out, ".png")

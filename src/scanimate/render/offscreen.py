@@ -10,7 +10,7 @@ so that a surface facing the light comes out close to its own colour.
 Backends, tried in order on the first call and then kept for the process:
   1. pyrender with ``PYOPENGL_PLATFORM=egl`` (or the platform the environment already names),
   2. pyrender with ``PYOPENGL_PLATFORM=osmesa``,
-  3. :func:`scanimate.synth.preview.render`, a numpy rasteriser (orthographic; a one-line
+  3. :func:`scanimate.render.raster.render`, a numpy rasteriser (orthographic; a one-line
      warning is logged when it is used because OpenGL is unavailable).
 
 ``SCANIMATE_RENDER_BACKEND=numpy`` (or ``pyrender``) forces a backend. On Debian the OpenGL
@@ -31,8 +31,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from scanimate.synth.meshops import vertex_normals
-from scanimate.synth.preview import contact_sheet  # noqa: F401  (re-exported)
+from scanimate.mesh.normals import vertex_normals
 
 log = logging.getLogger(__name__)
 
@@ -274,7 +273,7 @@ def _pyrender_mesh(vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray |
 
 def _render_numpy(vertices, faces, colors, size, yaw, elevation, bounds) -> np.ndarray:
     """The numpy rasteriser, with the elevation applied by turning the mesh instead."""
-    from scanimate.synth.preview import render
+    from scanimate.render.raster import render
 
     centre, half_height, radius = frame_box(bounds, elevation)
     if elevation:

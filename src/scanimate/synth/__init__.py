@@ -5,9 +5,11 @@ Modules: :mod:`~scanimate.synth.garments` (garment regions, ease, colours on the
 surface and its skinning weights), :mod:`~scanimate.synth.deform` (pose-dependent folds and
 sag), :mod:`~scanimate.synth.motions` (procedural motions, motion files),
 :mod:`~scanimate.synth.scanner` (re-meshing, holes, noise), :mod:`~scanimate.synth.frames`
-(per-frame work, worker processes), :mod:`~scanimate.synth.layout` (files on disk),
-:mod:`~scanimate.synth.subject` (presets, :func:`synthesize_subject`),
-:mod:`~scanimate.synth.preview` (contact sheet), :mod:`~scanimate.synth.command` (CLI).
+(per-frame work, worker processes), :mod:`~scanimate.synth.layout` (files on disk, the
+preview contact sheet), :mod:`~scanimate.synth.subject` (presets, :func:`synthesize_subject`),
+:mod:`~scanimate.synth.command` (CLI). Mesh operations live in :mod:`scanimate.mesh`, the
+numpy kinematics in :mod:`scanimate.body.lbs_numpy`, the renderer in
+:mod:`scanimate.render.raster`.
 
 ``from scanimate.synth import synthesize_subject`` imports the heavy parts on first use.
 """

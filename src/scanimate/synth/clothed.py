@@ -22,19 +22,15 @@ import numpy as np
 import torch
 from pykdtree.kdtree import KDTree
 
-from scanimate.body import lbs
+from scanimate.body import lbs, lbs_numpy
 from scanimate.body.model import BodyModel
 from scanimate.body.skeleton import vitruvian_pose
-from scanimate.mesh.topology import compact
+from scanimate.mesh.normals import vertex_normals
+from scanimate.mesh.smooth import laplacian_smooth, smoothing_operator
+from scanimate.mesh.subdivide import subdivide_n
+from scanimate.mesh.topology import compact, unique_edges
 from scanimate.synth import garments as G
 from scanimate.synth import skirt as K
-from scanimate.synth.meshops import (
-    laplacian_smooth,
-    smoothing_operator,
-    subdivide_n,
-    unique_edges,
-    vertex_normals,
-)
 
 WEIGHT_SMOOTH_M = 0.015  # diffusion length of the weights on garments, metres
 SKIRT_SMOOTH_M = 0.05  # ... on the skirt
@@ -95,16 +91,6 @@ def canonical_transforms(rest_joints: np.ndarray, canonical_pose: np.ndarray, pa
     joints = torch.as_tensor(rest_joints, dtype=torch.float64)[None]
     transforms, posed = lbs.pose_transforms(pose, joints, parents)
     return transforms[0].numpy(), posed[0].numpy()
-
-
-def skin_numpy(points: np.ndarray, weights: np.ndarray, transforms: np.ndarray) -> np.ndarray:
-    """LBS in numpy, float64: (N, 3) points, (N, J) weights, (J, 4, 4) -> (N, 3).
-
-    Same formula as :func:`scanimate.body.lbs.lbs`; plain einsum (no BLAS), so the result does
-    not depend on thread counts.
-    """
-    blended = np.einsum("nj,jrc->nrc", weights, transforms[:, :3, :])
-    return np.einsum("nrc,nc->nr", blended[:, :, :3], points) + blended[:, :, 3]
 
 
 def _palette(rng: np.random.Generator, key: str):
@@ -204,7 +190,7 @@ def build_clothed(
     faces, s = subdivide_n(body.faces, len(v0), subdivisions)
     verts = s @ v0
     weights = s @ body.weights.astype(np.float64)
-    edges, _ = unique_edges(faces)
+    edges = unique_edges(faces)
     edge = float(np.linalg.norm(verts[edges[:, 0]] - verts[edges[:, 1]], axis=1).mean())
     op = smoothing_operator(faces, len(verts))
     normals = laplacian_smooth(vertex_normals(verts, faces), op, diffusion_steps(0.015, edge))
@@ -232,7 +218,7 @@ def build_clothed(
     gt_w /= gt_w.sum(1, keepdims=True)
     cpose = vitruvian_pose() if canonical_pose is None else np.asarray(canonical_pose, float)
     transforms, cjoints = canonical_transforms(joints, cpose, body.parents)
-    canon = skin_numpy(clothed, gt_w, transforms)
+    canon = lbs_numpy.lbs(clothed, gt_w, transforms[None])[0]
     return ClothedBody(
         garments=tuple(names),
         rest_vertices=clothed,

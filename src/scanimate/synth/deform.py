@@ -49,11 +49,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from scanimate.body import lbs
+from scanimate.body import lbs, lbs_numpy
 from scanimate.body.skeleton import JOINT_INDEX as JI
 from scanimate.body.skeleton import PARENTS
-from scanimate.synth.clothed import ClothedBody, canonical_transforms, skin_numpy
-from scanimate.synth.meshops import smoothstep
+from scanimate.synth.clothed import ClothedBody, canonical_transforms
+from scanimate.synth.garments import smoothstep
 
 SAG_KAPPA = 0.4
 SAG_CAP = 0.08  # metres
@@ -243,21 +243,10 @@ def local_transforms(
     Args:
         poses: (B, 72) axis-angle, radians; rest_joints: (24, 3); canonical_pose: (72,).
     """
-    pose = torch.as_tensor(np.asarray(poses, dtype=np.float64).reshape(-1, 72)).clone()
-    pose[:, :3] = 0.0
+    pose = torch.as_tensor(np.asarray(poses, dtype=np.float64).reshape(-1, 72))
     joints = torch.as_tensor(np.asarray(rest_joints, dtype=np.float64))
     canon = torch.as_tensor(np.asarray(canonical_pose, dtype=np.float64))
-    return lbs.bone_transforms(pose, joints, PARENTS, canon).numpy()
-
-
-def rotation_matrix(axis_angle: np.ndarray) -> np.ndarray:
-    """(3,) axis-angle, radians -> (3, 3) rotation (Rodrigues), float64."""
-    angle = float(np.linalg.norm(axis_angle))
-    if angle < 1e-12:
-        return np.eye(3)
-    k = np.asarray(axis_angle, dtype=np.float64) / angle
-    cross = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + np.sin(angle) * cross + (1.0 - np.cos(angle)) * (cross @ cross)
+    return lbs.posed_space_transforms(pose, joints, PARENTS, canon).numpy()
 
 
 def posed_surface(
@@ -277,6 +266,6 @@ def posed_surface(
         global_orient: (3,) root axis-angle; root_joint: (3,) rest root joint; transl: (3,).
     """
     delta = pose_displacement(model, transforms)
-    posed = skin_numpy(canonical_vertices + delta, model.weights, transforms)
-    rot = rotation_matrix(global_orient)
-    return (posed - root_joint) @ rot.T + root_joint + np.asarray(transl, dtype=np.float64)
+    posed = lbs_numpy.lbs(canonical_vertices + delta, model.weights, transforms[None])
+    return lbs_numpy.apply_global(posed, np.asarray(global_orient)[None],
+                                  np.asarray(root_joint)[None], np.asarray(transl)[None])[0]

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
+from scanimate.mesh.boundary import boundary_loop_count
 from scanimate.synth import layout as L
 from scanimate.synth.deform import DeformModel, posed_surface
-from scanimate.synth.meshops import boundary_loop_count
 from scanimate.synth.scanner import ScannerConfig, scan
 
 

@@ -19,7 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from scanimate.body.skeleton import JOINT_INDEX
-from scanimate.synth.meshops import smoothstep
 
 ARM_JOINTS = [JOINT_INDEX[n] for n in (
     "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
@@ -127,6 +126,12 @@ def hem_height(spec: GarmentSpec, lm: Landmarks) -> float:
         sign = -1.0
     base = {"crotch": lm.crotch, "knee": lm.knee, "ankle": lm.ankle, "waist": lm.waist}[anchor]
     return base + sign * float(rest or 0.0)
+
+
+def smoothstep(x: np.ndarray) -> np.ndarray:
+    """C1 ramp: 0 for x <= 0, 1 for x >= 1, 3x^2 - 2x^3 between."""
+    t = np.clip(x, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
 
 
 def _up(t: np.ndarray) -> np.ndarray:

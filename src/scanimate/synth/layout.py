@@ -20,11 +20,12 @@ from __future__ import annotations
 
 import io
 import shutil
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from scanimate.data.meshio import Mesh, write_mesh
+from scanimate.data.meshio import Mesh, read_mesh, write_mesh
 from scanimate.errors import InputError
 from scanimate.utils.io import atomic_save_npz, atomic_write_bytes
 
@@ -113,3 +114,42 @@ def summarise(values: list[float]) -> dict[str, float]:
     if not arr.size:
         return {"min": 0, "mean": 0, "max": 0}
     return {"min": float(arr.min()), "mean": round(float(arr.mean()), 3), "max": float(arr.max())}
+
+
+def pick_frames(ids: Sequence[str], count: int) -> list[str]:
+    """``count`` ids spread evenly over ``ids`` (all of them when there are fewer)."""
+    if len(ids) <= count:
+        return list(ids)
+    picks = np.round(np.linspace(0, len(ids) - 1, count)).astype(int)
+    return [ids[i] for i in picks]
+
+
+def write_preview(
+    out_dir: str | Path, ids: Sequence[str], clothed=None, count: int = 8,
+    size: tuple[int, int] = (240, 320),
+) -> Path:
+    """``<out_dir>/preview.png``: the canonical GT (front, back) and ``count`` scans, drawn by
+    :func:`scanimate.render.raster.render`.
+
+    Scans alternate between a front and a back three-quarter view so holes on both sides
+    show. Returns the PNG's path.
+    """
+    from scanimate.mesh.boundary import boundary_loop_count
+    from scanimate.render.raster import contact_sheet, render, write_png
+
+    out_dir = Path(out_dir)
+    tiles, labels = [], []
+    if clothed is not None:
+        for yaw, side in ((0.0, "front"), (np.pi, "back")):
+            tiles.append(render(clothed.canonical_vertices, clothed.faces, clothed.colors,
+                                size, yaw))
+            labels.append(f"GT canonical ({side})")
+    for k, frame in enumerate(pick_frames(list(ids), count)):
+        mesh = read_mesh(out_dir / "frames" / f"{frame}.ply")
+        yaw = 0.5 if k % 2 == 0 else np.pi + 0.5
+        tiles.append(render(mesh.vertices, mesh.faces, mesh.colors, size, yaw))
+        holes = boundary_loop_count(mesh.faces)
+        labels.append(f"{frame}  {mesh.n_vertices} v  {holes} holes")
+    path = out_dir / "preview.png"
+    write_png(path, contact_sheet(tiles, labels, columns=5))
+    return path

@@ -34,14 +34,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from scanimate.mesh.topology import compact
-from scanimate.synth.meshops import (
-    drop_nonmanifold_faces,
-    fill_small_holes,
-    remove_small_components,
-    subdivide_n,
-    vertex_normals,
-)
+from scanimate.mesh.boundary import fill_small_holes
+from scanimate.mesh.normals import vertex_normals
+from scanimate.mesh.subdivide import subdivide_n
+from scanimate.mesh.topology import compact, drop_nonmanifold_faces, remove_small_components
 
 
 @dataclass(frozen=True)

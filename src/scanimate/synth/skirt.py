@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from scanimate.errors import InputError
-from scanimate.synth.meshops import unique_edges
+from scanimate.mesh.boundary import boundary_edges
 
 
 @dataclass(frozen=True)
@@ -64,9 +64,7 @@ def waist_loop(
     Raises:
         InputError: the cut does not leave one simple loop (body too coarse or odd shape).
     """
-    edges, face_edges = unique_edges(faces)
-    counts = np.bincount(face_edges.reshape(-1), minlength=len(edges))
-    boundary = edges[counts == 1]
+    boundary = boundary_edges(faces)
     upper = boundary[(vertices[boundary, 1] > y_mid).all(1)]
     ids, deg = np.unique(upper.reshape(-1), return_counts=True)
     if len(ids) < 8 or (deg != 2).any():

@@ -267,9 +267,7 @@ def synthesize_subject(
     atomic_write_json(out / "subject.json",
                       subject_metadata(cfg, out, betas, clothed, clips, split, stats))
     if preview:
-        from scanimate.synth.preview import write_preview
-
-        write_preview(out, [j.id for j in jobs], clothed)
+        L.write_preview(out, [j.id for j in jobs], clothed)
     return out
 
 

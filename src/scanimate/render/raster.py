@@ -1,7 +1,10 @@
-"""A headless contact sheet of scans: numpy point splatting with a z-buffer and Lambert shading.
+"""The numpy renderer: z-buffered triangles with Lambert shading, contact sheets, PNG files.
 
-No OpenGL. Each mesh is seen by an orthographic camera on a horizontal circle around it
-(``yaw`` radians about +y; yaw 0 looks along -z at the body's front), y up. Triangles are rasterised
+No OpenGL: :mod:`scanimate.render.offscreen` falls back to :func:`render` when pyrender cannot
+run, and the pictures of the synthetic subject, training and evaluation use it directly.
+
+Each mesh is seen by an orthographic camera on a horizontal circle around it (``yaw`` radians
+about +y; yaw 0 looks along -z at the body's front), y up. Triangles are rasterised
 (vectorised over triangles) into a z-buffer; the nearest fragment per pixel wins and is shaded
 ``colour * (ambient + (1 - ambient) max(0, n . l))``. Back-facing samples (the inside of a
 hole's rim) are drawn dark grey, so holes read as gaps or dark patches.
@@ -14,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scanimate.synth.meshops import boundary_loop_count, vertex_normals
+from scanimate.mesh.normals import vertex_normals
 from scanimate.utils.io import atomic_write_bytes
 
 BACKGROUND = (245, 245, 245)
@@ -150,40 +153,3 @@ def write_png(path: str | Path, image: np.ndarray) -> None:
     buffer = io.BytesIO()
     Image.fromarray(image).save(buffer, format="PNG", optimize=False)
     atomic_write_bytes(path, buffer.getvalue())
-
-
-def pick_frames(ids: Sequence[str], count: int) -> list[str]:
-    """``count`` ids spread evenly over ``ids`` (all of them when there are fewer)."""
-    if len(ids) <= count:
-        return list(ids)
-    picks = np.round(np.linspace(0, len(ids) - 1, count)).astype(int)
-    return [ids[i] for i in picks]
-
-
-def write_preview(
-    out_dir: str | Path, ids: Sequence[str], clothed=None, count: int = 8,
-    size: tuple[int, int] = (240, 320),
-) -> Path:
-    """``<out_dir>/preview.png``: the canonical GT (front, back) and ``count`` scans.
-
-    Scans alternate between a front and a back three-quarter view so holes on both sides
-    show. Returns the PNG's path.
-    """
-    from scanimate.data.meshio import read_mesh
-
-    out_dir = Path(out_dir)
-    tiles, labels = [], []
-    if clothed is not None:
-        for yaw, side in ((0.0, "front"), (np.pi, "back")):
-            tiles.append(render(clothed.canonical_vertices, clothed.faces, clothed.colors,
-                                size, yaw))
-            labels.append(f"GT canonical ({side})")
-    for k, frame in enumerate(pick_frames(list(ids), count)):
-        mesh = read_mesh(out_dir / "frames" / f"{frame}.ply")
-        yaw = 0.5 if k % 2 == 0 else np.pi + 0.5
-        tiles.append(render(mesh.vertices, mesh.faces, mesh.colors, size, yaw))
-        holes = boundary_loop_count(mesh.faces)
-        labels.append(f"{frame}  {mesh.n_vertices} v  {holes} holes")
-    path = out_dir / "preview.png"
-    write_png(path, contact_sheet(tiles, labels, columns=5))
-    return path
