@@ -19,14 +19,20 @@ def seeded_generator(*keys: int) -> torch.Generator:
     return torch.Generator().manual_seed(int(state[0]) << 32 | int(state[1]))
 
 
-def iteration_rows(seed: int, iteration: int, num_items: int, batch: int) -> np.ndarray:
-    """This rank's frame rows for ``iteration``: a fixed shuffle per (seed, epoch), cut into
-    batches of ``batch``, then sharded across ranks (see :func:`distributed.shard`)."""
+def iteration_share(seed: int, iteration: int, num_items: int, batch: int) -> D.Share:
+    """This rank's share of the frame rows of ``iteration``: a fixed shuffle per
+    (seed, epoch), cut into batches of ``batch`` (the last one of an epoch may be shorter),
+    then sharded across ranks (see :func:`distributed.shard`; a share may be empty when there
+    are more ranks than frames in the batch)."""
     per_epoch = math.ceil(num_items / batch)
     epoch, step = divmod(iteration, per_epoch)
     order = np.random.default_rng([seed, epoch]).permutation(num_items)
-    rank, size = D.world()
-    return D.shard(order[step * batch:(step + 1) * batch], rank, size)
+    return D.share_of(order[step * batch:(step + 1) * batch])
+
+
+def iteration_rows(seed: int, iteration: int, num_items: int, batch: int) -> np.ndarray:
+    """This rank's frame rows for ``iteration`` (:func:`iteration_share`'s rows)."""
+    return iteration_share(seed, iteration, num_items, batch).rows
 
 
 def adam_with_decays(params: Iterable[torch.nn.Parameter], lr: float, total: int,
@@ -42,27 +48,42 @@ def adam_with_decays(params: Iterable[torch.nn.Parameter], lr: float, total: int
     return opt, sched
 
 
-def optimizer_step(loss: torch.Tensor, logged: dict[str, torch.Tensor],
+def optimizer_step(loss: torch.Tensor | None, logged: dict[str, torch.Tensor] | None,
                    module: torch.nn.Module, opt, sched, iteration: int, total: int,
                    on_step=None, checkpoint=None, checkpoint_every: int = 0,
-                   clip_norm: float = 0.0) -> dict[str, float]:
+                   clip_norm: float = 0.0, share: D.Share | None = None) -> dict[str, float]:
     """One optimiser step shared by every stage: backward, gradient averaging across ranks,
     clipping of the total gradient norm to ``clip_norm`` (0 = off), Adam + schedule step, the
     logged values (averaged across ranks, plus the learning rate and, when clipping, the
     gradient norm before it), then the ``on_step(iteration + 1, total, values)`` and periodic
     ``checkpoint`` callbacks.
 
+    ``loss`` and ``logged`` are means over the frames of this rank's ``share`` of the batch
+    (None for both on an empty share: that rank computes nothing but still joins every
+    collective and steps alike). Gradients and logged values are weighted by the share's
+    n_rank / n_batch and summed across ranks, which gives the means over the whole batch;
+    without a ``share`` the weight is 1 (one process).
+
     Returns the logged values as floats.
     """
+    if (loss is None) != (logged is None):
+        raise ValueError("loss and logged go together (both None on an empty share)")
+    if loss is None and (share is None or not share.empty):
+        raise ValueError("only an empty share has no loss")
+    weight = 1.0 if share is None else share.weight
     opt.zero_grad(set_to_none=True)
-    loss.backward()
-    D.average_gradients(module)
+    if loss is not None:
+        loss.backward()
+    D.average_gradients(module, weight)
     grad_norm = None
     if clip_norm > 0:
         grad_norm = torch.nn.utils.clip_grad_norm_(module.parameters(), clip_norm)
     opt.step()
     sched.step()
-    values = D.average_scalars({k: float(v.detach()) for k, v in logged.items()})
+    names = None
+    if share is not None and share.some_empty:  # the empty shares learn rank 0's keys
+        names = D.broadcast_names(None if logged is None else sorted(logged))
+    values = D.average_scalars(logged, weight, names)
     values["lr"] = float(opt.param_groups[0]["lr"])
     if grad_norm is not None:
         values["grad_norm"] = float(grad_norm)
