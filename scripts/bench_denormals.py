@@ -24,7 +24,6 @@ import torch
 def _stage_runners(run_dir: Path, iterations: int):
     from dataclasses import replace
 
-    from scanimate.models.posed_scan import prepare_scans
     from scanimate.models.trained_run import TrainedRun
     from scanimate.train.geometry import train_geometry
     from scanimate.train.run import body_samples, read_canonical_scans
@@ -36,8 +35,7 @@ def _stage_runners(run_dir: Path, iterations: int):
     subject = run.subject()
     space = run.canonical_space(subject)
     skin, _ = run.load_skinning(subject, space)
-    posed = prepare_scans(subject.frames, subject.body, space.pose,
-                          cfg.skinning.concave_threshold)
+    posed = run.posed_scans(subject, space)
     canon = read_canonical_scans(run, subject)
     body = body_samples(subject, space)
     per_epoch = stage_iterations(len(posed), replace(cfg.skinning.joint, epochs=1),

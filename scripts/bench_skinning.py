@@ -64,7 +64,8 @@ def main() -> None:
         res = evaluate_run(run, frames=args.frames)
         if name == chosen[0]:
             error_picture(args.out.with_suffix(".png"), res["_model"], res["_scans"],
-                          res["_gt"][0], refine_iterations=res["refine_iterations"])
+                          res["_gt"][0], refine_iterations=res["refine_iterations"],
+                          limits=res["_limits"])
         results[name] = {k: v for k, v in res.items() if not k.startswith("_")}
         results[name]["train_seconds"] = timings[name]
         print(f"{name}: trained in {timings[name]:.1f} s", flush=True)

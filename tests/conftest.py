@@ -1,7 +1,9 @@
-"""A tiny subject made directly from the small body: each "scan" is the posed body pushed out
-by 1 cm along its normals, with a few triangles cut out (holes). Independent of the scanner."""
+"""Session fixtures: a tiny subject made directly from the small body (each "scan" is the posed
+body pushed out by 1 cm along its normals, with a few triangles cut out; independent of the
+scanner), and the synthetic tiny preset."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -46,3 +48,12 @@ def make_body_subject(root, num_frames=6, seed=0):
 @pytest.fixture(scope="session")
 def body_subject(tmp_path_factory):
     return make_body_subject(tmp_path_factory.mktemp("bodysubject"))
+
+
+@pytest.fixture(scope="session")
+def tiny_subject(tmp_path_factory) -> Path:
+    """``scanimate synth --preset tiny``, seed 0, with a preview, rendered inline (1 process)."""
+    from scanimate.synth.subject import synthesize_subject
+
+    out = tmp_path_factory.mktemp("synth") / "tiny"
+    return synthesize_subject(out, preset="tiny", seed=0, preview=True, workers=1)

@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 from scanimate.config import RunConfig
-from scanimate.models.posed_scan import prepare_scans
 from scanimate.models.trained_run import TrainedRun
 
 
@@ -15,6 +14,4 @@ def skinning_setup(subject_dir: Path, cfg: RunConfig, run_dir: Path | None = Non
     run = TrainedRun(run_dir or Path("unused-run"), cfg, subject_dir)
     subject = run.subject()
     space = run.canonical_space(subject)
-    scans = prepare_scans(subject.frames, subject.body, space.pose,
-                          cfg.skinning.concave_threshold)
-    return run, subject, space, scans
+    return run, subject, space, run.posed_scans(subject, space)

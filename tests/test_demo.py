@@ -1,4 +1,13 @@
-"""The demo pipeline end to end at the tiny preset: every output exists and is sane."""
+"""The demo pipeline end to end at the tiny preset: every output exists, and the figures reach
+a known quality.
+
+Measured on this run (tiny subject, seed 0, 2 CPU cores, about 75 s in all), interp / extrap:
+D_s2m ours 4.73 / 4.72 mm, naked body 7.70 / 7.66 mm, rigged scan 2.00 / 1.80 mm; colour error
+ours 0.061 / 0.061, nearest scan 0.029, the best constant colour (the GT's per-channel median)
+0.20. The thresholds below leave a margin on each and are out of reach of a broken stage: with
+``geometry.prior=body`` an untrained or unused f is the naked body, and an untrained f^c is
+about a constant colour.
+"""
 
 import json
 
@@ -13,7 +22,7 @@ TINY_TRAIN = ["skinning.net.widths=[32,32,32]", "skinning.scan_points=300",
               "skinning.pretrain.epochs=2", "skinning.joint.epochs=2",
               "geometry.iterations=60", "geometry.net.widths=[64,64,64,64]",
               "geometry.surface_points=500", "geometry.box_points=200",
-              "geometry.perturbed_points=500", "texture.iterations=20",
+              "geometry.perturbed_points=500", "texture.iterations=60",
               "texture.widths=[32,32,32]", "texture.surface_points=300"]
 
 
@@ -37,12 +46,19 @@ def test_tiny_demo(tmp_path, capsys):
     assert mesh.colors is not None and mesh.colors.min() >= 0 and mesh.colors.max() <= 1
     metrics = json.loads((out / "metrics.json").read_text())
     splits = metrics.get("splits", metrics)
+    gt = read_mesh(next((out / "subject" / "gt").glob("walk_*.ply")))
+    constant_color = np.abs(gt.colors - np.median(gt.colors, axis=0)).mean()
+    assert constant_color > 0.15
     for split in ("interp", "extrap"):
-        for method in ("ours", "naked_body", "rigged_scan"):
-            value = splits[split]["methods"][method]["s2m_mm"]
-            assert np.isfinite(value) and value > 0
+        methods = splits[split]["methods"]
+        ours, naked = methods["ours"], methods["naked_body"]
+        assert ours["s2m_mm"] < 6.5 and ours["s2m_mm"] < 0.8 * naked["s2m_mm"]
+        assert ours["chamfer_mm"] < 0.8 * naked["chamfer_mm"]
+        assert ours["normal"] < 0.2
+        assert methods["rigged_scan"]["s2m_mm"] < 0.5 * naked["s2m_mm"]
         color = splits[split]["color"]
-        assert 0 < color["ours"] < 1 and 0 < color["nearest_scan"] < 1
+        assert color["ours"] < 0.1 and color["ours"] < 0.5 * constant_color
+        assert color["nearest_scan"] < 0.05
     report = (out / "report.md").read_text()
     assert "| ours |" in report and "Wall time per step" in report
     assert "nearest training-scan point" in report
@@ -58,7 +74,11 @@ def test_tiny_demo(tmp_path, capsys):
     frames = sorted(glb_dir.glob("frame_*.glb"))
     assert len(frames) == 2
     assert len(trimesh.load(frames[0], force="mesh").vertices) > 0
-    assert len(trimesh.load(tmp_path / "motion.glb").geometry) == 2
+    # one topology for both frames is written as morph targets (one mesh), else one node each
+    printed = capsys.readouterr().out
+    assert "(2 frames, " in printed
+    morph = "2 frames, morph animation" in printed
+    assert len(trimesh.load(tmp_path / "motion.glb").geometry) == (1 if morph else 2)
     # the rigged avatar: a skinned GLB with the SMPL skeleton, g^c weights and an animation
     from scanimate.body import PARENTS
     from scanimate.export.gltf import read_rigged_glb

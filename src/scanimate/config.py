@@ -21,6 +21,9 @@ STAGES = ("skinning", "geometry", "texture")
 LEGACY_KEYS = ("preset", "skinning.net.forward_box_margin", "geometry.box_margin")
 """Keys that runs written by earlier versions carry and this one no longer reads: dropped when
 such a run's ``config.yaml`` is read (its canonical boxes come from its checkpoints)."""
+LEGACY_DEFAULTS = {"geometry.pose_map_sees": "ancestors"}
+"""Keys whose default differs from what runs written before the key existed did: filled in
+when such a run's ``config.yaml`` lacks them, so its configuration says what it ran."""
 
 
 @dataclass
@@ -64,6 +67,12 @@ class SkinningNetConfig:
     """"none": g^s = softmax(MLP(x, z)) as in the paper; "body": g^s = softmax(log w_near +
     MLP(x, z)), a learned correction of the weights of the nearest posed body vertex (E_S's
     target), the MLP's last layer starting at zero."""
+    leaky_slope: float = 0.2
+    """Negative slope of the LeakyReLU after every hidden layer of both nets (METHOD.md names
+    the activation, not its slope; the authors' code uses PyTorch's default, 0.01)."""
+    latent_init_std: float | None = None
+    """Std of the normal the latent table starts from; None: 1 / sqrt(latent_dim), the
+    authors' N(0, 1/sqrt(64)) (METHOD.md section 2, impl)."""
 
 
 @dataclass
@@ -78,7 +87,9 @@ class SDFNetConfig:
     computed as ``widths[skip_layer] - in_dim`` (the IGR/DeepSDF rule), so the concatenation is
     exactly as wide as the layer it feeds for any input size; the 343 entry then only records
     the paper's value. With ``skip_reduce=False`` all widths are used literally and the skip
-    layer has ``widths[skip_layer - 1] + in_dim`` inputs.
+    layer has ``widths[skip_layer - 1] + in_dim`` inputs. (The authors' released code takes
+    its widths literally, with inputs other than 169 wide; ``configs/paper.yaml`` says why the
+    paper preset keeps the rule.)
     """
 
     widths: tuple[int, ...] = (512, 512, 512, 343, 512, 512)
@@ -166,8 +177,15 @@ class SkinningConfig:
     canonical scans satisfy the position cycle; 0 = g^s alone (paper)."""
     clip_norm: float = 1.0
     """Total gradient norm clipped to this (0 = off). METHOD.md is silent; without it a few
-    near-singular inverse-LBS points in E_C'' can throw the nets off in one step (seen on the
-    default subject: E_B jumped from 0.025 to 0.13 in mid stage 2 and never came back)."""
+    near-singular inverse-LBS points in E_C'' can throw the nets off in one step, and E_B does
+    not recover."""
+    sparsity_power: float = 0.8
+    """Exponent p of E_Sp = mean over points of sum_j |w_j|^p."""
+    distortion_stretch: float = 4.0
+    """Canonicalisation drops a triangle when a canonical edge is longer than this many times
+    its posed length (METHOD.md section 3, paper)."""
+    distortion_shrink: float = 0.1
+    """... or shorter than this many times it (impl)."""
 
 
 @dataclass
@@ -177,6 +195,13 @@ class GeometryConfig:
     net: SDFNetConfig = field(default_factory=SDFNetConfig)
     pose_encoding: str = "local"
     """"local" (masked by M^T g^c(x)) or "global" (the full 92-vector; ablation)."""
+    pose_map_sees: str = "descendants"
+    """Direction of the map M of the local encoding (:func:`scanimate.nets.pose_encoding.
+    ancestor_map`): a point weighted to joint i sees i and the joints "descendants" (below it:
+    children, grandchildren, ...; the authors' ``get_posemap('both')``) or "ancestors" (above
+    it: the joints that move it)."""
+    pose_map_levels: int = 4
+    """Generations of the kinematic chain M spans (the authors' ``n_traverse``)."""
     iterations: int = 10000
     """Not stated in the paper; our default for the paper preset."""
     batch_frames: int = 4
@@ -277,14 +302,27 @@ def to_yaml(cfg: RunConfig) -> str:
     return OmegaConf.to_yaml(OmegaConf.structured(cfg))
 
 
+def _parent_node(data: dict, key: str, create: bool = False) -> tuple[dict | None, str]:
+    """The dict holding dotted ``key`` in nested ``data`` (made on the way when ``create``;
+    None when absent), and the key's last part."""
+    *parents, leaf = key.split(".")
+    node = data
+    for p in parents:
+        if create and isinstance(node, dict) and not isinstance(node.get(p), dict):
+            node[p] = {}
+        node = node.get(p) if isinstance(node, dict) else None
+    return (node if isinstance(node, dict) else None), leaf
+
+
 def from_yaml(text: str) -> RunConfig:
-    """Read a ``config.yaml``, dropping :data:`LEGACY_KEYS` (older runs) first."""
+    """Read a ``config.yaml``: :data:`LEGACY_KEYS` dropped and :data:`LEGACY_DEFAULTS` filled
+    in where missing (older runs) first."""
     data = OmegaConf.to_container(OmegaConf.create(text)) or {}
     for key in LEGACY_KEYS:
-        *parents, leaf = key.split(".")
-        node = data
-        for p in parents:
-            node = node.get(p) if isinstance(node, dict) else None
-        if isinstance(node, dict):
+        node, leaf = _parent_node(data, key)
+        if node is not None:
             node.pop(leaf, None)
+    for key, value in LEGACY_DEFAULTS.items():
+        node, leaf = _parent_node(data, key, create=True)
+        node.setdefault(leaf, value)
     return _merge(OmegaConf.create(data))

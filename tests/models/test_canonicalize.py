@@ -1,8 +1,22 @@
+from types import SimpleNamespace
+
 import torch
 from pykdtree.kdtree import KDTree
 
 from scanimate.body import lbs, load_body_model, vitruvian_pose
-from scanimate.models.canonicalize import distortion_mask, kept_area_fraction, refine_weights
+from scanimate.config import SkinningConfig
+from scanimate.mesh.normals import face_areas_torch as face_areas
+from scanimate.models.canonicalize import (
+    CanonicalScan,
+    canonicalize_scan,
+    distortion_mask,
+    refine_weights,
+)
+
+# a strip of 4 triangles in the plane z = 0
+STRIP_V = torch.tensor([[0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 0], [1, 1, 0], [2, 1, 0]],
+                       dtype=torch.float32)
+STRIP_F = torch.tensor([[0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4]])
 
 
 def test_filter_removes_exactly_the_stretched_triangles():
@@ -20,8 +34,42 @@ def test_filter_removes_exactly_the_stretched_triangles():
     boundary = torch.zeros(6, dtype=torch.bool)
     boundary[5] = True
     assert distortion_mask(posed, posed, faces, boundary).tolist() == [True, True, False, False]
-    assert abs(kept_area_fraction(posed, faces, torch.tensor([True, True, False, False])) - 0.5) \
-        < 1e-6
+    scan = CanonicalScan("a", posed, faces, torch.tensor([True, True, False, False]), None,
+                         torch.zeros(6, 24), face_areas(posed, faces))
+    assert abs(scan.kept_area_fraction - 0.5) < 1e-6
+
+
+def test_distortion_limits_are_read():
+    canon = STRIP_V.clone()
+    canon[2] = torch.tensor([9.0, 0.0, 0.0])  # triangle 2's edges stretch up to 7x
+    assert distortion_mask(STRIP_V, canon, STRIP_F).tolist() == [True, True, False, True]
+    assert distortion_mask(STRIP_V, canon, STRIP_F, stretch=10.0).all()
+    shrunk = STRIP_V.clone()
+    shrunk[3] = STRIP_V[0] + torch.tensor([0.0, 0.05, 0.0])  # edge 0-3 shrinks to 0.05x
+    assert not distortion_mask(STRIP_V, shrunk, STRIP_F).all()
+    assert distortion_mask(STRIP_V, shrunk, STRIP_F, shrink=0.01).all()
+    # an unchanged strip: every ratio is 1, dropped only by limits that exclude 1
+    assert not distortion_mask(STRIP_V, STRIP_V, STRIP_F, stretch=0.9).any()
+    assert not distortion_mask(STRIP_V, STRIP_V, STRIP_F, shrink=1.1).any()
+    cfg = SkinningConfig()
+    assert (cfg.distortion_stretch, cfg.distortion_shrink) == (4.0, 0.1)
+
+
+def test_canonicalize_scan_passes_the_limits_on():
+    # vertex 2 is skinned to joint 1, whose transform moves it 7 m along x: canonical x = -5
+    t = torch.eye(4).repeat(24, 1, 1)
+    t[1, 0, 3] = 7.0
+    w = torch.zeros(1, 6, 24)
+    w[..., 0] = 1.0
+    w[0, 2] = 0.0
+    w[0, 2, 1] = 1.0
+    scan = SimpleNamespace(id="s", vertices=STRIP_V, faces=STRIP_F, transforms=t,
+                           boundary_vertices=None, colors=None,
+                           face_areas=face_areas(STRIP_V, STRIP_F))
+    out = canonicalize_scan(scan, lambda x: w)
+    assert torch.allclose(out.vertices[2], torch.tensor([-5.0, 0.0, 0.0]))
+    assert out.keep.tolist() == [True, True, False, True]
+    assert canonicalize_scan(scan, lambda x: w, stretch=10.0).keep.all()
 
 
 def skinned_body(num_poses: int):

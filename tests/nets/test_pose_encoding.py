@@ -130,3 +130,88 @@ def test_encodings_validate_shapes():
         LocalPoseEncoding()(torch.zeros(2, 5, 24), torch.zeros(3, 23, 4))
     with pytest.raises(ValueError):
         GlobalPoseEncoding()(torch.zeros(2, 5, 24), torch.zeros(2, 23, 3))
+
+
+# A small known tree: 0 root; 1 under 0; 2 under 1; 3 under 2; 4 under 1.
+SMALL_TREE = np.array([-1, 0, 1, 2, 1])
+
+
+def test_descendants_map_on_a_small_tree_one_level():
+    # column k (joint k + 1) holds joint k + 1 and its parent, each 1/2
+    expected = torch.tensor([[0.5, 0.0, 0.0, 0.0],
+                             [0.5, 0.5, 0.0, 0.5],
+                             [0.0, 0.5, 0.5, 0.0],
+                             [0.0, 0.0, 0.5, 0.0],
+                             [0.0, 0.0, 0.0, 0.5]])
+    m = ancestor_map(SMALL_TREE, levels=1, sees="descendants")
+    assert torch.allclose(m, expected)
+    # a point weighted to joint 1 sees joint 1 and the joints just below it, 2 and 4
+    assert {k + 1 for k in torch.nonzero(m[1]).flatten().tolist()} == {1, 2, 4}
+
+
+def test_ancestors_map_on_a_small_tree_one_level():
+    # row i holds joint i and its parent (never the root); columns normalised
+    expected = torch.tensor([[0.0, 0.0, 0.0, 0.0],
+                             [1 / 3, 0.0, 0.0, 0.0],
+                             [1 / 3, 0.5, 0.0, 0.0],
+                             [0.0, 0.5, 1.0, 0.0],
+                             [1 / 3, 0.0, 0.0, 1.0]])
+    m = ancestor_map(SMALL_TREE, levels=1, sees="ancestors")
+    assert torch.allclose(m, expected)
+    assert {k + 1 for k in torch.nonzero(m[3]).flatten().tolist()} == {2, 3}
+
+
+def _authors_both_map(parents: np.ndarray, levels: int) -> torch.Tensor:
+    """Naive reference of the authors' convention ('both'): column k gets joint k + 1, then
+    walks up to ``levels`` parents (the root included, then stops); columns sum to 1."""
+    num = len(parents)
+    m = torch.zeros(num, num - 1, dtype=torch.float64)
+    for k in range(num - 1):
+        joint = k + 1
+        m[joint, k] = 1.0
+        up = int(parents[joint])
+        steps = 0
+        while up >= 0 and steps < levels:
+            m[up, k] = 1.0
+            up = int(parents[up])
+            steps += 1
+    return (m / m.sum(0, keepdim=True)).float()
+
+
+@pytest.mark.parametrize("levels", [1, 4])
+def test_descendants_map_is_the_authors_convention_on_smpl(levels):
+    assert torch.allclose(ancestor_map(levels=levels, sees="descendants"),
+                          _authors_both_map(PARENTS, levels))
+    # and the other direction is not
+    assert not torch.allclose(ancestor_map(levels=levels, sees="ancestors"),
+                              _authors_both_map(PARENTS, levels))
+
+
+def _geometry_model(**keys):
+    from scanimate.config import GeometryConfig, SDFNetConfig
+    from scanimate.models.geometry import GeometryModel
+
+    cfg = GeometryConfig(net=SDFNetConfig(widths=(8, 8), skip_layer=None), **keys)
+    return GeometryModel(torch.tensor([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]]), cfg)
+
+
+def test_geometry_model_reads_the_pose_map_keys():
+    for sees in ("ancestors", "descendants"):
+        for levels in (1, 4):
+            model = _geometry_model(pose_map_sees=sees, pose_map_levels=levels)
+            assert torch.equal(model.pose_encoding.pose_map,
+                               ancestor_map(levels=levels, sees=sees))
+    default = _geometry_model().pose_encoding.pose_map
+    assert torch.equal(default, ancestor_map(sees="descendants", levels=4))
+    with pytest.raises(ValueError, match="sees"):
+        _geometry_model(pose_map_sees="siblings")
+
+
+def test_presets_and_old_runs_get_their_pose_map_direction():
+    from scanimate.config import from_yaml, load_config, to_yaml
+
+    assert load_config("paper").geometry.pose_map_sees == "descendants"
+    assert load_config("fast").geometry.pose_map_sees == "ancestors"
+    # a run written before the key existed used "ancestors"; a new run keeps what it wrote
+    assert from_yaml("geometry:\n  iterations: 3\n").geometry.pose_map_sees == "ancestors"
+    assert from_yaml(to_yaml(load_config("paper"))).geometry.pose_map_sees == "descendants"

@@ -89,3 +89,31 @@ def test_inverse_net_with_the_body_prior_starts_as_the_prior():
     # the paper's net ignores a prior it is handed
     assert torch.equal(plain(x, BOX.expand(2, 2, 3), code, prior),
                        plain(x, BOX.expand(2, 2, 3), code))
+
+
+def test_leaky_slope_is_applied():
+    mlp = SkipMLP(2, (1, 1), skip_layer=None, negative_slope=0.3)
+    with torch.no_grad():
+        mlp.layers[0].weight.copy_(torch.tensor([[1.0, 0.0]]))
+        mlp.layers[0].bias.zero_()
+        mlp.layers[1].weight.fill_(1.0)
+        mlp.layers[1].bias.zero_()
+    # a negative pre-activation -2 comes out as slope * -2
+    assert torch.isclose(mlp(torch.tensor([[-2.0, 5.0]]))[0, 0], torch.tensor(-0.6))
+    assert torch.isclose(mlp(torch.tensor([[2.0, 5.0]]))[0, 0], torch.tensor(2.0))
+    for slope in (0.2, 0.05):
+        cfg = SkinningNetConfig(widths=(8, 8), leaky_slope=slope)
+        for net in (ForwardSkinningNet(BOX, cfg), InverseSkinningNet(2, cfg)):
+            assert [a.negative_slope for a in net.mlp.acts] == [slope, slope]
+    assert SkinningNetConfig().leaky_slope == 0.2
+
+
+def test_latent_init_std_is_applied():
+    def std(**keys):
+        inv = InverseSkinningNet(400, SkinningNetConfig(widths=(8,), **keys))
+        return float(inv.latents.weight.detach().std())
+
+    assert abs(std() - 1 / 8) < 0.01  # None: 1 / sqrt(64)
+    assert abs(std(latent_dim=16) - 1 / 4) < 0.02
+    assert abs(std(latent_init_std=0.5) - 0.5) < 0.03
+    assert abs(std(latent_init_std=0.01, latent_dim=16) - 0.01) < 0.001

@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 import torch
 
@@ -27,7 +28,26 @@ def test_hand_foot_vertices_follow_the_summed_weights():
     w[3, JOINT_INDEX["right_knee"]] = 0.6
     w[3, JOINT_INDEX["right_ankle"]] = 0.4
     assert hand_foot_vertices(w).tolist() == [True, False, True, False]
-    assert len(HAND_FOOT_JOINTS) == 8
+
+
+def test_the_hand_and_foot_joints_are_those_that_move_only_the_extremities():
+    """On the body at rest (T-pose), the extremities are the vertices far out along x (hands,
+    wrists) or near the floor (feet, ankles). The joints all of whose vertices lie there are
+    exactly HAND_FOOT_JOINTS, and the region they give holds the outermost vertices."""
+    from scanimate.body import load_body_model
+
+    body = load_body_model("anny24-small")
+    v, w = body.v_template, body.weights
+    out, y = np.abs(v[:, 0]), v[:, 1]
+    height = y.max() - y.min()
+    extreme = (out > 0.6 * out.max()) | (y < y.min() + 0.12 * height)
+    owner = w.argmax(1)
+    only_extreme = {j for j in range(24) if (owner == j).any() and extreme[owner == j].all()}
+    assert only_extreme == set(HAND_FOOT_JOINTS)
+    region = hand_foot_vertices(torch.as_tensor(w)).numpy()
+    assert not (region & ~extreme).any()
+    assert region[np.argsort(-out)[:20]].all() and region[np.argsort(y)[:20]].all()
+    assert region[v[:, 0] > 0].sum() == region[v[:, 0] < 0].sum()  # both sides alike
 
 
 def test_replace_hands_feet_swaps_exactly_the_region_triangles():
@@ -76,8 +96,8 @@ def _box(v):
 
 
 def _small_geometry_config(prior: str):
-    from scanimate.nets.sdf import SDFNetConfig
     from scanimate.config import GeometryConfig
+    from scanimate.nets.sdf import SDFNetConfig
 
     return GeometryConfig(net=SDFNetConfig(widths=(64, 64, 64), skip_layer=2, skip_reduce=False,
                                            num_freqs=2, init_radius=0.5),

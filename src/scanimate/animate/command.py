@@ -10,7 +10,7 @@ from scanimate.errors import ConfigError, InputError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run", type=Path, help="run directory of `scanimate train`")
+    parser.add_argument("run", type=Path, help="a run directory, as the train command writes it")
     parser.add_argument("--motion", required=True,
                         help="motion file (.bvh, AMASS .npz, CAPE frame folder) or a built-in "
                              "name (cmu_01_01, cmu_01_03)")

@@ -17,7 +17,7 @@ SPLIT_CHOICES = ("interp", "extrap", "both", "train")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run", type=Path, help="run directory of `scanimate train`")
+    parser.add_argument("run", type=Path, help="a run directory, as the train command writes it")
     parser.add_argument("--data", type=Path, default=None,
                         help="subject directory (default: the one the run was trained on)")
     parser.add_argument("--split", default="both",

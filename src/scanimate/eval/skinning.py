@@ -82,11 +82,11 @@ def gt_weights_fn(gt_posed_vertices: torch.Tensor, gt_weights: np.ndarray):
 def evaluate_skinning(model, scans: list[PosedScan], gt_canonical, gt_weights: np.ndarray,
                       gt_posed: dict[str, np.ndarray], body_weights: torch.Tensor,
                       canonical_body: np.ndarray, root_joint: torch.Tensor,
-                      refine_iterations: int = 0) -> dict:
+                      refine_iterations: int = 0, *, stretch: float, shrink: float) -> dict:
     """All figures for one trained model.
 
     Args:
-        model: a trained :class:`~scanimate.train.skinning.SkinningModel` (CPU, eval mode).
+        model: a trained :class:`~scanimate.models.skinning.SkinningModel` (CPU, eval mode).
         scans: the training scans in posed space (rows of the latent table).
         gt_canonical: GT canonical clothed mesh (``vertices``, ``faces``).
         gt_weights: (V, 24) GT weights of that topology.
@@ -97,7 +97,12 @@ def evaluate_skinning(model, scans: list[PosedScan], gt_canonical, gt_weights: n
             canonicalisation refines g^s with g^c as the run did (and, when > 0, the figures of
             g^s alone are added as "learned_without_refinement"). The weight errors are the
             nets' own.
+        stretch, shrink: the run's distortion limits (``skinning.distortion_stretch`` /
+            ``distortion_shrink``), applied to every canonicalisation scored here.
     """
+    def canon(scan, weights_fn):
+        return canonicalize_scan(scan, weights_fn, stretch=stretch, shrink=shrink)
+
     model.eval()
     gt_v, gt_f = np.asarray(gt_canonical.vertices), np.asarray(gt_canonical.faces)
     w_fwd = model.forward_weights(torch.as_tensor(gt_v, dtype=torch.float32)[None])[0].numpy()
@@ -114,19 +119,18 @@ def evaluate_skinning(model, scans: list[PosedScan], gt_canonical, gt_weights: n
         inv_l.append(weight_l1(learned_weights_fn(model, s)(x)[0].numpy(), gt_weights))
         inv_b.append(weight_l1(nearest_body_weights_fn(body_weights, s)(x)[0].numpy(),
                                gt_weights))
-        oracle.append(canonicalize_scan(s, gt_weights_fn(x[0], gt_weights)))
+        oracle.append(canon(s, gt_weights_fn(x[0], gt_weights)))
     if inv_l:
         out["inverse_weight_l1"] = {"learned": float(np.mean(inv_l)),
                                     "baseline": float(np.mean(inv_b))}
-    learned = [canonicalize_scan(s, learned_weights_fn(model, s, refine_iterations))
-               for s in scans]
-    baseline = [canonicalize_scan(s, nearest_body_weights_fn(body_weights, s)) for s in scans]
+    learned = [canon(s, learned_weights_fn(model, s, refine_iterations)) for s in scans]
+    baseline = [canon(s, nearest_body_weights_fn(body_weights, s)) for s in scans]
     out["canonicalisation"] = {
         "learned": canonicalisation_stats(learned, gt_v, gt_f).as_dict(),
         "baseline": canonicalisation_stats(baseline, gt_v, gt_f).as_dict(),
     }
     if refine_iterations > 0:
-        alone = [canonicalize_scan(s, learned_weights_fn(model, s)) for s in scans]
+        alone = [canon(s, learned_weights_fn(model, s)) for s in scans]
         out["canonicalisation"]["learned_without_refinement"] = canonicalisation_stats(
             alone, gt_v, gt_f).as_dict()
     if oracle:

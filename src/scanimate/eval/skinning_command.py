@@ -10,7 +10,7 @@ from scanimate.errors import ConfigError, InputError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run", type=Path, help="run directory of `scanimate train`")
+    parser.add_argument("run", type=Path, help="a run directory, as the train command writes it")
     parser.add_argument("--data", type=Path, default=None,
                         help="subject directory (default: the one the run was trained on)")
     parser.add_argument("--json", type=Path, default=None, help="write the figures here")
@@ -27,7 +27,6 @@ def evaluate_run(run_dir: Path, data: Path | None = None, frames: int | None = N
         raise ConfigError("--frames must be >= 1")
     from scanimate.eval.skinning import evaluate_skinning, load_gt
     from scanimate.eval.surface import select_frames
-    from scanimate.models.posed_scan import prepare_scans
     from scanimate.models.trained_run import TrainedRun
 
     run = TrainedRun.open(run_dir, data)
@@ -35,9 +34,7 @@ def evaluate_run(run_dir: Path, data: Path | None = None, frames: int | None = N
     subject = run.subject()
     space = run.canonical_space(subject)
     model, _ = run.load_skinning(subject, space)
-    scans = prepare_scans(subject.frames, subject.body, space.pose,
-                          cfg.skinning.concave_threshold)
-    scans = select_frames(scans, frames)
+    scans = select_frames(run.posed_scans(subject, space), frames)
     gt = load_gt(run.subject_dir, [s.id for s in scans])
     if gt is None:
         raise InputError("subject has no ground truth (gt/canonical.ply + gt/weights.npy)",
@@ -46,13 +43,16 @@ def evaluate_run(run_dir: Path, data: Path | None = None, frames: int | None = N
     rest_joints = subject.rest_joints()
     results = evaluate_skinning(model, scans, gt[0], gt[1], gt[2],
                                 subject.body.tensor("weights"), canon_body, rest_joints[0],
-                                cfg.skinning.refine_iterations)
+                                cfg.skinning.refine_iterations,
+                                stretch=cfg.skinning.distortion_stretch,
+                                shrink=cfg.skinning.distortion_shrink)
     results["run"] = str(run_dir)
     results["inverse_mode"] = cfg.skinning.net.inverse_mode
     results["refine_iterations"] = cfg.skinning.refine_iterations
     results["_scans"] = scans
     results["_model"] = model
     results["_gt"] = gt
+    results["_limits"] = (cfg.skinning.distortion_stretch, cfg.skinning.distortion_shrink)
     return results
 
 
@@ -78,6 +78,6 @@ def run(args: argparse.Namespace) -> int:
         from scanimate.eval.skinning_picture import error_picture
 
         error_picture(args.picture, res["_model"], res["_scans"], res["_gt"][0],
-                      refine_iterations=res["refine_iterations"])
+                      refine_iterations=res["refine_iterations"], limits=res["_limits"])
         print(f"picture: {args.picture}")
     return 0

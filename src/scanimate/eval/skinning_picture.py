@@ -16,22 +16,16 @@ from scanimate.models.canonicalize import (
 )
 
 
-def error_colors(dist_m: np.ndarray, max_mm: float = 20.0) -> np.ndarray:
-    """(N,) distances in metres -> (N, 3) RGB: blue (0) -> yellow -> red (>= max_mm)."""
-    t = np.clip(dist_m * 1e3 / max_mm, 0.0, 1.0)[:, None]
-    blue, yellow, red = np.array([0.2, 0.35, 0.9]), np.array([0.95, 0.85, 0.2]), \
-        np.array([0.85, 0.1, 0.1])
-    return np.where(t < 0.5, blue + (yellow - blue) * 2 * t, yellow + (red - yellow) *
-                    (2 * t - 1))
-
-
 @torch.no_grad()
 def error_picture(path: Path, model, scans, gt_mesh, body_weights=None, num_scans: int = 3,
-                  max_mm: float = 20.0, refine_iterations: int = 0) -> None:
+                  max_mm: float = 20.0, refine_iterations: int = 0,
+                  limits: tuple[float, float] = (4.0, 0.1)) -> None:
     """Write a contact sheet: per scan, GT | learned canonicalisation | baseline (PNG).
 
-    ``refine_iterations``: as the run's ``skinning.refine_iterations``."""
-    from scanimate.synth.preview import contact_sheet, render, write_png
+    ``refine_iterations``: as the run's ``skinning.refine_iterations``; ``limits``: its
+    (stretch, shrink) distortion limits."""
+    from scanimate.render.colormap import BLUE_YELLOW_RED, colormap
+    from scanimate.render.raster import contact_sheet, render, write_png
 
     gt_v, gt_f = np.asarray(gt_mesh.vertices), np.asarray(gt_mesh.faces)
     gt_c = None if getattr(gt_mesh, "colors", None) is None else np.asarray(gt_mesh.colors)
@@ -45,9 +39,9 @@ def error_picture(path: Path, model, scans, gt_mesh, body_weights=None, num_scan
         labels.append("GT canonical")
         for name, fn in (("learned", learned_weights_fn(model, s, refine_iterations)),
                          ("nearest-body", nearest_body_weights_fn(bw, s))):
-            c = canonicalize_scan(s, fn)
+            c = canonicalize_scan(s, fn, stretch=limits[0], shrink=limits[1])
             v = c.vertices.numpy()
-            col = error_colors(s2m_distance(v, gt_v, gt_f), max_mm)
+            col = colormap(1e3 * s2m_distance(v, gt_v, gt_f), max_mm, stops=BLUE_YELLOW_RED)
             tiles.append(render(v, c.faces[c.keep].numpy(), col, bounds=bounds))
             labels.append(f"{s.id} {name}")
     write_png(path, contact_sheet(tiles, labels, columns=3))

@@ -112,9 +112,11 @@ class RiggedScan:
         frame: the dataset frame of the scan to rig.
         canonical_pose: (72,) canonical pose to rig in (the avatar's, so both baselines and
             the avatar share one canonical space; the rigged scan's poses do not depend on it).
+        stretch, shrink: distortion limits of its canonicalisation (the avatar run's).
     """
 
-    def __init__(self, body, frame, canonical_pose: np.ndarray):
+    def __init__(self, body, frame, canonical_pose: np.ndarray, stretch: float = 4.0,
+                 shrink: float = 0.1):
         from scanimate.models.canonicalize import canonicalize_scan, nearest_body_weights_fn
         from scanimate.models.posed_scan import prepare_scans
 
@@ -122,7 +124,8 @@ class RiggedScan:
         self.frame_id = frame.id
         self.canonical_pose = torch.as_tensor(canonical_pose, dtype=torch.float32)
         scan = prepare_scans([frame], body, self.canonical_pose.numpy())[0]
-        canon = canonicalize_scan(scan, nearest_body_weights_fn(body.tensor("weights"), scan))
+        canon = canonicalize_scan(scan, nearest_body_weights_fn(body.tensor("weights"), scan),
+                                  stretch=stretch, shrink=shrink)
         faces = canon.faces[canon.keep]
         if len(faces) == 0:
             raise InputError(f"rigging scan {frame.id}: canonicalisation kept no triangle")
@@ -233,7 +236,9 @@ def evaluate_split(
         extra["global_encoding_run"] = {"pose_encoding": encoding}
         predictors["global_encoding"] = lambda f: avatar_mesh(global_avatar, f, resolution)
     if "rigged_scan" in baselines:
-        rig = RiggedScan(body, rig_frame_of(subject_dir, rig_frame), avatar.space.pose)
+        skin_cfg = avatar.cfg.skinning
+        rig = RiggedScan(body, rig_frame_of(subject_dir, rig_frame), avatar.space.pose,
+                         skin_cfg.distortion_stretch, skin_cfg.distortion_shrink)
         extra["rigged_scan"] = {"frame": rig.frame_id,
                                 "kept_area_fraction": rig.kept_area_fraction}
         predictors["rigged_scan"] = lambda f: rig.pose(f.pose, f.transl, _betas(f, betas))
@@ -298,17 +303,6 @@ def format_report(results_by_split: dict[str, dict]) -> str:
 
 # --- pictures ---------------------------------------------------------------------------
 
-_HEAT_STOPS = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
-_HEAT_RGB = np.array([[0.15, 0.25, 0.85], [0.1, 0.7, 0.9], [0.2, 0.8, 0.3], [0.95, 0.85, 0.1],
-                      [0.85, 0.1, 0.1]])
-
-
-def heat_colors(values: np.ndarray, vmax: float) -> np.ndarray:
-    """(N,) non-negative values -> (N, 3) RGB in [0, 1]: blue (0) .. red (>= vmax)."""
-    t = np.clip(np.asarray(values, dtype=np.float64) / max(vmax, 1e-12), 0.0, 1.0)
-    return np.stack([np.interp(t, _HEAT_STOPS, _HEAT_RGB[:, c]) for c in range(3)], axis=1)
-
-
 @dataclass
 class PictureRow:
     """One frame of an error picture: its id, reference and predicted meshes (world space)."""
@@ -331,7 +325,8 @@ def error_picture(path: str | Path, rows: Sequence[PictureRow], max_error_mm: fl
         title: prefix of the labels (e.g. the split).
     """
     from scanimate.eval.metrics import MM_PER_M, closest_points
-    from scanimate.synth.preview import contact_sheet, render, write_png
+    from scanimate.render.colormap import HEAT, colormap
+    from scanimate.render.raster import contact_sheet, render, write_png
 
     if not rows:
         raise InputError("no frame to draw")
@@ -349,8 +344,8 @@ def error_picture(path: str | Path, rows: Sequence[PictureRow], max_error_mm: fl
             grey, (len(pred.vertices), 1))
         tiles += [render(ref.vertices, ref.faces, ref_colors, size, 0.0, bounds),
                   render(pred.vertices, pred.faces, pred_colors, size, 0.0, bounds),
-                  render(pred.vertices, pred.faces, heat_colors(dist_mm, max_error_mm), size,
-                         0.0, bounds)]
+                  render(pred.vertices, pred.faces, colormap(dist_mm, max_error_mm, stops=HEAT),
+                         size, 0.0, bounds)]
         labels += [f"{prefix}{row.frame_id} reference", "prediction",
                    f"to reference: mean {dist_mm.mean():.1f} mm (red >= {max_error_mm:g})"]
     path = Path(path)

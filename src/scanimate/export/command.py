@@ -16,7 +16,7 @@ from scanimate.errors import ConfigError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run", type=Path, help="run directory of `scanimate train`")
+    parser.add_argument("run", type=Path, help="a run directory, as the train command writes it")
     parser.add_argument("--out", type=Path, required=True, help="the .glb to write")
     parser.add_argument("--res", type=int, default=128, help="mesh on ~R^3 cubic cells")
     parser.add_argument("--motion", default=None, help="optional animation (see animate)")

@@ -6,8 +6,9 @@ solve of the position cycle LBS(x_c; g^c(x_c)) = x, so that each canonical point
 forward net carries back onto the scan: g^c works in canonical space, where the arm and the
 torso that the posed space folds together are apart.
 
-A triangle is dropped when any canonical edge is longer than ``stretch`` (4) times its posed
-length, shorter than ``shrink`` (0.1) times it, or when it touches a hole's boundary.
+A triangle is dropped when any canonical edge is longer than ``stretch`` times its posed
+length, shorter than ``shrink`` times it (``skinning.distortion_stretch`` / ``_shrink``), or
+when it touches a hole's boundary.
 """
 
 from __future__ import annotations
@@ -65,7 +66,8 @@ def distortion_mask(
         posed: (N, 3) vertices before the warp; canonical: (N, 3) after it.
         faces: (F, 3).
         boundary: (N,) bool, vertices on a hole's rim (their triangles are dropped), or None.
-        stretch / shrink: limits on the canonical / posed edge-length ratio.
+        stretch / shrink: limits on the canonical / posed edge-length ratio
+            (``skinning.distortion_stretch`` / ``skinning.distortion_shrink``).
     """
     before = edge_lengths(posed, faces)
     after = edge_lengths(canonical, faces)
@@ -74,12 +76,6 @@ def distortion_mask(
     if boundary is not None:
         keep &= ~boundary[faces].any(dim=1)
     return keep
-
-
-def kept_area_fraction(vertices: Tensor, faces: Tensor, keep: Tensor) -> float:
-    v = vertices[faces]
-    area = 0.5 * torch.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0], dim=-1).norm(dim=-1)
-    return float(area[keep].sum() / area.sum().clamp_min(1e-12))
 
 
 @torch.no_grad()
@@ -92,6 +88,7 @@ def canonicalize_scan(
         scan: the posed scan.
         weights_fn: (1, N, 3) posed points -> (1, N, 24) weights (g^s with this scan's code,
             or any other rule, e.g. the nearest-body baseline).
+        stretch / shrink: the distortion limits of :func:`distortion_mask`.
     """
     from scanimate.body import lbs
 
@@ -104,7 +101,7 @@ def canonicalize_scan(
 
 
 def learned_weights_fn(model, scan: PosedScan, refine_iterations: int = 0):
-    """g^s of a trained :class:`~scanimate.train.skinning.SkinningModel` for one scan, refined
+    """g^s of a trained :class:`~scanimate.models.skinning.SkinningModel` for one scan, refined
     by ``refine_iterations`` steps of :func:`refine_weights` with its g^c."""
     index = torch.tensor([scan.index])
     code = model.codes(index, scan.pose[None])

@@ -15,7 +15,7 @@ from torch import Tensor, nn
 
 from scanimate.config import GeometryConfig
 from scanimate.mesh.distance import MeshDistance
-from scanimate.nets.pose_encoding import GlobalPoseEncoding, LocalPoseEncoding
+from scanimate.nets.pose_encoding import GlobalPoseEncoding, LocalPoseEncoding, ancestor_map
 from scanimate.nets.sdf import SDFNet, spatial_gradient
 
 
@@ -49,7 +49,9 @@ class GeometryModel(nn.Module):
         self.register_buffer("centre", (0.5 * (lo + hi)).float())
         self.register_buffer("scale", (0.5 * (hi - lo)).max().float())
         if cfg.pose_encoding == "local":
-            self.pose_encoding = LocalPoseEncoding()
+            # a run's saved map (the state dict's pose_encoding.pose_map) replaces this one
+            self.pose_encoding = LocalPoseEncoding(
+                ancestor_map(levels=cfg.pose_map_levels, sees=cfg.pose_map_sees))
         elif cfg.pose_encoding == "global":
             self.pose_encoding = GlobalPoseEncoding()
         else:

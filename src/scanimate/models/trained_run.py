@@ -33,6 +33,7 @@ from scanimate.errors import InputError
 from scanimate.models.canonical import CanonicalSpace
 from scanimate.models.checkpoint import load_checkpoint, save_checkpoint
 from scanimate.models.geometry import GeometryModel
+from scanimate.models.posed_scan import PosedScan, prepare_scans
 from scanimate.models.skinning import SkinningModel
 from scanimate.models.texture import TextureModel
 from scanimate.utils.io import atomic_write_text
@@ -135,6 +136,11 @@ class TrainedRun:
 
     def save_canonical_space(self, space: CanonicalSpace) -> None:
         space.save(self.canonical_space_path)
+
+    def posed_scans(self, subject: Subject, space: CanonicalSpace) -> list[PosedScan]:
+        """The subject's loaded frames in posed space, as the skinning stages see them."""
+        return prepare_scans(subject.frames, subject.body, space.pose,
+                             self.cfg.skinning.concave_threshold)
 
     # -- building -------------------------------------------------------------------------
 

@@ -16,7 +16,10 @@ class SkipMLP(nn.Module):
         widths: output size of each layer, the last being the output size, e.g. (256, 256, 256, 24).
         skip_layer: index of the layer whose input gets x concatenated (1 = the 2nd layer), or
             None for no skip.
-        activation: applied after every layer but the last.
+        activation: makes the module applied after every layer but the last; None:
+            ``LeakyReLU(negative_slope)``.
+        negative_slope: slope of that default LeakyReLU for x < 0
+            (``skinning.net.leaky_slope``).
     """
 
     def __init__(
@@ -24,9 +27,13 @@ class SkipMLP(nn.Module):
         in_dim: int,
         widths: Sequence[int],
         skip_layer: int | None = 1,
-        activation: Callable[[], nn.Module] = lambda: nn.LeakyReLU(0.2),
+        activation: Callable[[], nn.Module] | None = None,
+        negative_slope: float = 0.2,
     ):
         super().__init__()
+        if activation is None:
+            def activation() -> nn.Module:
+                return nn.LeakyReLU(negative_slope)
         self.skip_layer = skip_layer
         layers = []
         prev = in_dim

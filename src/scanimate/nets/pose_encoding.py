@@ -77,15 +77,18 @@ def ancestor_map(
     fewer near the root; the root itself is a row but never a column). ``levels=4`` is the
     authors' ``n_traverse = 4``; ``levels=3`` stops at ``parent^3``.
 
-    Two directions of the relation:
-      * ``sees="ancestors"`` (default): ``M[i, k] != 0`` iff joint ``k + 1`` is in the chain of
-        joint ``i``. A point skinned to joint ``i`` sees the rotations of ``i`` and of its
-        ancestors, i.e. the joints that move it (a left-knee point sees knee and hip).
-      * ``sees="descendants"``: ``M[i, k] != 0`` iff joint ``i`` is in the chain of joint
-        ``k + 1``, so ``m_k`` collects the weights of joint ``k + 1`` and its ancestors. This is
-        the literal reading of METHOD.md ("each joint gets the weight of itself and its
-        ancestors") and what the authors' ``get_posemap('both', ...)`` builds; a left-knee point
-        then sees knee, ankle and foot.
+    Two directions of the relation (config: ``geometry.pose_map_sees``):
+      * ``sees="ancestors"`` (this function's default; the ``fast`` preset): ``M[i, k] != 0``
+        iff joint ``k + 1`` is in the chain of joint ``i``. A point skinned to joint ``i`` sees
+        the rotations of ``i`` and of its ancestors, i.e. the joints that move it (a left-knee
+        point sees knee and hip). This is METHOD.md's "a point only sees the joints that move
+        it".
+      * ``sees="descendants"`` (the config default; the ``paper`` preset): ``M[i, k] != 0`` iff
+        joint ``i`` is in the chain of joint ``k + 1``, so ``m_k`` collects the weights of joint
+        ``k + 1`` and its ancestors. This is the literal reading of METHOD.md's "each joint gets
+        the weight of itself and its ancestors" and what the authors'
+        ``get_posemap('both', n_joints, parents, n_traverse)`` builds; a point skinned to joint
+        ``i`` sees ``i`` and the joints below it (a left-knee point sees knee, ankle and foot).
 
     Normalisation: each column is divided by its sum (every column has at least one entry, the
     joint itself), so ``M.sum(0) == 1``. Rows do not sum to 1, and neither does ``m = w @ M``.

@@ -46,7 +46,8 @@ class ForwardSkinningNet(nn.Module):
         cfg = cfg or SkinningNetConfig()
         self.register_buffer("box", canonical_box.float().clone())
         self.encoding = PositionalEncoding(cfg.forward_freqs)
-        self.mlp = SkipMLP(self.encoding.out_dim, (*cfg.widths, NUM_JOINTS), cfg.skip_layer)
+        self.mlp = SkipMLP(self.encoding.out_dim, (*cfg.widths, NUM_JOINTS), cfg.skip_layer,
+                           negative_slope=cfg.leaky_slope)
         if cfg.forward_prior == "body":
             if body_vertices is None or body_weights is None:
                 raise ValueError('forward_prior "body" needs the body vertices and weights')
@@ -93,7 +94,9 @@ class InverseSkinningNet(nn.Module):
         self.encoding = PositionalEncoding(cfg.inverse_freqs)
         if cfg.inverse_mode == "latent":
             self.latents = nn.Embedding(num_scans, cfg.latent_dim)
-            nn.init.normal_(self.latents.weight, 0.0, 1.0 / cfg.latent_dim**0.5)
+            std = cfg.latent_init_std
+            nn.init.normal_(self.latents.weight, 0.0,
+                            1.0 / cfg.latent_dim**0.5 if std is None else std)
             self.pose_encoder = None
         elif cfg.inverse_mode == "pose":
             self.latents = None
@@ -101,7 +104,8 @@ class InverseSkinningNet(nn.Module):
         else:
             raise ValueError(f"inverse_mode must be 'latent' or 'pose', got {cfg.inverse_mode!r}")
         in_dim = self.encoding.out_dim + cfg.latent_dim
-        self.mlp = SkipMLP(in_dim, (*cfg.widths, NUM_JOINTS), cfg.skip_layer)
+        self.mlp = SkipMLP(in_dim, (*cfg.widths, NUM_JOINTS), cfg.skip_layer,
+                           negative_slope=cfg.leaky_slope)
         if cfg.inverse_prior not in ("none", "body"):
             raise ValueError(f"inverse_prior must be 'none' or 'body', got {cfg.inverse_prior!r}")
         self.uses_prior = cfg.inverse_prior == "body"

@@ -15,12 +15,13 @@ from torch import Tensor, nn
 
 from scanimate.body.skeleton import HAND_FOOT_JOINTS
 from scanimate.config import GeometryConfig
+from scanimate.mesh.normals import face_areas_torch, face_normals_torch
+from scanimate.mesh.sampling import sample_faces_torch
 from scanimate.models.geometry import GeometryModel
-from scanimate.models.posed_scan import face_areas
 from scanimate.nets.pose_encoding import joint_rotation_features
 from scanimate.train.loop import (
     adam_with_decays,
-    iteration_rows,
+    iteration_share,
     optimizer_step,
     seeded_generator,
 )
@@ -51,26 +52,15 @@ def canonical_samples(vertices: Tensor, faces: Tensor, keep: Tensor, pose: Tenso
     optional per-vertex colours (N,3))."""
     f = faces[keep]
     corners = vertices[f]
-    n = torch.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0], dim=-1)
-    return CanonicalSamples(corners, torch.nn.functional.normalize(n, dim=-1),
-                            face_areas(vertices, f),
+    return CanonicalSamples(corners, face_normals_torch(vertices, f, unit=True),
+                            face_areas_torch(vertices, f),
                             joint_rotation_features(pose[None].float())[0],
                             None if colors is None else colors[f])
 
 
-def _barycentric_samples(s: CanonicalSamples, n: int, g: torch.Generator
-                         ) -> tuple[Tensor, Tensor]:
-    """Area-weighted triangle indices (n,) and barycentric weights (n, 3)."""
-    tri = torch.multinomial(s.areas, n, replacement=True, generator=g)
-    u = torch.rand(n, 2, generator=g)
-    flip = u.sum(1) > 1
-    u[flip] = 1 - u[flip]
-    return tri, torch.stack([1 - u[:, 0] - u[:, 1], u[:, 0], u[:, 1]], dim=1)
-
-
 def sample_triangles(s: CanonicalSamples, n: int, g: torch.Generator) -> tuple[Tensor, Tensor]:
     """(n, 3) points uniformly on the kept surface and their (n, 3) face normals."""
-    tri, bary = _barycentric_samples(s, n, g)
+    tri, bary = sample_faces_torch(s.areas, n, g)
     return (s.corners[tri] * bary[..., None]).sum(1), s.normals[tri]
 
 
@@ -78,7 +68,7 @@ def sample_colored(s: CanonicalSamples, n: int, g: torch.Generator) -> tuple[Ten
     """(n, 3) points on the kept surface and their (n, 3) interpolated scan colours."""
     if s.corner_colors is None:
         raise ValueError("this scan has no colours")
-    tri, bary = _barycentric_samples(s, n, g)
+    tri, bary = sample_faces_torch(s.areas, n, g)
     return (s.corners[tri] * bary[..., None]).sum(1), (s.corner_colors[tri] *
                                                         bary[..., None]).sum(1)
 
@@ -187,11 +177,14 @@ def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[Can
     box = model.box.cpu()
     last: dict[str, float] = {}
     for it in range(start_iteration, total):
-        rows = iteration_rows(seed, it, len(scans), cfg.batch_frames)
-        batch = [t.to(device) for t in
-                 make_geometry_batch(scans, body, box, cfg, seed, it, rows)]
-        terms = geometry_losses(model, forward_net, *batch)
-        loss = total_geometry_loss(terms, cfg)
-        last = optimizer_step(loss, {**terms, "total": loss}, model.sdf_net, opt, sched, it, total,
-                              on_step, checkpoint, checkpoint_every)
+        share = iteration_share(seed, it, len(scans), cfg.batch_frames)
+        loss = logged = None  # an empty share computes nothing but joins the step
+        if not share.empty:
+            batch = [t.to(device) for t in
+                     make_geometry_batch(scans, body, box, cfg, seed, it, share.rows)]
+            terms = geometry_losses(model, forward_net, *batch)
+            loss = total_geometry_loss(terms, cfg)
+            logged = {**terms, "total": loss}
+        last = optimizer_step(loss, logged, model.sdf_net, opt, sched, it, total, on_step,
+                              checkpoint, checkpoint_every, share=share)
     return last

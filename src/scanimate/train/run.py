@@ -11,11 +11,12 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from scanimate.config import SkinningConfig
 from scanimate.data.subject import Subject
 from scanimate.errors import InputError
 from scanimate.models.canonical import CanonicalSpace
 from scanimate.models.canonicalize import CanonicalScan, canonicalize_scan, learned_weights_fn
-from scanimate.models.posed_scan import PosedScan, prepare_scans
+from scanimate.models.posed_scan import PosedScan
 from scanimate.models.skinning import SkinningModel
 from scanimate.models.trained_run import TrainedRun
 from scanimate.train import distributed as D
@@ -44,8 +45,7 @@ def train_skinning(run: TrainedRun, subject: Subject, resume: bool, progress: bo
     main = D.is_main()  # only rank 0 writes
     device = resolve_device(cfg.device)
     space = canonical_space(run, subject)
-    scans = prepare_scans(subject.frames, subject.body, space.pose,
-                          cfg.skinning.concave_threshold)
+    scans = run.posed_scans(subject, space)
     torch.manual_seed(cfg.seed)  # same seed -> same initial nets (and so the same run)
     path = run.checkpoint_path("skinning")
     state = {"stage": 0, "iteration": 0, "optimizer": None, "times": {}, "losses": {}}
@@ -97,7 +97,7 @@ def train_skinning(run: TrainedRun, subject: Subject, resume: bool, progress: bo
         return summary
     t0 = time.perf_counter()
     model.eval()
-    canon = write_canonical_scans(run, model.cpu(), scans, cfg.skinning.refine_iterations)
+    canon = write_canonical_scans(run, model.cpu(), scans)
     summary["times"]["canonicalize"] = time.perf_counter() - t0
     summary["kept_area_fraction"] = float(np.mean([c.kept_area_fraction for c in canon]))
     atomic_write_json(run.summary_path("skinning"), summary)
@@ -105,18 +105,20 @@ def train_skinning(run: TrainedRun, subject: Subject, resume: bool, progress: bo
     return summary
 
 
-def canonicalize_all(model: SkinningModel, scans: list[PosedScan], refine_iterations: int = 0
+def canonicalize_all(model: SkinningModel, scans: list[PosedScan], cfg: SkinningConfig
                      ) -> list[CanonicalScan]:
-    return [canonicalize_scan(s, learned_weights_fn(model, s, refine_iterations))
+    """Every scan canonicalised as the run's settings say (refinement, distortion limits)."""
+    return [canonicalize_scan(s, learned_weights_fn(model, s, cfg.refine_iterations),
+                              stretch=cfg.distortion_stretch, shrink=cfg.distortion_shrink)
             for s in scans]
 
 
-def write_canonical_scans(run: TrainedRun, model: SkinningModel, scans: list[PosedScan],
-                          refine_iterations: int = 0) -> list[CanonicalScan]:
+def write_canonical_scans(run: TrainedRun, model: SkinningModel, scans: list[PosedScan]
+                          ) -> list[CanonicalScan]:
     from scanimate.data.meshio import Mesh, write_mesh
 
     run.canonical_dir.mkdir(parents=True, exist_ok=True)
-    canon = canonicalize_all(model, scans, refine_iterations)
+    canon = canonicalize_all(model, scans, run.cfg.skinning)
     for c in canon:
         mesh_path, keep_path = run.canonical_scan_paths(c.id)
         colors = None if c.colors is None else c.colors.numpy()
@@ -249,7 +251,7 @@ def canonical_preview(model, forward_net, resolution: int = 64):
     """A small front/back render (uint8 image) of the canonical surface at the rest pose, for
     TensorBoard; None while the surface is empty."""
     from scanimate.mesh.extract import extract_mesh
-    from scanimate.synth.preview import render
+    from scanimate.render.raster import render
 
     feats = torch.zeros(1, 23, 4, device=model.box.device)
 

@@ -18,12 +18,14 @@ from torch import Tensor
 
 from scanimate.body import lbs
 from scanimate.config import SkinningConfig, SkinningStageConfig
-from scanimate.models.posed_scan import PosedScan, sample_surface
+from scanimate.mesh.sampling import sample_surface_torch
+from scanimate.models.posed_scan import PosedScan
 from scanimate.models.skinning import SkinningModel
+from scanimate.train import distributed as D
 from scanimate.train import skinning_losses as L
 from scanimate.train.loop import (
     adam_with_decays,
-    iteration_rows,
+    iteration_share,
     optimizer_step,
     seeded_generator,
 )
@@ -65,7 +67,8 @@ def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig
     pts, near, corners, corner_w, keep = [], [], [], [], []
     for s in scans:
         generator = seeded_generator(seed, iteration, s.index, 1)
-        p, _ = sample_surface(s, cfg.scan_points, generator)
+        p, _ = sample_surface_torch(s.vertices, s.faces, s.face_areas, cfg.scan_points,
+                                    generator)
         pts.append(p)
         near.append(s.nearest_body_weights(weights, p))
         tri = torch.randint(0, s.faces.shape[0], (cfg.smooth_triangles,), generator=generator)
@@ -102,7 +105,7 @@ def loss_terms(model: SkinningModel, batch: Batch, stage: str, cfg: SkinningConf
     terms = {
         "body": L.body_loss(w_body_s, target) + L.body_loss(w_body_c, target),
         "scan_prior": L.scan_prior_loss(w_s, batch.nearest_weights),
-        "sparsity": L.sparsity_loss(w_s),
+        "sparsity": L.sparsity_loss(w_s, cfg.sparsity_power),
         "latent": L.latent_loss(code),
     }
     weights: SkinningStageConfig = getattr(cfg, stage)
@@ -116,13 +119,31 @@ def loss_terms(model: SkinningModel, batch: Batch, stage: str, cfg: SkinningConf
         reposed = lbs.lbs(x_c, w_c, batch.transforms)
         terms["weight_cycle"] = L.weight_cycle_loss(w_c, w_s)
         terms["position_cycle"] = L.position_cycle_loss(reposed, batch.points)
-        terms["sparsity"] = terms["sparsity"] + L.sparsity_loss(w_c)
+        terms["sparsity"] = terms["sparsity"] + L.sparsity_loss(w_c, cfg.sparsity_power)
     if weights.smoothness > 0:
         b, t = batch.corners.shape[:2]
         prior = None if batch.corner_weights is None else batch.corner_weights.reshape(b, t * 3, -1)
         w_corners = model.inverse_net(batch.corners.reshape(b, t * 3, 3), batch.box, code, prior)
         terms["smoothness"] = L.smoothness_loss(w_corners.reshape(b, t, 3, -1), batch.keep)
     return terms
+
+
+def share_smoothness(terms: dict[str, Tensor], keep: Tensor, weight: float,
+                     kept_total: Tensor) -> dict[str, Tensor]:
+    """``terms`` of one rank's share of a batch, ready to be weighted by the share's
+    ``weight`` (n_rank / n_batch) and summed across ranks.
+
+    Every term is a mean over the share's frames (equal numbers of points, triangles or codes
+    per frame) except E_Sm with concave exclusion: a mean over the kept triangles, whose
+    number differs from frame to frame. Its share of the batch's E_Sm is
+    (kept here / ``kept_total`` kept in the whole batch) times it, so it is rescaled here by
+    that fraction over ``weight``; the other terms are returned as they are.
+    """
+    if "smoothness" not in terms:
+        return terms
+    kept = keep.sum().to(kept_total.device, kept_total.dtype)
+    factor = kept / (kept_total.clamp_min(1.0) * weight)
+    return {**terms, "smoothness": terms["smoothness"] * factor.to(terms["smoothness"].device)}
 
 
 def stage_iterations(num_scans: int, stage: SkinningStageConfig, batch_frames: int) -> int:
@@ -151,14 +172,27 @@ def train_stage(
     opt, sched = adam_with_decays(model.parameters(), stage.lr, total, stage.lr_milestones,
                                   stage.lr_gamma, optimizer_state)
     device = model.canonical_body.device
+    # E_Sm with concave exclusion is a mean over the batch's kept triangles: with several
+    # ranks, each needs the batch's count of them (see share_smoothness)
+    count_kept = D.world()[1] > 1 and cfg.concave_exclusion and stage.smoothness > 0
     last: dict[str, float] = {}
     model.train()
     for it in range(start_iteration, total):
-        rows = iteration_rows(seed, it, len(scans), cfg.batch_frames)
-        batch = make_batch([scans[r] for r in rows], model, cfg, seed, it).to(device)
-        weights = stage.loss_weights(it / total)
-        terms = loss_terms(model, batch, stage_name, cfg)
-        loss = L.total_loss(terms, weights)
-        last = optimizer_step(loss, {**terms, "total": loss}, model, opt, sched, it, total,
-                              on_step, checkpoint, checkpoint_every, cfg.clip_norm)
+        share = iteration_share(seed, it, len(scans), cfg.batch_frames)
+        batch = None if share.empty else make_batch([scans[r] for r in share.rows], model, cfg,
+                                                    seed, it).to(device)
+        kept_total = None
+        if count_kept:  # a collective: an empty share joins with 0
+            kept = (torch.zeros((), dtype=torch.float64) if batch is None else
+                    batch.keep.sum().to(torch.float64))
+            kept_total = D.sum_across(kept)
+        loss = logged = None
+        if batch is not None:
+            terms = loss_terms(model, batch, stage_name, cfg)
+            if kept_total is not None:
+                terms = share_smoothness(terms, batch.keep, share.weight, kept_total)
+            loss = L.total_loss(terms, stage.loss_weights(it / total))
+            logged = {**terms, "total": loss}
+        last = optimizer_step(loss, logged, model, opt, sched, it, total, on_step, checkpoint,
+                              checkpoint_every, cfg.clip_norm, share=share)
     return last

@@ -2,14 +2,14 @@
 
 Weights are (B, N, 24) rows summing to 1; points are (B, N, 3) in metres. "Squared error"
 terms sum over the 24 joints and average over points; L1 terms sum over the coordinates or joints
-and average over points or triangles.
+and average over points or triangles. (The authors' code averages E_B and E_S over the joints as
+well, and E_C'' over the coordinates: with the same lambdas those terms weigh 24 and 3 times
+more here. Their E_Sm divides by all sampled triangles, the left-out ones counting 0, where
+this one divides by the kept ones. E_C', E_Sp and E_Z reduce as theirs do.)
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-import torch
 from torch import Tensor
 
 
@@ -44,7 +44,8 @@ def position_cycle_loss(reposed: Tensor, points: Tensor) -> Tensor:
 
 
 def sparsity_loss(weights: Tensor, power: float = 0.8) -> Tensor:
-    """E_Sp: mean over points of sum_j |w_j|^power (favours few joints per point)."""
+    """E_Sp: mean over points of sum_j |w_j|^power (favours few joints per point when
+    power < 1); ``power`` is ``skinning.sparsity_power``."""
     return weights.abs().clamp_min(1e-12).pow(power).sum(-1).mean()
 
 
@@ -71,22 +72,6 @@ def latent_loss(codes: Tensor) -> Tensor:
     return codes.norm(dim=-1).mean()
 
 
-@dataclass
-class SkinningLossWeights:
-    """lambda of each term (METHOD.md stage 2 defaults)."""
-
-    body: float = 10.0
-    scan_prior: float = 1.0
-    weight_cycle: float = 1.0
-    position_cycle: float = 1.0
-    sparsity: float = 0.001
-    smoothness: float = 0.1
-    latent: float = 0.01
-
-    def as_dict(self) -> dict[str, float]:
-        return dict(self.__dict__)
-
-
 def total_loss(terms: dict[str, Tensor], weights: dict[str, float]) -> Tensor:
     """sum_k lambda_k E_k over the terms present, skipping zero weights."""
     out = None
@@ -98,30 +83,3 @@ def total_loss(terms: dict[str, Tensor], weights: dict[str, float]) -> Tensor:
     if out is None:
         raise ValueError("no active loss term")
     return out
-
-
-def concave_vertices(
-    vertices: Tensor, normals: Tensor, edges: Tensor, threshold: float = 0.2
-) -> Tensor:
-    """Concave-region detection from a discrete mean curvature (METHOD.md section 3, impl).
-
-    c_v = mean over edges (v, u) of ((x_u - x_v) . (n_u - n_v)) / |x_u - x_v|^2 (1/metres,
-    positive on convex bumps), H = c / 20 + 0.5, concave where -H >= threshold.
-
-    Args:
-        vertices: (V, 3); normals: (V, 3) unit; edges: (E, 2) unique undirected edges.
-
-    Returns:
-        (V,) bool.
-    """
-    a, b = edges[:, 0], edges[:, 1]
-    dx = vertices[b] - vertices[a]
-    dn = normals[b] - normals[a]
-    val = (dx * dn).sum(-1) / dx.pow(2).sum(-1).clamp_min(1e-12)
-    total = torch.zeros(vertices.shape[0], dtype=vertices.dtype)
-    count = torch.zeros_like(total)
-    total.index_add_(0, a, val).index_add_(0, b, val)
-    count.index_add_(0, a, torch.ones_like(val)).index_add_(0, b, torch.ones_like(val))
-    curvature = total / count.clamp_min(1.0)
-    h = curvature / 20.0 + 0.5
-    return -h >= threshold

@@ -15,7 +15,7 @@ from scanimate.models.texture import TextureModel
 from scanimate.train.geometry import CanonicalSamples, sample_colored
 from scanimate.train.loop import (
     adam_with_decays,
-    iteration_rows,
+    iteration_share,
     optimizer_step,
     seeded_generator,
 )
@@ -39,17 +39,20 @@ def train_texture(model: TextureModel, geometry: GeometryModel, forward_net: nn.
                                   cfg.lr_milestones, cfg.lr_gamma, optimizer_state)
     last: dict[str, float] = {}
     for it in range(start_iteration, total):
-        rows = iteration_rows(seed, it, len(scans), cfg.batch_frames)
-        pts, cols, feats = [], [], []
-        for r in rows:
-            g = seeded_generator(seed, it, int(r))
-            p, c = sample_colored(scans[int(r)], cfg.surface_points, g)
-            pts.append(p)
-            cols.append(c)
-            feats.append(scans[int(r)].features)
-        x, target, f = (torch.stack(t).to(device) for t in (pts, cols, feats))
-        pred = model(geometry, forward_net, x, f)
-        loss = (pred - target).abs().sum(-1).mean()
-        last = optimizer_step(loss, {"color_l1": loss}, model.color_net, opt, sched, it, total,
-                              on_step, checkpoint, checkpoint_every)
+        share = iteration_share(seed, it, len(scans), cfg.batch_frames)
+        loss = logged = None  # an empty share computes nothing but joins the step
+        if not share.empty:
+            pts, cols, feats = [], [], []
+            for r in share.rows:
+                g = seeded_generator(seed, it, int(r))
+                p, c = sample_colored(scans[int(r)], cfg.surface_points, g)
+                pts.append(p)
+                cols.append(c)
+                feats.append(scans[int(r)].features)
+            x, target, f = (torch.stack(t).to(device) for t in (pts, cols, feats))
+            pred = model(geometry, forward_net, x, f)
+            loss = (pred - target).abs().sum(-1).mean()
+            logged = {"color_l1": loss}
+        last = optimizer_step(loss, logged, model.color_net, opt, sched, it, total, on_step,
+                              checkpoint, checkpoint_every, share=share)
     return last

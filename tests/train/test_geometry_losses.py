@@ -1,0 +1,95 @@
+"""The geometry losses (METHOD.md section 4) on analytic signed distances, where every term is
+known: f = |x| - r exactly gives E_LS = 0 (value and normal) and E_IGR = 0; f = k (|x| - r)
+gives a normal term |k - 1| and an eikonal term (k - 1)^2; E_O is exp(-alpha |f|) by hand."""
+
+import math
+
+import pytest
+import torch
+from torch import nn
+
+from scanimate.config import GeometryConfig, SDFNetConfig
+from scanimate.models.geometry import GeometryModel
+from scanimate.train.geometry import geometry_losses, total_geometry_loss
+from tests.analytic import OneHotWeights
+
+BOX = torch.tensor([[-0.4, -1.0, -0.3], [0.6, 1.2, 0.5]])
+RADIUS = 0.3  # metres
+
+
+class ScaledSphere(nn.Module):
+    """f_n = k (|x_n| - r_n): the sphere of radius r metres round the box centre, in the
+    model's normalised units."""
+
+    def __init__(self, r_n: float, k: float):
+        super().__init__()
+        self.r_n, self.k = r_n, k
+
+    def forward(self, x_n, cond=None):
+        return (self.k * (x_n.norm(dim=-1) - self.r_n))[..., None], x_n
+
+
+def _model(k: float) -> GeometryModel:
+    cfg = GeometryConfig(net=SDFNetConfig(widths=(8, 8, 8), skip_layer=None, num_freqs=0))
+    model = GeometryModel(BOX, cfg)
+    model.sdf_net = ScaledSphere(RADIUS / float(model.scale), k)
+    return model
+
+
+def _samples(model, offset: float = 0.0):
+    """Points on the sphere (moved ``offset`` metres outwards) and their normals, uniform box
+    points, points perturbed round the sphere (B = 1), world units."""
+    g = torch.Generator().manual_seed(0)
+    n = nn.functional.normalize(torch.randn(1, 500, 3, generator=g), dim=-1)
+    surface = model.centre + (RADIUS + offset) * n
+    box = BOX[0] + torch.rand(1, 200, 3, generator=g) * (BOX[1] - BOX[0])
+    perturbed = model.centre + RADIUS * n + 0.05 * torch.randn(1, 500, 3, generator=g)
+    return surface, n, box, perturbed
+
+
+def _terms(model, samples) -> dict[str, float]:
+    terms = geometry_losses(model, OneHotWeights(0), *samples, torch.zeros(1, 23, 4))
+    return {k: v.item() for k, v in terms.items()}
+
+
+def test_an_exact_signed_distance_has_zero_surface_normal_and_eikonal_terms():
+    model = _model(1.0)
+    samples = _samples(model)
+    terms = _terms(model, samples)
+    assert terms["surface"] < 1e-6 and terms["normal"] < 1e-5 and terms["eikonal"] < 1e-10
+    # E_O on the box points by hand, in normalised units
+    box_n = (samples[2] - model.centre) / model.scale
+    expected = torch.exp(-100 * (box_n.norm(dim=-1) - RADIUS / model.scale).abs()).mean()
+    assert terms["offsurface"] == pytest.approx(expected.item(), rel=1e-5)
+    # and the model's own distance is the sphere's, in metres
+    x = samples[3]
+    d = model.sdf(x, torch.zeros(1, 23, 4), OneHotWeights(0))
+    assert torch.allclose(d, (x - model.centre).norm(dim=-1) - RADIUS, atol=1e-6)
+
+
+@pytest.mark.parametrize("k", [0.5, 2.0, 3.0])
+def test_a_scaled_distance_has_the_known_normal_and_eikonal_terms(k):
+    model = _model(k)
+    terms = _terms(model, _samples(model))
+    assert terms["surface"] < 1e-6  # the zero level set is the same sphere
+    assert terms["normal"] == pytest.approx(abs(k - 1), abs=1e-5)  # grad f_n = k n
+    assert terms["eikonal"] == pytest.approx((k - 1) ** 2, rel=1e-5)
+
+
+def test_surface_points_off_the_zero_set_give_their_distance():
+    offset = 0.01  # metres
+    model = _model(2.0)
+    terms = _terms(model, _samples(model, offset))
+    assert terms["surface"] == pytest.approx(2.0 * offset / float(model.scale), rel=1e-4)
+    assert terms["normal"] == pytest.approx(1.0, abs=1e-5)
+
+
+def test_total_loss_weights_the_terms_as_configured():
+    model = _model(2.0)
+    model.cfg = GeometryConfig(normal_weight=0.5, igr=3.0, offsurface=0.25)
+    terms = _terms(model, _samples(model, 0.01))
+    by_hand = (terms["surface"] + 0.5 * terms["normal"] + 3.0 * terms["eikonal"]
+               + 0.25 * terms["offsurface"])
+    total = total_geometry_loss(terms, model.cfg)
+    assert math.isclose(total, by_hand, rel_tol=1e-6)
+    assert total > 3.5  # 0.5 * |k - 1| + 3 (k - 1)^2 + ...
