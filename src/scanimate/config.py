@@ -164,6 +164,12 @@ class SkinningConfig:
     smooth_triangles: int = 2000
     """Scan triangles sampled per frame for E_Sm."""
     concave_threshold: float = 0.2
+    """A scan vertex is concave where -H >= this, H = c / curvature_scale + curvature_offset
+    the normalised mean curvature (c in 1/metres; :mod:`scanimate.mesh.curvature`)."""
+    curvature_scale: float = 20.0
+    """Curvature normalisation (impl): c is divided by this (1/metres)..."""
+    curvature_offset: float = 0.5
+    """... and this is added, so a flat region has H = 0.5 and -H >= 0.2 needs c <= -14 /m."""
     concave_exclusion: bool = True
     """Ablation switch: False applies E_Sm on concave triangles too."""
     cycle: bool = True

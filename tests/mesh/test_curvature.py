@@ -70,3 +70,25 @@ def test_duplicated_edges_would_change_the_average():
     torch.testing.assert_close(c, _naive_curvature(v, n, edges), atol=1e-12, rtol=0)
     sides = torch.cat([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]).sort(dim=1).values
     assert not torch.allclose(c, mean_curvature(v, n, sides))  # interior edges would weigh 2
+
+
+def test_the_curvature_normalisation_is_read():
+    """A 20 cm hollow (c = -5 /m) is not concave with the defaults (H = 0.25), but is with a
+    scale of 5 /m (H = -0.5) or an offset of -0.3 (H = -0.55)."""
+    v, f = _sphere(0.2)
+    n, edges = -vertex_normals_torch(v, f), unique_edges_torch(f)
+    assert not concave_vertices(v, n, edges).any()
+    assert concave_vertices(v, n, edges, scale=5.0).all()
+    assert concave_vertices(v, n, edges, offset=-0.3).all()
+
+
+def test_posed_scans_take_the_curvature_keys_from_the_config(body_subject):
+    from scanimate.config import load_config
+    from tests.runs import skinning_setup
+
+    cfg = load_config("fast")
+    *_, default = skinning_setup(body_subject, cfg)
+    cfg.skinning.curvature_offset = -10.0  # every vertex concave
+    *_, shifted = skinning_setup(body_subject, cfg)
+    assert default[0].concave_faces.float().mean() < 0.5
+    assert shifted[0].concave_faces.all()

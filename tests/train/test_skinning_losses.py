@@ -4,7 +4,6 @@ import pytest
 import torch
 
 from scanimate.body import lbs, load_body_model, vitruvian_pose
-from scanimate.mesh.curvature import concave_vertices
 from scanimate.train import skinning_losses as L
 
 
@@ -121,14 +120,3 @@ def test_total_loss_skips_zero_weights():
     terms = {"a": torch.tensor(2.0), "b": torch.tensor(3.0)}
     assert L.total_loss(terms, {"a": 1.0, "b": 0.0}) == 2.0
     assert L.total_loss(terms, {"a": 1.0, "b": 2.0}) == 8.0
-
-
-def test_concave_vertices_on_sphere_and_bowl():
-    import trimesh
-
-    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.05)
-    v = torch.as_tensor(sphere.vertices, dtype=torch.float32)
-    n = torch.as_tensor(sphere.vertex_normals, dtype=torch.float32)
-    edges = torch.as_tensor(sphere.edges_unique, dtype=torch.int64)
-    assert not concave_vertices(v, n, edges).any()  # convex: c = 1/r = 20 > 0
-    assert concave_vertices(v, -n, edges).all()  # inside-out: c = -20, H = -0.5

@@ -42,17 +42,20 @@ def mean_curvature(vertices: Tensor, normals: Tensor, edges: Tensor) -> Tensor:
 
 
 def concave_vertices(
-    vertices: Tensor, normals: Tensor, edges: Tensor, threshold: float = 0.2
+    vertices: Tensor, normals: Tensor, edges: Tensor, threshold: float = 0.2,
+    scale: float = 20.0, offset: float = 0.5,
 ) -> Tensor:
     """Concave-region detection (METHOD.md section 3, impl): with c = :func:`mean_curvature`
-    in 1/metres and H = c / 20 + 0.5, a vertex is concave where -H >= ``threshold`` (for the
-    default 0.2: c <= -14 /m, a crease tighter than a ~7 cm radius).
+    in 1/metres and H = c / ``scale`` + ``offset``, a vertex is concave where
+    -H >= ``threshold`` (for the defaults: c <= -14 /m, a crease tighter than a ~7 cm radius).
 
     Args:
         vertices: (V, 3) metres; normals: (V, 3) unit; edges: (E, 2) unique undirected edges.
+        threshold, scale, offset: ``skinning.concave_threshold``, ``curvature_scale``,
+            ``curvature_offset``.
 
     Returns:
         (V,) bool.
     """
-    h = mean_curvature(vertices, normals, edges) / 20.0 + 0.5
+    h = mean_curvature(vertices, normals, edges) / scale + offset
     return -h >= threshold

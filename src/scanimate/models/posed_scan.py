@@ -96,6 +96,7 @@ def posed_body(
 
 def prepare_scans(
     frames, body: BodyModel, canonical_pose: np.ndarray, concave_threshold: float = 0.2,
+    curvature_scale: float = 20.0, curvature_offset: float = 0.5,
 ) -> list[PosedScan]:
     """Turn dataset frames (``scanimate.data.dataset.Frame``) into :class:`PosedScan` s, with
     bone transforms relative to the run's (72,) ``canonical_pose``."""
@@ -111,7 +112,7 @@ def prepare_scans(
         faces = torch.as_tensor(frame.scan.faces, dtype=torch.int64)
         normals = vertex_normals_torch(verts, faces)
         concave_v = concave_vertices(verts, normals, unique_edges_torch(faces),
-                                     concave_threshold)
+                                     concave_threshold, curvature_scale, curvature_offset)
         colors = None
         if frame.scan.colors is not None:
             colors = torch.as_tensor(frame.scan.colors, dtype=torch.float32)

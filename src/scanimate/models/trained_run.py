@@ -139,8 +139,9 @@ class TrainedRun:
 
     def posed_scans(self, subject: Subject, space: CanonicalSpace) -> list[PosedScan]:
         """The subject's loaded frames in posed space, as the skinning stages see them."""
-        return prepare_scans(subject.frames, subject.body, space.pose,
-                             self.cfg.skinning.concave_threshold)
+        skin = self.cfg.skinning
+        return prepare_scans(subject.frames, subject.body, space.pose, skin.concave_threshold,
+                             skin.curvature_scale, skin.curvature_offset)
 
     # -- building -------------------------------------------------------------------------
 
