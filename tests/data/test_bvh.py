@@ -99,8 +99,8 @@ def test_tiny_forward_kinematics_by_hand():
 @pytest.mark.parametrize(
     "text, words",
     [
-        (TINY.replace("Frames: 2", "Frames: 3"), "truncated"),
-        (TINY.rsplit("\n", 2)[0] + "\n", "truncated"),
+        (TINY.replace("Frames: 2", "Frames: 5"), "truncated"),  # 3 short: more than the slack
+        (TINY + "0 0 0 0 0 0 0 0 0 0 0 0 0\n" * 3, "malformed"),  # 3 lines too many
         (TINY.replace("1 2 3 90", "1 2 3 ninety"), "not a number"),
         (TINY.replace("1 2 3 90", "1 2 nan 90"), "NaN"),
         (TINY.replace("1 2 3 90 0 0 90", "1 2 3 90 0 0"), "values"),

@@ -15,6 +15,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="motion file (.bvh, AMASS .npz, CAPE frame folder) or a built-in "
                              "name (cmu_01_01, cmu_01_03)")
     parser.add_argument("--out", type=Path, required=True, help="output folder for the meshes")
+    parser.add_argument("--joint-map", type=Path, default=None, metavar="FILE",
+                        help="BVH only: JSON mapping SMPL joint names to the file's joints "
+                             "(default: chosen from the shipped maps by the joint names)")
     parser.add_argument("--stride", type=int, default=1, help="take every N-th frame")
     parser.add_argument("--frames", default=None, help="frame range A:B of the motion")
     parser.add_argument("--fps", type=float, default=None, help="resample the motion first")
@@ -57,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     if args.res < 16:
         raise ConfigError("--res must be >= 16")
     avatar = Avatar(args.run, resolve_device(args.device))
-    motion = load_motion(args.motion, body=avatar.subject.body)
+    motion = load_motion(args.motion, body=avatar.subject.body, joint_map=args.joint_map)
     if args.fps:
         motion = resample(motion, args.fps)
     if len(motion) == 0:

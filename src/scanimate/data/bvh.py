@@ -4,9 +4,11 @@
 Supported: one ``ROOT`` hierarchy of ``JOINT`` and ``End Site`` blocks with ``OFFSET`` and
 ``CHANNELS`` (any order and any subset of ``Xposition Yposition Zposition Xrotation Yrotation
 Zrotation``), then ``MOTION`` with ``Frames:`` and ``Frame Time:`` and one line of values per
-frame. Rotation channels are Euler angles in degrees composed in the order they are listed
-(intrinsic, as BVH uses): channels ``c1 c2 c3`` give ``R = R_c1 @ R_c2 @ R_c3``. A joint's local
-translation is its ``OFFSET`` plus its position channels (zero when it has none).
+frame. A ``Frames:`` count within :data:`FRAME_COUNT_SLACK` of the number of data lines is a
+warning and the lines present are used; a larger difference is an error. Rotation channels are
+Euler angles in degrees composed in the order they are listed (intrinsic, as BVH uses):
+channels ``c1 c2 c3`` give ``R = R_c1 @ R_c2 @ R_c3``. A joint's local translation is its
+``OFFSET`` plus its position channels (zero when it has none).
 
 Kinematics (rotations act on column vectors): ``W_j = W_parent @ R_j`` and
 ``P_j = P_parent + W_parent @ T_j``, the root taking ``W_root = R_root`` and ``P_root = T_root``.
@@ -17,6 +19,7 @@ Every problem with the text raises :class:`scanimate.errors.InputError` with a o
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,6 +30,9 @@ from scanimate.errors import InputError
 
 POSITION_CHANNELS = {"xposition": 0, "yposition": 1, "zposition": 2}
 ROTATION_CHANNELS = {"xrotation": 0, "yrotation": 1, "zrotation": 2}
+# a 'Frames:' count this close to the number of data lines is a warning (files in the wild
+# declare one frame less than they hold); the lines present are used
+FRAME_COUNT_SLACK = 2
 
 
 @dataclass
@@ -261,7 +267,11 @@ def _parse_frames(
     rows = body[2:]
     if len(rows) != int(frames):
         kind = "truncated" if len(rows) < frames else "malformed"
-        raise InputError(f"{kind} BVH: 'Frames: {int(frames)}' but {len(rows)} frame lines", source)
+        message = f"'Frames: {int(frames)}' but {len(rows)} frame lines"
+        if abs(len(rows) - int(frames)) > FRAME_COUNT_SLACK:
+            raise InputError(f"{kind} BVH: {message}", source)
+        warnings.warn(f"{source or 'BVH'}: {message}; using the {len(rows)} lines present",
+                      stacklevel=4)
     for n, row in enumerate(rows):
         count = len(row.split())
         if count != num_values:
@@ -273,7 +283,7 @@ def _parse_frames(
         raise InputError("BVH motion has a value that is not a number", source) from None
     if not np.all(np.isfinite(values)):
         raise InputError("BVH motion has NaN or infinite values", source)
-    return values.reshape(int(frames), num_values), frame_time
+    return values.reshape(len(rows), num_values), frame_time
 
 
 def _channel_arrays(

@@ -11,7 +11,9 @@ Readers (:func:`load_motion` picks one from the path):
   itself is z up: pass ``z_up=True`` to turn such a motion into scanimate's y-up world.
 * CAPE per-frame ``.npz`` (``pose`` (72,), ``transl`` (3,)), or a folder of them (all ``*.npz``,
   sorted by file name).
-* ``.bvh``, retargeted to the 24 SMPL joints of ``body`` by :mod:`scanimate.data.retarget`.
+* ``.bvh``, retargeted to the 24 SMPL joints of ``body`` by :mod:`scanimate.data.retarget`,
+  with a given joint map or a shipped one chosen by the joint names (CMU cgspeed, Biovision /
+  MotionBuilder, Mixamo, 3ds Max Biped); the up axis is detected.
 * A built-in clip name (see :data:`BUILTIN_MOTIONS`), e.g. ``"cmu_01_01"``.
 
 Poses are SMPL axis-angle (radians, joint 0 = global orientation about the rest root joint) and
@@ -21,6 +23,7 @@ Every problem with a file raises :class:`scanimate.errors.InputError` with a one
 
 from __future__ import annotations
 
+import logging
 import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -34,6 +37,8 @@ from scanimate.errors import InputError
 if TYPE_CHECKING:
     from scanimate.body.model import BodyModel
     from scanimate.data.retarget import JointMap
+
+log = logging.getLogger(__name__)
 
 NUM_POSE = 72
 DEFAULT_FPS = 30.0
@@ -290,7 +295,12 @@ def load_bvh_motion(
     fps: float | None = None,
     joint_map: str | Path | dict | JointMap | None = None,
 ) -> Motion:
-    """A ``.bvh`` retargeted to ``body``'s rest joints (default body: anny24)."""
+    """A ``.bvh`` retargeted to ``body``'s rest joints (default body: anny24).
+
+    Without ``joint_map`` a shipped map is chosen by the file's joint names. One INFO log line
+    (on stderr from the command line) says which map, up axis and units were used
+    (:func:`describe_retarget`).
+    """
     from scanimate.data.bvh import read_bvh
     from scanimate.data.retarget import retarget_bvh
 
@@ -302,10 +312,23 @@ def load_bvh_motion(
 
         body = load_body_model("anny24")
     rest = body.shape()[1][0].detach().double().cpu().numpy()
-    poses, trans, _ = retarget_bvh(bvh, rest, joint_map, source=path)
+    report: dict = {}
+    poses, trans, _ = retarget_bvh(bvh, rest, joint_map, source=path, report=report)
+    log.info(describe_retarget(path, report))
     check_arrays(poses, trans, path)
     motion = Motion(poses, trans, snap_rate(bvh.fps), name=path.stem, source="bvh")
     return resample(motion, fps) if fps is not None else motion
+
+
+def describe_retarget(path: str | Path, report: dict) -> str:
+    """One line saying how a BVH was retargeted (``report`` from
+    :func:`scanimate.data.retarget.retarget_bvh`)."""
+    how = "chosen by its joint names" if report["chosen"] else "given"
+    up = "up axis from the map" if report["up"] == "map" else f"{report['up']} up"
+    units = report["units"]
+    return (f"{Path(path).name}: joint map {report['map']} ({how}, {report['joints']} of 24 "
+            f"joints), {up}, units {units} (hip height {report['hip_height']:.3g}), "
+            f"scaled by the leg length to {report['scale']:.4g} m per unit")
 
 
 def load_motion(
@@ -327,12 +350,14 @@ def load_motion(
             rate to resample to; for files that do not (CAPE, AMASS without it) the rate they
             were captured at (default 30). None keeps the file's rate.
         joint_map: BVH only: a joint-map JSON path, dict or
-            :class:`scanimate.data.retarget.JointMap` (default: CMU cgspeed names).
+            :class:`scanimate.data.retarget.JointMap` (default: a shipped map chosen by the
+            file's joint names, reported in one INFO log line).
         z_up: the file's world is z up (AMASS): rotate it into the y-up world.
 
     Raises:
         InputError: missing, unreadable or malformed file; wrong pose length; NaN/inf; no frames;
-            BVH joints the map needs but the file lacks; unsupported file type.
+            BVH joints the map needs but the file lacks; a BVH skeleton no shipped map fits;
+            a joint map for a file that is not a BVH; unsupported file type.
     """
     if fps is not None and not (np.isfinite(fps) and fps > 0):
         raise InputError(f"fps must be a positive number, got {fps}")
@@ -342,6 +367,8 @@ def load_motion(
     if not path.exists():
         raise InputError("motion file not found", path)
     suffix = path.suffix.lower()
+    if joint_map is not None and (path.is_dir() or suffix != ".bvh"):
+        raise InputError("a joint map applies to .bvh motions only", path)
     if path.is_dir():
         motion = load_cape(path, fps)
     elif suffix == ".bvh":

@@ -26,6 +26,17 @@ Translation: the BVH is scaled by ``s`` = body leg length (hip-knee-ankle) / BVH
 ``transl`` is chosen so that the body's hip midpoint lands on ``s`` times the BVH's hip midpoint
 (the pelvis itself if the hips are unmapped). The BVH world origin and floor thus map to the body
 world's origin and ``y = 0``; with our conventions ``pelvis_world = J_0 + transl``.
+
+Joint maps (JSON): ``{"joints": {smpl_name: bvh_name | [alternatives] | null}, "optional":
+[smpl_name, ...], "axes": 3x3 | "auto"}``. A BVH joint matches a map name exactly, or else
+after dropping a ``namespace:`` prefix and case (``mixamorig:Hips``, ``mixamorig1:hips`` and
+``Hips`` match each other); the first alternative present wins. Optional joints the BVH lacks
+stay unmapped; any other missing joint is an error. Without a map, :func:`choose_joint_map`
+tries the shipped maps (:data:`SHIPPED_JOINT_MAPS`) and takes the one that fits the file's
+joint names. Without ``axes`` (or with ``"auto"``) the up axis is detected from the rest
+skeleton (:func:`detect_up_axis`: feet -> head snapped to the nearest signed axis) and rotated
+onto +y; the units are guessed from the hip height (:func:`detect_units`) and only reported,
+since the leg-length scale already converts them.
 """
 
 from __future__ import annotations
@@ -41,7 +52,22 @@ from scanimate.body.skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENT
 from scanimate.data.bvh import BVHData, rest_positions, world_pose
 from scanimate.errors import InputError
 
-DEFAULT_JOINT_MAP = Path(__file__).parent / "assets" / "cmu_joint_map.json"
+ASSETS = Path(__file__).parent / "assets"
+DEFAULT_JOINT_MAP = ASSETS / "cmu_joint_map.json"
+# shipped maps, tried in this order when no map is given
+SHIPPED_JOINT_MAPS: dict[str, Path] = {
+    "cmu": DEFAULT_JOINT_MAP,
+    "biovision": ASSETS / "biovision_joint_map.json",
+    "mixamo": ASSETS / "mixamo_joint_map.json",
+    "biped": ASSETS / "biped_joint_map.json",
+}
+# metres per file unit of the units we can name; the hip height of a standing adult is
+# about NOMINAL_HIP_HEIGHT metres
+UNITS: dict[str, float] = {
+    "m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "cgspeed (1/0.45 inch)": 0.0254 / 0.45,
+}
+NOMINAL_HIP_HEIGHT = 0.9
+UNIT_TOLERANCE = 1.6  # a guess this far (as a factor) from every named unit is "unknown"
 
 AIM_CHILD: dict[str, str] = {
     "left_hip": "left_knee", "right_hip": "right_knee",
@@ -57,33 +83,47 @@ EPS = 1e-9
 
 @dataclass
 class JointMap:
-    """SMPL joint name -> BVH joint name (None: unmapped), and the BVH -> body axes rotation.
+    """SMPL joint name -> BVH joint name(s) (None: unmapped), and the BVH -> body axes rotation.
 
     Attributes:
-        joints: mapping for some or all of the 24 SMPL joints; "pelvis" is required.
-        axes: (3, 3) rotation taking BVH world coordinates to the body's (y up, facing +z).
+        joints: mapping for some or all of the 24 SMPL joints; "pelvis" is required. A value
+            may be a list of alternative BVH names (the first present is used).
+        axes: (3, 3) rotation taking BVH world coordinates to the body's (y up, facing +z), or
+            None to detect the up axis from the rest skeleton.
         source: where the map came from (for messages).
+        optional: SMPL joints left unmapped, without an error, when the BVH lacks them.
+        name: short name ("cmu", "mixamo", or the file's name).
     """
 
-    joints: dict[str, str | None]
-    axes: np.ndarray
+    joints: dict[str, str | list[str] | None]
+    axes: np.ndarray | None
     source: str = "<dict>"
+    optional: frozenset[str] = frozenset()
+    name: str = "<dict>"
+
+
+def _map_name(path: Path) -> str:
+    for name, shipped in SHIPPED_JOINT_MAPS.items():
+        if path.resolve() == shipped.resolve():
+            return name
+    return path.name
 
 
 def load_joint_map(spec: str | Path | dict | JointMap | None = None) -> JointMap:
     """A joint map from a JSON file, a dict (same layout as the file) or None (CMU's).
 
-    The file holds ``{"joints": {smpl_name: bvh_name_or_null, ...}, "axes": 3x3 (optional)}``.
+    The file holds ``{"joints": {smpl_name: bvh_name | [names] | null, ...}, "optional":
+    [smpl_name, ...] (optional), "axes": 3x3 | "auto" (optional, default auto)}``.
 
     Raises:
         InputError: unreadable file, unknown SMPL joint names, bad axes, no pelvis.
     """
     if isinstance(spec, JointMap):
         return spec
-    source = "<dict>"
+    source = name = "<dict>"
     if spec is None or isinstance(spec, (str, Path)):
         path = Path(DEFAULT_JOINT_MAP if spec is None else spec)
-        source = str(path)
+        source, name = str(path), _map_name(path)
         try:
             spec = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
@@ -91,36 +131,169 @@ def load_joint_map(spec: str | Path | dict | JointMap | None = None) -> JointMap
     if not isinstance(spec, dict) or not isinstance(spec.get("joints"), dict):
         raise InputError("joint map must be an object with a 'joints' object", source)
     joints = spec["joints"]
-    unknown = sorted(k for k in joints if k not in JOINT_INDEX)
+    unknown = sorted(str(k) for k in joints if k not in JOINT_INDEX)
     if unknown:
         raise InputError(f"joint map names unknown SMPL joints: {', '.join(unknown)}", source)
-    if any(v is not None and not isinstance(v, str) for v in joints.values()):
-        raise InputError("joint map values must be BVH joint names or null", source)
+    for value in joints.values():
+        names = value if isinstance(value, list) else [value]
+        if value == [] or any(v is not None and not isinstance(v, str) for v in names) or (
+            isinstance(value, list) and None in value
+        ):
+            raise InputError("joint map values must be BVH joint names, lists of them, or null",
+                             source)
     if not joints.get("pelvis"):
         raise InputError("joint map must map 'pelvis' to the BVH root joint", source)
-    try:
-        axes = np.asarray(spec.get("axes", np.eye(3)), dtype=np.float64)
-    except (TypeError, ValueError):
-        axes = np.zeros(0)
-    if axes.shape != (3, 3) or not np.allclose(axes @ axes.T, np.eye(3), atol=1e-6) or not (
-        np.linalg.det(axes) > 0
-    ):
-        raise InputError("joint map 'axes' must be a 3x3 rotation matrix", source)
-    return JointMap(dict(joints), axes, source)
+    optional = spec.get("optional", [])
+    if not isinstance(optional, list) or any(o not in JOINT_INDEX for o in optional):
+        raise InputError("joint map 'optional' must be a list of SMPL joint names", source)
+    if "pelvis" in optional:
+        raise InputError("joint map cannot make 'pelvis' optional", source)
+    axes = spec.get("axes", "auto")
+    if isinstance(axes, str) and axes == "auto":
+        axes = None
+    else:
+        try:
+            axes = np.asarray(axes, dtype=np.float64)
+        except (TypeError, ValueError):
+            axes = np.zeros(0)
+        if axes.shape != (3, 3) or not np.allclose(axes @ axes.T, np.eye(3), atol=1e-6) or not (
+            np.linalg.det(axes) > 0
+        ):
+            raise InputError("joint map 'axes' must be a 3x3 rotation matrix or \"auto\"",
+                             source)
+    return JointMap(dict(joints), axes, source, frozenset(optional), name)
+
+
+def _plain(name: str) -> str:
+    """A joint name without its ``namespace:`` prefix, lower case (``mixamorig:Hips`` -> hips)."""
+    return name.rsplit(":", 1)[-1].strip().lower()
+
+
+def find_joint(names: list[str], wanted: str | list[str]) -> int | None:
+    """Index in ``names`` of the first of ``wanted`` present, exactly or else by
+    :func:`_plain` (only when that is unique); None when none is."""
+    wanted = [wanted] if isinstance(wanted, str) else list(wanted)
+    for w in wanted:
+        if w in names:
+            return names.index(w)
+    plain: dict[str, list[int]] = {}
+    for i, n in enumerate(names):
+        plain.setdefault(_plain(n), []).append(i)
+    for w in wanted:
+        hits = plain.get(_plain(w), [])
+        if len(hits) == 1:
+            return hits[0]
+    return None
+
+
+def match_joints(joint_map: JointMap, bvh: BVHData) -> tuple[dict[int, int], list[str]]:
+    """(SMPL -> BVH index for the joints found, BVH names of required joints not found)."""
+    idx, missing = {}, []
+    for smpl, wanted in joint_map.joints.items():
+        if not wanted:
+            continue
+        found = find_joint(bvh.names, wanted)
+        if found is not None:
+            idx[JOINT_INDEX[smpl]] = found
+        elif smpl not in joint_map.optional:
+            missing.append(wanted if isinstance(wanted, str) else wanted[0])
+    return idx, sorted(set(missing))
 
 
 def resolve_joints(joint_map: JointMap, bvh: BVHData, source: str | None = None) -> dict[int, int]:
     """SMPL joint index -> BVH joint index for every mapped joint.
 
     Raises:
-        InputError: the map names BVH joints the file does not have.
+        InputError: the map needs BVH joints the file does not have.
     """
-    missing = sorted({b for b in joint_map.joints.values() if b and b not in bvh.names})
+    idx, missing = match_joints(joint_map, bvh)
     if missing:
         raise InputError(
             f"BVH lacks joints the joint map needs: {', '.join(missing)} "
-            f"(map: {Path(joint_map.source).name}); pass a joint map for this skeleton", source)
-    return {JOINT_INDEX[s]: bvh.index(b) for s, b in joint_map.joints.items() if b}
+            f"(map: {Path(joint_map.source).name}); pass --joint-map FILE for this skeleton",
+            source)
+    return idx
+
+
+def choose_joint_map(bvh: BVHData, source: str | None = None) -> tuple[JointMap, dict[int, int]]:
+    """The shipped joint map that fits the BVH's joint names, and its SMPL -> BVH indices.
+
+    A map fits when every joint it requires is found; among fitting maps the one that maps the
+    most joints wins.
+
+    Raises:
+        InputError: no shipped map fits (naming the closest and what it lacks), or two fit
+            equally well with different joints.
+    """
+    tried = []
+    for path in SHIPPED_JOINT_MAPS.values():
+        jmap = load_joint_map(path)
+        tried.append((jmap, *match_joints(jmap, bvh)))
+    fits = [t for t in tried if not t[2]]
+    if not fits:
+        jmap, _, missing = min(tried, key=lambda t: len(t[2]))
+        shown = ", ".join(missing[:6]) + (", ..." if len(missing) > 6 else "")
+        raise InputError(
+            f"unknown BVH skeleton: no shipped joint map fits its joint names (closest: "
+            f"{jmap.name}, which needs {shown}); pass --joint-map FILE", source)
+    most = max(len(t[1]) for t in fits)
+    best = [t for t in fits if len(t[1]) == most]
+    if len({tuple(sorted(t[1].items())) for t in best}) > 1:
+        raise InputError(
+            f"ambiguous BVH skeleton: joint maps {' and '.join(t[0].name for t in best)} both "
+            f"fit its joint names; pass --joint-map FILE", source)
+    return best[0][0], best[0][1]
+
+
+def _rest_points(bvh: BVHData) -> np.ndarray:
+    """(J + E, 3) rest positions of the joints and their end sites, file axes and units."""
+    rest = rest_positions(bvh)
+    ends = [rest[j] + off for j, off in bvh.end_sites.items()]
+    return np.concatenate([rest, np.reshape(ends, (-1, 3))])
+
+
+def detect_up_axis(bvh_rest: np.ndarray, idx: dict[int, int]) -> tuple[np.ndarray, str]:
+    """The rotation taking the BVH's up axis onto +y, and its name ("y", "z", "-x", ...).
+
+    Up is the rest direction from the ankles (else knees, else pelvis) to the head (else neck,
+    spine3..1), snapped to the nearest signed coordinate axis. The heading about the up axis
+    is kept as the file has it. With neither end mapped, y up is assumed.
+
+    Args:
+        bvh_rest: (J, 3) BVH rest joint positions, file axes.
+        idx: SMPL -> BVH joint index.
+    """
+    top = next((j for j in (15, 12, 9, 6, 3) if j in idx), None)
+    feet = next(([a, b] for a, b in ((7, 8), (4, 5)) if a in idx and b in idx), None)
+    low = bvh_rest[[idx[j] for j in feet]].mean(axis=0) if feet else bvh_rest[idx[0]]
+    high = bvh_rest[idx[top]] if top is not None else bvh_rest[idx[0]]
+    up = high - low
+    if np.linalg.norm(up) < EPS:
+        return np.eye(3), "y (assumed)"
+    axis = int(np.argmax(np.abs(up)))
+    sign = 1.0 if up[axis] > 0 else -1.0
+    direction = np.zeros(3)
+    direction[axis] = sign
+    axes = np.round(rotation_between(direction, np.array([0.0, 1.0, 0.0])))
+    return axes, ("" if sign > 0 else "-") + "xyz"[axis]
+
+
+def detect_units(points: np.ndarray, hip: np.ndarray) -> tuple[str, float]:
+    """The file's units guessed from its hip height, and that height (file units).
+
+    Args:
+        points: (N, 3) rest joints and end sites, body axes (y up).
+        hip: (3,) rest hip midpoint (or pelvis), body axes.
+
+    Returns:
+        A key of :data:`UNITS`, or "unknown"; the hip height above the lowest rest point.
+    """
+    height = float(hip[1] - points[:, 1].min())
+    if not height > EPS:
+        return "unknown", height
+    guess = NOMINAL_HIP_HEIGHT / height
+    name, metres = min(UNITS.items(), key=lambda kv: abs(np.log(guess / kv[1])))
+    return (name if abs(np.log(guess / metres)) <= np.log(UNIT_TOLERANCE) else "unknown"), height
 
 
 # ------------------------------------------------------------------------------ geometry
@@ -267,26 +440,37 @@ def retarget_bvh(
     rest_joints: np.ndarray,
     joint_map: str | Path | dict | JointMap | None = None,
     source: str | Path | None = None,
+    report: dict | None = None,
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """SMPL poses and translations that make a body follow a BVH motion.
 
     Args:
         bvh: parsed BVH.
         rest_joints: (24, 3) rest joints of the body to drive, metres.
-        joint_map: see :func:`load_joint_map` (default: CMU cgspeed names).
+        joint_map: see :func:`load_joint_map`; None chooses a shipped map by the file's joint
+            names (:func:`choose_joint_map`).
         source: the BVH's path, for error messages.
+        report: if given, filled with what was chosen: ``map`` (name), ``map_source``,
+            ``chosen`` (True when picked automatically), ``joints`` (how many mapped), ``up``
+            (the file's up axis, or "map" when the map gave ``axes``), ``units``,
+            ``hip_height`` (file units) and ``scale``.
 
     Returns:
         poses: (F, 72) float64 axis-angle; transl: (F, 3) metres; scale: metres per BVH unit.
 
     Raises:
-        InputError: the map needs joints the BVH lacks, or the BVH cannot be scaled.
+        InputError: the map needs joints the BVH lacks, no shipped map fits, or the BVH cannot
+            be scaled.
     """
     src = None if source is None else str(source)
-    jmap = load_joint_map(joint_map)
-    idx = resolve_joints(jmap, bvh, src)
+    if joint_map is None:
+        jmap, idx = choose_joint_map(bvh, src)
+    else:
+        jmap = load_joint_map(joint_map)
+        idx = resolve_joints(jmap, bvh, src)
     rest = np.asarray(rest_joints, dtype=np.float64).reshape(NUM_JOINTS, 3)
-    axes = jmap.axes
+    axes, up = (jmap.axes, "map") if jmap.axes is not None else detect_up_axis(
+        rest_positions(bvh), idx)
     rot, pos = world_pose(bvh)
     rot = axes @ rot @ axes.T
     pos = pos @ axes.T
@@ -300,4 +484,9 @@ def retarget_bvh(
     bvh_anchor = pos[:, [idx[j] for j in anchor]].mean(axis=1) * scale
     body_anchor = rest[anchor].mean(axis=0) - rest[0]
     transl = bvh_anchor - rest[0] - world[:, 0] @ body_anchor
+    if report is not None:
+        units, height = detect_units(_rest_points(bvh) @ axes.T,
+                                     bvh_rest[[idx[j] for j in anchor]].mean(axis=0))
+        report.update(map=jmap.name, map_source=jmap.source, chosen=joint_map is None,
+                      joints=len(idx), up=up, units=units, hip_height=height, scale=scale)
     return poses, transl, scale

@@ -21,6 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--res", type=int, default=128, help="mesh on ~R^3 cubic cells")
     parser.add_argument("--motion", default=None, help="optional animation (see animate)")
     parser.add_argument("--frames", default=None, help="frame range A:B of the motion")
+    parser.add_argument("--joint-map", type=Path, default=None, metavar="FILE",
+                        help="BVH only: JSON mapping SMPL joint names to the motion's joints "
+                             "(default: chosen from the shipped maps by the joint names)")
     parser.add_argument("--stride", type=int, default=1)
     parser.add_argument("--device", default="auto")
 
@@ -62,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
     if args.motion:
         from scanimate.data.motion import load_motion
 
-        motion = load_motion(args.motion, body=avatar.subject.body)
+        motion = load_motion(args.motion, body=avatar.subject.body,
+                             joint_map=args.joint_map)
         start, stop = parse_range(args.frames, len(motion))
         motion = motion.slice(start, stop, args.stride)
         poses, trans, fps = motion.poses, motion.trans, motion.fps
