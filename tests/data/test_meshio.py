@@ -121,7 +121,8 @@ def test_boundary_loops():
     "name,content,needle",
     [
         ("missing.ply", None, "not found"),
-        ("m.stl", b"solid x", "unsupported"),
+        ("m.fbx", b"solid x", "unsupported"),
+        ("m.stl", b"solid x", "no vertex"),
         ("empty.ply", b"", "empty"),
         ("junk.ply", b"\x00\x01garbage", "corrupt"),
         ("noend.ply", b"ply\nformat ascii 1.0\nelement vertex 1\n", "end_header"),
@@ -225,7 +226,8 @@ FUZZ = settings(max_examples=150, deadline=None,
 
 
 @FUZZ
-@given(data=st.binary(max_size=400), suffix=st.sampled_from([".ply", ".obj"]))
+@given(data=st.binary(max_size=400),
+       suffix=st.sampled_from([".ply", ".obj", ".glb", ".stl"]))
 def test_fuzz_random_bytes(fuzz_dir, data, suffix):
     _read_or_input_error(fuzz_dir / f"random{suffix}", data)
 

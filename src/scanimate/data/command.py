@@ -8,6 +8,10 @@ import warnings
 import numpy as np
 
 from scanimate.data.dataset import DataWarning, SubjectDataset
+from scanimate.data.units import detect_units, detect_up_axis
+
+DETECT_SCANS = 3
+"""How many scans (first, middle, last) ``info`` checks for units and up axis."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,10 +54,42 @@ def summarise(dataset: SubjectDataset) -> list[tuple[str, str]]:
         ("faces/scan", f"mean {faces.mean():.0f}, min {faces.min()}, max {faces.max()}"),
         ("holes/scan", f"mean {holes.mean():.1f}, min {holes.min()}, max {holes.max()}"),
         ("units", units),
+        *detected_geometry(dataset),
         ("minimal body", "yes" if dataset.minimal_body() is not None else "no"),
         ("GT posed meshes", f"{n_gt} of {len(dataset)}" if n_gt else "no"),
         ("GT canonical", canon),
     ]
+
+
+def _counted(values: list[str]) -> str:
+    """"z" when all agree, else "z 2, y 1" (most common first)."""
+    names = sorted(set(values), key=lambda v: (-values.count(v), v))
+    return names[0] if len(names) == 1 else ", ".join(f"{v} {values.count(v)}" for v in names)
+
+
+def detected_geometry(dataset: SubjectDataset) -> list[tuple[str, str]]:
+    """Rows "detected units" and "up axis" from up to :data:`DETECT_SCANS` scans, as stored
+    in their files (:mod:`scanimate.data.units`); says when the loader reads them otherwise."""
+    ids = dataset.ids
+    picks = sorted({0, len(ids) // 2, len(ids) - 1})[:DETECT_SCANS]
+    units, ups, loader = [], [], []
+    for i in picks:
+        with warnings.catch_warnings():  # validate() has reported this scan's warnings
+            warnings.simplefilter("ignore")
+            frame = dataset[i]
+        raw = frame.scan.vertices / (1e-3 if frame.units == "mm" else 1.0)
+        up = detect_up_axis(raw, frame.scan.faces)
+        ups.append(up)
+        units.append(detect_units(raw, up=up)[0])
+        loader.append(frame.units)
+    checked = f"{len(picks)} of {len(ids)} scans checked"
+    detected = f"{_counted(units)} ({checked})"
+    if any(u != (lo if u in ("m", "mm") else "") for u, lo in zip(units, loader, strict=True)):
+        detected += f"; the loader reads them as {_counted(loader)}"
+    up_row = f"{_counted(ups)} ({checked})"
+    if set(ups) != {"y"}:
+        up_row += "; the pipeline expects y up"
+    return [("detected units", detected), ("up axis", up_row)]
 
 
 def run(args: argparse.Namespace) -> int:

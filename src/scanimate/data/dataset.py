@@ -4,7 +4,7 @@ Layout (CAPE-like, as written by ``scanimate synth``)::
 
     <subject>/subject.json        name, body_model, betas, units, fps, split {train, interp, extrap}
     <subject>/minimal_body.ply    rest-pose unclothed body of this subject (optional)
-    <subject>/frames/<id>.ply     raw scan in world space (or .obj), optional vertex colours
+    <subject>/frames/<id>.ply     raw scan in world space (or .obj, .glb, .gltf, .stl), colours
     <subject>/frames/<id>.npz     pose (72,) axis-angle, transl (3,) metres, betas (K,)
     <subject>/gt/<id>.ply         clean posed clothed mesh (optional)
     <subject>/gt/canonical.ply    clean canonical clothed mesh, gt/weights.npy (V, 24) (optional)
@@ -27,13 +27,14 @@ from typing import Any
 
 import numpy as np
 
-from scanimate.data.meshio import MESH_SUFFIXES, Mesh, read_mesh
+from scanimate.data.meshio import MESH_SUFFIXES, READ_SUFFIXES, Mesh, read_mesh
 from scanimate.errors import InputError
 
 SPLITS = ("train", "interp", "extrap")
 # Keep in sync with scanimate.body.loaders.BODY_NAMES (not imported: that pulls in torch).
 BODY_MODELS = ("anny24", "anny24-small", "smpl")
 POSE_SUFFIXES = (".npz", ".pkl")
+SCAN_SUFFIXES = READ_SUFFIXES  # frames/; gt/ and the minimal body stay .ply / .obj
 MM_DIAGONAL = 20.0  # a bounding-box diagonal above this many "metres" is a person in mm
 NUM_POSE = 72  # 24 joints x 3 axis-angle values
 _ID_RE = re.compile(r"^(?P<seq>.+)[_.](?P<index>\d+)$")
@@ -192,7 +193,7 @@ class SubjectDataset:
         self.frames_dir = frames_dir if frames_dir.is_dir() else self.root
         self._scans, self._poses = self._discover()
         if not self._scans:
-            msg = "no frames found (expected <id>.ply scans with <id>.npz fits)"
+            msg = "no frames found (expected <id>.ply/.obj/.glb/.stl scans with <id>.npz fits)"
             raise InputError(msg, self.frames_dir)
         self.all_ids = sorted(self._scans, key=lambda i: (*parse_frame_id(i), i))
         self.splits: dict[str, list[str]] = self._read_splits()
@@ -252,7 +253,7 @@ class SubjectDataset:
             suffix, stem = path.suffix.lower(), path.stem
             if stem.startswith(".") or stem in skip or not path.is_file():
                 continue
-            if suffix in MESH_SUFFIXES:
+            if suffix in SCAN_SUFFIXES:
                 if stem in scans:
                     raise InputError(f"two scans for frame {stem!r} ({scans[stem].name})", path)
                 scans[stem] = path

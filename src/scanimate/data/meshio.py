@@ -1,9 +1,12 @@
 """Triangle meshes on disk: PLY (ascii / binary) and OBJ, with optional vertex colours and normals.
 
-Parsing goes through trimesh's format readers (never "processing": vertices are neither
-merged nor reordered), and every failure becomes a one-line :class:`InputError` naming the
-file. Writing is atomic (see :mod:`scanimate.utils.io`): a crash never leaves a half-written
-mesh behind.
+Reading also takes textured OBJ (MTL + image), GLB / glTF (vertex colours or a base-colour
+texture) and STL, as real scanners write them (see :func:`read_mesh`); writing is PLY / OBJ.
+Parsing goes through trimesh's format readers (never "processing": PLY / OBJ vertices are
+neither merged nor reordered), and every failure becomes a one-line :class:`InputError` naming
+the file; a problem the reader can get past (a missing texture image) is a one-line
+:class:`MeshWarning`. Writing is atomic (see :mod:`scanimate.utils.io`): a crash never leaves
+a half-written mesh behind.
 """
 
 from __future__ import annotations
@@ -22,6 +25,14 @@ from scanimate.mesh.normals import face_areas
 from scanimate.utils.io import atomic_write
 
 MESH_SUFFIXES = (".ply", ".obj")
+"""Formats the project writes (and lists in mesh folders)."""
+READ_SUFFIXES = (".ply", ".obj", ".glb", ".gltf", ".stl")
+"""Formats :func:`read_mesh` reads."""
+_KINDS = {".ply": "PLY", ".obj": "OBJ", ".glb": "GLB", ".gltf": "glTF", ".stl": "STL"}
+
+
+class MeshWarning(UserWarning):
+    """A mesh file read with something left out (e.g. its texture image is missing)."""
 
 # PLY scalar type -> bytes, for the header sanity check below.
 _PLY_SIZES = {
@@ -141,19 +152,33 @@ def _colors_to_float(colors: np.ndarray) -> np.ndarray:
 
 
 def read_mesh(path: str | Path) -> Mesh:
-    """Read a ``.ply`` (ascii or binary) or ``.obj`` triangle mesh.
+    """Read a ``.ply`` (ascii or binary), ``.obj``, ``.glb`` / ``.gltf`` or ``.stl`` triangle mesh.
 
-    Polygons are fan-triangulated. Vertex colours (uint8 or float) become float RGB in [0, 1];
-    normals are kept when the file has them. Materials and textures are ignored. A file with
-    vertices but no faces gives a mesh with 0 faces (callers decide whether that is an error).
+    Polygons are fan-triangulated; vertices are in the file's own unit (no conversion; see
+    :mod:`scanimate.data.units` to detect it). Colours become float RGB in [0, 1] (sRGB):
+
+    * PLY / OBJ vertex colours (uint8 or float), as stored; normals are kept when present.
+    * OBJ with ``mtllib`` + ``map_Kd`` + per-corner UVs (``f v/vt``): the texture is sampled
+      bilinearly at every corner's UV, and a vertex gets the mean of its corners' samples, so
+      a vertex on a UV seam is *not* split: the vertices stay exactly the file's ``v`` lines
+      (a closed scan stays closed, its hole count and topology are those of the file). A
+      missing MTL or image: a :class:`MeshWarning` and no colour.
+    * GLB / glTF: every mesh node, with its scene transform; ``COLOR_0`` (linear, per the
+      glTF spec) converted to sRGB, or the base-colour texture sampled at each vertex's UV.
+      glTF and STL duplicate vertices (at UV seams, and STL at every corner), so vertices at
+      exactly the same position are merged (first occurrence order, colours averaged).
+
+    A file with vertices but no faces gives a mesh with 0 faces (callers decide whether that
+    is an error).
 
     Raises:
         InputError: missing, unsupported, unreadable or malformed file (one line, naming it).
     """
     path = Path(path)
     suffix = path.suffix.lower()
-    if suffix not in MESH_SUFFIXES:
-        raise InputError(f"unsupported mesh format {suffix or '(none)'!r}; use .ply or .obj", path)
+    if suffix not in READ_SUFFIXES:
+        known = ", ".join(READ_SUFFIXES)
+        raise InputError(f"unsupported mesh format {suffix or '(none)'!r}; use {known}", path)
     if not path.exists():
         raise InputError("mesh file not found", path)
     if path.is_dir():
@@ -164,18 +189,30 @@ def read_mesh(path: str | Path) -> Mesh:
         raise InputError(f"cannot read mesh file: {exc.strerror or exc}", path) from exc
     if not data.strip():
         raise InputError("mesh file is empty", path)
-    kind, loader = ("PLY", _load_ply) if suffix == ".ply" else ("OBJ", _load_obj)
+    kind = _KINDS[suffix]
+    notes: list[str] = []  # warnings, raised once the readers' own warnings are silenced
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
         try:
             if kind == "PLY":
                 _check_ply_header(data, path)
-            return _mesh_from_raw(loader(data), path)
+                mesh = _mesh_from_raw(_load_ply(data), path)
+            elif kind == "OBJ":
+                mesh = _read_obj(data, path, notes)
+            elif kind == "STL":
+                mesh = _merge_duplicates(_mesh_from_raw(_load_stl(data), path))
+            else:
+                if kind == "GLB":
+                    _check_glb_header(data, path)
+                mesh = _merge_duplicates(_read_gltf(path, kind, notes))
         except InputError:
             raise
         except Exception as exc:  # trimesh raises anything from KeyError to struct.error
             detail = f"{type(exc).__name__}: {' '.join(str(exc).split())[:160]}"
             raise InputError(f"corrupt or unreadable {kind} file ({detail})", path) from exc
+    for note in notes:
+        warnings.warn(f"{path}: {note}", MeshWarning, stacklevel=2)
+    return mesh
 
 
 def _load_ply(data: bytes) -> dict:
@@ -285,6 +322,294 @@ def _mesh_from_raw(raw: dict, path: Path) -> Mesh:
                     normals if normals.shape == vertices.shape else None)
     except (TypeError, ValueError) as exc:
         raise InputError(f"malformed vertex attributes ({exc})", path) from exc
+
+
+# ------------------------------------------------------------------- textured OBJ, glTF, STL
+
+
+def _read_obj(data: bytes, path: Path, notes: list[str]) -> Mesh:
+    """An OBJ: positions / faces / vertex colours as before, then texture colours if any."""
+    mesh = _mesh_from_raw(_load_obj(data), path)
+    if mesh.colors is not None or b"mtllib" not in data or b"vt" not in data:
+        return mesh
+    text = data.decode("utf-8", errors="replace")
+    mesh.colors = _obj_texture_colors(text, path, mesh.n_vertices, notes)
+    return mesh
+
+
+def _obj_corners(text: str):
+    """One pass over the OBJ text: mtllib names, UVs (T, 2), and every face corner's
+    (vertex index, uv index, material name), 0-based, relative indices resolved."""
+    libs: list[str] = []
+    uvs: list[tuple[float, float]] = []
+    corner_v: list[int] = []
+    corner_t: list[int] = []
+    corner_m: list[int] = []
+    materials: list[str | None] = [None]
+    current, n_v = 0, 0
+    for line in text.splitlines():
+        head = line[:2]
+        if head == "v ":
+            n_v += 1
+        elif head == "vt":
+            tok = line.split()
+            uvs.append((float(tok[1]), float(tok[2]) if len(tok) > 2 else 0.0))
+        elif head == "f ":
+            for tok in line.split()[1:]:
+                parts = tok.split("/")
+                if len(parts) < 2 or not parts[1]:
+                    continue
+                vi, ti = int(parts[0]), int(parts[1])
+                corner_v.append(vi - 1 if vi > 0 else n_v + vi)
+                corner_t.append(ti - 1 if ti > 0 else len(uvs) + ti)
+                corner_m.append(current)
+        elif line.startswith("usemtl"):
+            name = line[6:].strip()
+            if name not in materials:
+                materials.append(name)
+            current = materials.index(name)
+        elif line.startswith("mtllib"):
+            libs.append(line[6:].strip())
+    corners = np.array([corner_v, corner_t, corner_m], dtype=np.int64).reshape(3, -1)
+    return libs, np.array(uvs, dtype=np.float64).reshape(-1, 2), corners, materials, n_v
+
+
+def _find_file(name: str, folders: list[Path]) -> Path | None:
+    """``name`` (as written in an OBJ / MTL: maybe Windows separators) in one of ``folders``,
+    else its base name there."""
+    name = name.strip().strip('"').replace("\\", "/")
+    for candidate in (name, name.rsplit("/", 1)[-1]):
+        for folder in folders:
+            path = folder / candidate
+            if candidate and path.is_file():
+                return path
+    return None
+
+
+def _parse_mtl(path: Path) -> dict[str, dict]:
+    """material name -> {"Kd": (3,) floats, "map_Kd": image file name as written}."""
+    out: dict[str, dict] = {}
+    current: dict = {}
+    for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
+        tok = line.split()
+        if not tok:
+            continue
+        if tok[0] == "newmtl":
+            current = out.setdefault(line.split(None, 1)[1].strip() if len(tok) > 1 else "", {})
+        elif tok[0] == "Kd" and len(tok) >= 4:
+            current["Kd"] = np.array([float(t) for t in tok[1:4]])
+        elif tok[0] == "map_Kd" and len(tok) >= 2:
+            # options ("-o u v", "-bm 1", ...) come first; the file name is the rest
+            words, i = tok[1:], 0
+            while i < len(words) - 1 and words[i].startswith("-"):
+                i += 1
+                while i < len(words) - 1 and _is_number(words[i]):
+                    i += 1
+            current["map_Kd"] = " ".join(words[i:])
+    return out
+
+
+def _is_number(word: str) -> bool:
+    try:
+        float(word)
+    except ValueError:
+        return False
+    return True
+
+
+def _load_image(path: Path) -> np.ndarray:
+    """(H, W, 3) float64 RGB in [0, 1] (sRGB values as stored)."""
+    from PIL import Image
+
+    with Image.open(path) as image:
+        return _image_array(image)
+
+
+def _image_array(image) -> np.ndarray:
+    arr = np.asarray(image.convert("RGB"), dtype=np.float64) / 255.0
+    if arr.ndim != 3 or arr.shape[0] == 0 or arr.shape[1] == 0:
+        raise ValueError("empty texture image")
+    return arr
+
+
+def sample_texture(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Bilinear samples (N, C) of an (H, W, C) image at (N, 2) UVs.
+
+    OBJ / trimesh convention: u to the right, v up (v = 0 is the image's bottom row); pixel
+    centres sit at ((i + 0.5) / W, 1 - (j + 0.5) / H); UVs outside [0, 1] wrap (repeat), and
+    between the outermost pixel centres and the border the edge pixels are held (clamp).
+    """
+    image = np.asarray(image, dtype=np.float64)
+    h, w = image.shape[:2]
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    uv = np.where((uv < 0) | (uv > 1), uv - np.floor(uv), uv)
+    x = np.clip(uv[:, 0] * w - 0.5, 0.0, w - 1.0)
+    y = np.clip((1.0 - uv[:, 1]) * h - 0.5, 0.0, h - 1.0)
+    x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
+    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    top = image[y0, x0] * (1 - fx) + image[y0, x1] * fx
+    bottom = image[y1, x0] * (1 - fx) + image[y1, x1] * fx
+    return top * (1 - fy) + bottom * fy
+
+
+def _obj_texture_colors(text: str, path: Path, n_vertices: int, notes: list[str]):
+    """(V, 3) colours sampled from the OBJ's textures (mean over each vertex's corners), or
+    None (no texture, or one that cannot be read: a note says why)."""
+    libs, uvs, corners, materials, n_v = _obj_corners(text)
+    if not libs or not corners.shape[1] or not len(uvs):
+        return None
+    if n_v != n_vertices:
+        notes.append(f"{n_v} vertex lines but {n_vertices} vertices read; texture colours "
+                     "skipped")
+        return None
+    library: dict[str, dict] = {}
+    for name in libs:
+        mtl = _find_file(name, [path.parent])
+        if mtl is None:
+            notes.append(f"material library {name!r} not found; reading without colour")
+            return None
+        library.update(_parse_mtl(mtl))
+        folders = [mtl.parent, path.parent]
+    v, t, m = corners
+    if v.min() < 0 or v.max() >= n_vertices or t.min() < 0 or t.max() >= len(uvs):
+        raise InputError("face UV or vertex index out of range", path)
+    samples = np.full((len(v), 3), np.nan)
+    textured = False
+    for index, name in enumerate(materials):
+        mat = library.get(name) if name is not None else None
+        mask = m == index
+        if mat is None or not mask.any():
+            continue
+        if "map_Kd" in mat:
+            image_path = _find_file(mat["map_Kd"], folders)
+            if image_path is None:
+                notes.append(f"texture image {mat['map_Kd']!r} (material {name!r}) not found; "
+                             "reading without colour")
+                return None
+            try:
+                image = _load_image(image_path)
+            except Exception as exc:
+                notes.append(f"texture image {image_path.name!r} unreadable "
+                             f"({type(exc).__name__}); reading without colour")
+                return None
+            samples[mask] = sample_texture(image, uvs[t[mask]])
+            textured = True
+        else:
+            samples[mask] = np.clip(mat.get("Kd", np.ones(3)), 0.0, 1.0)
+    if not textured:
+        return None
+    return _mean_per_vertex(samples, v, n_vertices)
+
+
+def _mean_per_vertex(samples: np.ndarray, index: np.ndarray, n: int) -> np.ndarray:
+    """(n, C) mean of the finite rows of ``samples`` per ``index``; 0.5 grey where none."""
+    ok = np.all(np.isfinite(samples), axis=1)
+    count = np.bincount(index[ok], minlength=n).astype(np.float64)
+    out = np.stack([np.bincount(index[ok], samples[ok, c], minlength=n)
+                    for c in range(samples.shape[1])], axis=1)
+    out[count > 0] /= count[count > 0, None]
+    out[count == 0] = 0.5
+    return out
+
+
+def _load_stl(data: bytes) -> dict:
+    from trimesh.exchange.stl import load_stl
+
+    return load_stl(io.BytesIO(data))
+
+
+def _check_glb_header(data: bytes, path: Path) -> None:
+    """A GLB starts with magic, version 2 and its total length: catch truncation early."""
+    bad = "corrupt or unreadable GLB file"
+    if len(data) < 20 or data[:4] != b"glTF":
+        raise InputError(f"{bad} (no glTF header)", path)
+    version, length = np.frombuffer(data[4:12], dtype="<u4")
+    if version != 2:
+        raise InputError(f"{bad} (glTF version {version}, expected 2)", path)
+    if length > len(data):
+        raise InputError(f"{bad} (truncated: {len(data)} of {length} bytes)", path)
+
+
+def linear_to_srgb(c: np.ndarray) -> np.ndarray:
+    """Linear values in [0, 1] -> sRGB-encoded (IEC 61966-2-1)."""
+    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
+    return np.where(c <= 0.0031308, c * 12.92, 1.055 * c ** (1 / 2.4) - 0.055)
+
+
+def _read_gltf(path: Path, kind: str, notes: list[str]) -> Mesh:
+    """Every triangle mesh of a GLB / glTF scene, transformed to world space, concatenated."""
+    import trimesh
+
+    scene = trimesh.load(str(path), file_type=kind.lower(), process=False, force="scene")
+    verts, faces, colors = [], [], []
+    offset = 0
+    for node in scene.graph.nodes_geometry:
+        transform, name = scene.graph[node]
+        geom = scene.geometry.get(name)
+        if geom is None or not hasattr(geom, "vertices"):
+            continue
+        v = np.asarray(geom.vertices, dtype=np.float64).reshape(-1, 3)
+        v = v @ np.asarray(transform)[:3, :3].T + np.asarray(transform)[:3, 3]
+        f = np.asarray(getattr(geom, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
+        if np.linalg.det(np.asarray(transform)[:3, :3]) < 0:
+            f = f[:, ::-1]  # a mirroring node flips the winding
+        verts.append(v)
+        faces.append(f + offset)
+        colors.append(_gltf_colors(geom, len(v), notes))
+        offset += len(v)
+    if not verts:
+        return Mesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64))
+    if all(c is None for c in colors):
+        color = None
+    else:
+        color = np.concatenate([np.full((len(v), 3), 0.5) if c is None else c
+                                for v, c in zip(verts, colors, strict=True)])
+    vertices = np.concatenate(verts)
+    faces_all = np.concatenate(faces)
+    if faces_all.size and (faces_all.min() < 0 or faces_all.max() >= len(vertices)):
+        raise InputError("face index out of range", path)
+    return Mesh(vertices, faces_all, color)
+
+
+def _gltf_colors(geom, n: int, notes: list[str]) -> np.ndarray | None:
+    """(n, 3) sRGB colours of one glTF primitive (COLOR_0 or its base-colour texture)."""
+    visual = getattr(geom, "visual", None)
+    kind = getattr(visual, "kind", None)
+    if kind == "vertex":
+        rgb = np.asarray(visual.vertex_colors)
+        if rgb.ndim != 2 or rgb.shape[0] != n or rgb.shape[1] < 3:
+            return None
+        rgb = rgb[:, :3]
+        # trimesh hands COLOR_0 over as stored (uint8); glTF stores it linear
+        return linear_to_srgb(rgb.astype(np.float64) / 255.0)
+    if kind == "texture" and getattr(visual, "uv", None) is not None:
+        material = visual.material
+        image = getattr(material, "baseColorTexture", None) or getattr(material, "image", None)
+        uv = np.asarray(visual.uv, dtype=np.float64)
+        if image is None or uv.shape != (n, 2):
+            return None
+        return sample_texture(_image_array(image), uv)
+    return None
+
+
+def _merge_duplicates(mesh: Mesh) -> Mesh:
+    """Merge vertices at exactly the same position (first occurrence order, colours averaged,
+    normals dropped)."""
+    if not mesh.n_vertices:
+        return mesh
+    _, first, inverse = np.unique(mesh.vertices, axis=0, return_index=True, return_inverse=True)
+    if len(first) == mesh.n_vertices:
+        return mesh
+    inverse = inverse.reshape(-1)
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    new_index = rank[inverse]
+    colors = None
+    if mesh.colors is not None:
+        colors = _mean_per_vertex(mesh.colors.astype(np.float64), new_index, len(first))
+    return Mesh(mesh.vertices[first[order]], new_index[mesh.faces], colors)
 
 
 # ---------------------------------------------------------------------------------------- write
