@@ -265,7 +265,7 @@ def test_split_ids_missing(make_subject):
     "text,needle",
     [("{not json", "not valid JSON"), ("[1, 2]", "JSON object"),
      (json.dumps({"body_model": "smplx"}), "unknown body_model"),
-     (json.dumps({"units": "cm"}), "units must be")],
+     (json.dumps({"units": "km"}), "units must be")],
 )  # fmt: skip
 def test_bad_subject_json(make_subject, text, needle):
     root = make_subject()

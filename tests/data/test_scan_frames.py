@@ -101,10 +101,11 @@ def test_info_reports_centimetres_z_up(make_subject, capsys):
         (root / "frames" / f"{frame_id}.ply").unlink()
         raw = vertices @ rotation_to_y_up("z") * 100.0  # z up, centimetres
         trimesh.Trimesh(raw, body.faces, process=False).export(root / "frames" / f"{frame_id}.stl")
-    with pytest.warns(DataWarning, match="millimetres"):
+    with pytest.warns(DataWarning, match="centimetres"):
         rc, out, err = run_info(capsys, root)
     assert rc == 0, err
     rows = rows_of(out)
-    assert rows["detected units"] == "cm (2 of 2 scans checked); the loader reads them as mm"
+    assert rows["detected units"] == "cm (2 of 2 scans checked)"  # the loader agrees now
+    assert rows["units"] == "cm -> m (2 of 2 scans converted)"
     assert rows["up axis"] == "z (2 of 2 scans checked); the pipeline expects y up"
     assert np.isfinite(float(rows["vertices/scan"].split()[1].rstrip(",")))

@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 
 from scanimate.data.dataset import DataWarning, SubjectDataset
-from scanimate.data.units import detect_units, detect_up_axis
+from scanimate.data.units import UNITS, detect_units, detect_up_axis
 
 DETECT_SCANS = 3
 """How many scans (first, middle, last) ``info`` checks for units and up axis."""
@@ -33,7 +33,7 @@ def summarise(dataset: SubjectDataset) -> list[tuple[str, str]]:
     verts = np.array([s.n_vertices for s in stats])
     faces = np.array([s.n_faces for s in stats])
     holes = np.array([s.n_holes for s in stats])
-    n_mm = sum(s.units == "mm" for s in stats)
+    converted = [s.units for s in stats if s.units != "m"]
     per_split = ", ".join(f"{name} {len(ids)}" for name, ids in dataset.splits.items())
     frames = f"{per_split} ({len(dataset.all_ids)} in total)"
     if dataset.split is not None:
@@ -44,7 +44,10 @@ def summarise(dataset: SubjectDataset) -> list[tuple[str, str]]:
         canon = "no"
     else:
         canon = "yes, with weights" if canonical[1] is not None else "yes, no weights"
-    units = "m" if not n_mm else f"mm -> m ({n_mm} of {len(stats)} scans converted)"
+    units = "m"
+    if converted:
+        found = _counted(converted) if len(set(converted)) > 1 else converted[0]
+        units = f"{found} -> m ({len(converted)} of {len(stats)} scans converted)"
     return [
         ("subject", str(dataset.meta["name"])),
         ("directory", str(dataset.root)),
@@ -77,14 +80,14 @@ def detected_geometry(dataset: SubjectDataset) -> list[tuple[str, str]]:
         with warnings.catch_warnings():  # validate() has reported this scan's warnings
             warnings.simplefilter("ignore")
             frame = dataset[i]
-        raw = frame.scan.vertices / (1e-3 if frame.units == "mm" else 1.0)
+        raw = frame.scan.vertices / UNITS[frame.units]  # back to the file's unit
         up = detect_up_axis(raw, frame.scan.faces)
         ups.append(up)
         units.append(detect_units(raw, up=up)[0])
         loader.append(frame.units)
     checked = f"{len(picks)} of {len(ids)} scans checked"
     detected = f"{_counted(units)} ({checked})"
-    if any(u != (lo if u in ("m", "mm") else "") for u, lo in zip(units, loader, strict=True)):
+    if units != loader:
         detected += f"; the loader reads them as {_counted(loader)}"
     up_row = f"{_counted(ups)} ({checked})"
     if set(ups) != {"y"}:

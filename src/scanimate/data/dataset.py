@@ -12,6 +12,15 @@ Layout (CAPE-like, as written by ``scanimate synth``)::
 ``<id>`` is ``<seq>_<frame:04d>``. A folder without ``subject.json`` (plain CAPE scans + fits,
 in ``frames/`` or the folder itself) has every frame in "train". CAPE's ``trans`` is read as
 ``transl``; ``.pkl`` fits need ``allow_pickle=True``. Problems are one-line InputErrors.
+
+Units: ``subject.json`` ``units`` is "m", "cm", "mm" or "auto" (also when absent or without
+``subject.json``). Scans and fit translations share the scan file's unit and are both scaled
+to metres by one factor (:data:`scanimate.data.units.UNITS`). "auto" detects the unit once,
+from the first scan (:func:`~scanimate.data.units.detect_units`), and every frame must agree
+with it (else a one-line InputError naming the frame). "m" trusts metres unless a scan's
+bounding-box diagonal is over :data:`MM_DIAGONAL`; that scan is then centimetres or
+millimetres as detected (millimetres when detection still says metres). The scans' up axis is
+checked once per subject (a warning when it is clearly not +y); nothing is rotated.
 """
 
 from __future__ import annotations
@@ -28,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from scanimate.data.meshio import MESH_SUFFIXES, READ_SUFFIXES, Mesh, read_mesh
+from scanimate.data.units import UNITS, detect_units, detect_up_axis, up_axis_is_clear
 from scanimate.errors import InputError
 
 SPLITS = ("train", "interp", "extrap")
@@ -36,6 +46,8 @@ BODY_MODELS = ("anny24", "anny24-small", "smpl")
 POSE_SUFFIXES = (".npz", ".pkl")
 SCAN_SUFFIXES = READ_SUFFIXES  # frames/; gt/ and the minimal body stay .ply / .obj
 MM_DIAGONAL = 20.0  # a bounding-box diagonal above this many "metres" is a person in mm
+UNIT_NAMES = {"m": "metres", "cm": "centimetres", "mm": "millimetres"}
+DECLARED_UNITS = (*UNITS, "auto")  # values of subject.json "units"
 NUM_POSE = 72  # 24 joints x 3 axis-angle values
 _ID_RE = re.compile(r"^(?P<seq>.+)[_.](?P<index>\d+)$")
 
@@ -51,8 +63,8 @@ class Frame:
     ``id`` is ``<seq>_<frame:04d>`` (sequence name, frame number ``index``); ``scan`` is the
     raw scan in world space, metres; ``pose`` (72,) float64 axis-angle per joint (radians, root
     first); ``transl`` (3,) float64 metres; ``betas`` (K,) float64 (K may be 0: template shape);
-    ``gt_path`` the clean posed mesh if any; ``units`` of the scan file as found ("m", or "mm"
-    when it was converted).
+    ``gt_path`` the clean posed mesh if any; ``units`` of the scan file as found ("m", or "cm" /
+    "mm" when it was converted; scan and transl were both scaled by the same factor).
     """
 
     id: str
@@ -208,6 +220,7 @@ class SubjectDataset:
             if not self.ids:
                 raise InputError(f"split {split!r} has no frames", self._meta_ref())
         self._stats: dict[str, ScanStats] = {}
+        self._probe: tuple[str, str | None] | None = None  # (subject unit, clear up axis)
         self._frames = None if lazy else [self._load(i) for i in self.ids]
 
     def _meta_ref(self) -> Path:
@@ -230,19 +243,21 @@ class SubjectDataset:
         if body_model is not None:
             meta["body_model"] = body_model
         meta.setdefault("body_model", "anny24")
-        meta.setdefault("units", "m")
+        meta.setdefault("units", "auto")
         if meta["body_model"] not in BODY_MODELS:
             known = ", ".join(BODY_MODELS)
             raise InputError(f"unknown body_model {meta['body_model']!r}; use {known}", path)
-        if meta["units"] not in ("m", "mm"):
-            raise InputError(f"units must be 'm' or 'mm', got {meta['units']!r}", path)
+        if meta["units"] not in DECLARED_UNITS:
+            known = ", ".join(repr(u) for u in DECLARED_UNITS)
+            raise InputError(f"units must be one of {known}, got {meta['units']!r}", path)
         if "betas" in meta:
             betas = _finite_array(meta, ("betas",), path)
             if betas is None or betas.ndim != 1:
                 raise InputError("'betas' must be a list of numbers", path)
             meta["betas"] = betas.tolist()
-        if meta["units"] == "mm":
-            msg = f"{path}: units are 'mm'; scans and translations are converted to metres"
+        if meta["units"] in ("cm", "mm"):
+            unit = meta["units"]
+            msg = f"{path}: units are {unit!r}; scans and translations are converted to metres"
             warnings.warn(msg, DataWarning, stacklevel=3)
         return meta
 
@@ -309,24 +324,76 @@ class SubjectDataset:
         paths = (self.root / "gt" / f"{frame_id}{suffix}" for suffix in MESH_SUFFIXES)
         return next((path for path in paths if path.is_file()), None)
 
-    def _to_metres(self, mesh: Mesh, path: Path) -> tuple[Mesh, str]:
-        """Convert a millimetre mesh to metres (declared in subject.json, or detected)."""
-        diagonal = mesh.diagonal()
-        if self.meta["units"] == "mm":
-            return mesh.scaled(1e-3), "mm"
-        if diagonal > MM_DIAGONAL:
-            msg = f"{path}: looks like millimetres (bounding-box diagonal {diagonal:.0f})"
-            warnings.warn(msg + "; converted to metres", DataWarning, stacklevel=4)
-            return mesh.scaled(1e-3), "mm"
-        return mesh, "m"
+    @property
+    def units(self) -> str:
+        """The subject's scan unit: as declared, or (``"auto"``) detected from the first scan;
+        ``"m"`` for a subject declared "m" (single scans may still be converted)."""
+        return self._subject_probe()[0]
+
+    def _subject_probe(self, frame_id: str | None = None, mesh: Mesh | None = None
+                       ) -> tuple[str, str | None]:
+        """(unit, up axis or None when unclear) of the subject, from its first scan, once;
+        warns (one line) when that scan is clearly not y-up, and when "auto" converts."""
+        if self._probe is not None:
+            return self._probe
+        ref_id = self.all_ids[0]
+        path = self._scans[ref_id]
+        if mesh is None or frame_id != ref_id:
+            mesh = read_mesh(path)
+            check_scan(mesh, path)
+        up = detect_up_axis(mesh.vertices, mesh.faces)
+        up = up if up_axis_is_clear(mesh.vertices, mesh.faces) else None
+        declared = self.meta["units"]
+        unit = _guess_units(mesh.vertices, up) if declared == "auto" else declared
+        self._probe = (unit, up)
+        name = self.meta["name"]
+        if up not in (None, "y"):
+            msg = (f"{self.root}: subject {name!r}: scans look {up} up ({path.name}), not y up; "
+                   "they are not rotated, so the pipeline may misread them")
+            warnings.warn(msg, DataWarning, stacklevel=5)
+        if declared == "auto" and unit != "m":
+            msg = (f"{self.root}: units detected as {unit!r} ({UNIT_NAMES[unit]}, from "
+                   f"{path.name}); scans and translations are converted to metres")
+            warnings.warn(msg, DataWarning, stacklevel=5)
+        return self._probe
+
+    def _to_metres(self, mesh: Mesh, path: Path, frame_id: str | None = None
+                   ) -> tuple[Mesh, str]:
+        """``mesh`` in metres and its unit as found: declared in subject.json, detected for
+        the subject ("auto"; a frame that disagrees is an InputError), or detected per mesh
+        when declared "m" but implausibly large. ``frame_id`` marks a frame (else an extra)."""
+        declared = self.meta["units"]
+        if frame_id is not None or declared == "auto":
+            subject_unit, up = self._subject_probe(frame_id, mesh)
+        if declared == "auto":
+            unit = subject_unit
+            if frame_id is not None:
+                found = _guess_units(mesh.vertices, up)
+                if found != unit:
+                    first = self._scans[self.all_ids[0]].name
+                    raise InputError(f"frame {frame_id!r} looks like {UNIT_NAMES[found]} but "
+                                     f"{first} like {UNIT_NAMES[unit]}: mixed units across "
+                                     "frames (set subject.json 'units' or convert)", path)
+        elif declared == "m":
+            unit = "m"
+            diagonal = mesh.diagonal()
+            if diagonal > MM_DIAGONAL:
+                unit = _guess_units(mesh.vertices, None)
+                unit = "mm" if unit == "m" else unit  # the old rule where detection disagrees
+                msg = (f"{path}: looks like {UNIT_NAMES[unit]} "
+                       f"(bounding-box diagonal {diagonal:.0f})")
+                warnings.warn(msg + "; converted to metres", DataWarning, stacklevel=4)
+        else:
+            unit = declared
+        return (mesh if unit == "m" else mesh.scaled(UNITS[unit])), unit
 
     def _load(self, frame_id: str) -> Frame:
         scan_path, pose_path = self._scans[frame_id], self._poses[frame_id]
         pose, transl, betas = read_fit(pose_path, self.allow_pickle, self.meta.get("betas"))
         scan = read_mesh(scan_path)
         check_scan(scan, scan_path)
-        scan, units = self._to_metres(scan, scan_path)
-        transl = transl * (1e-3 if units == "mm" else 1.0)
+        scan, units = self._to_metres(scan, scan_path, frame_id)
+        transl = transl * UNITS[units]  # the fit's transl is in the scan's unit
         seq, index = parse_frame_id(frame_id)
         frame = Frame(frame_id, seq, index, scan, pose, transl, betas, self.gt_path(frame_id),
                       scan_path, pose_path, units)
@@ -369,7 +436,8 @@ class SubjectDataset:
     def validate(self, checks: Iterable[Callable[[Frame], Iterable[str] | None]] = ()
                  ) -> list[str]:
         """Load and check every frame (and the optional extras) now; InputError on the first
-        problem. Returns one-line warnings (mm scans converted, frames in no split, missing GT).
+        problem. Returns one-line warnings (cm / mm scans converted, scans not y-up, frames in
+        no split, missing GT).
         ``checks`` are extra per-frame checks (e.g. :func:`scanimate.data.fitcheck.fit_check`).
         """
         checks = [*FRAME_CHECKS, *checks]
@@ -402,3 +470,11 @@ class SubjectDataset:
     def stats(self) -> list[ScanStats]:
         """:class:`ScanStats` of every frame of this dataset, in order."""
         return [self.scan_stats(i) for i in self.ids]
+
+
+def _guess_units(vertices: np.ndarray, up: str | None) -> str:
+    """:func:`detect_units` of a checked scan (height along ``up``, else its largest extent)."""
+    try:
+        return detect_units(vertices, up=up)[0]
+    except ValueError:  # flat along ``up``
+        return detect_units(vertices)[0]

@@ -133,3 +133,21 @@ def rotation_to_y_up(up: str) -> np.ndarray:
     if up not in _ROTATIONS:
         raise ValueError(f"up axis must be one of {', '.join(UP_AXES)}, got {up!r}")
     return _ROTATIONS[up].copy()
+
+
+UP_CLEAR_RATIO = 1.3
+""":func:`up_axis_is_clear`: how much more the surface must spread along one of y / z."""
+
+
+def up_axis_is_clear(vertices, faces=None, min_ratio: float = UP_CLEAR_RATIO) -> bool:
+    """Whether :func:`detect_up_axis` has a clear choice between y and z: the surface spreads
+    at least ``min_ratio`` times more along one than the other (a standing person: about 3 or
+    more; a sphere or a crouching blob: about 1, where the detected axis means nothing).
+
+    Raises:
+        ValueError: no finite vertex.
+    """
+    pts, w = _points(vertices, faces)
+    spread = np.sqrt(w @ (pts - w @ pts) ** 2)
+    lo, hi = sorted((float(spread[1]), float(spread[2])))
+    return hi >= min_ratio * lo and hi > 0

@@ -56,18 +56,24 @@ class TriMesh:
     colors: np.ndarray | None = None  # (V, 3) in [0, 1], for pictures only
 
 
-def reference_mesh(frame, declared_units: str = "m") -> tuple[TriMesh, str]:
+def reference_mesh(frame, units: str = "m") -> tuple[TriMesh, str]:
     """The reference surface of a dataset frame and its kind: the GT posed mesh ("gt") when the
-    frame has one, else the raw scan ("scan"). A GT mesh is converted from millimetres like the
-    scans are (``declared_units`` "mm" in subject.json, or a bounding-box diagonal over 20)."""
+    frame has one, else the raw scan ("scan"). A GT mesh is converted to metres like the scans
+    are: ``units`` is the subject's scan unit as the loader resolved it
+    (:attr:`~scanimate.data.dataset.SubjectDataset.units`); a metre subject's GT mesh with a
+    bounding-box diagonal over 20 is read as millimetres."""
     from scanimate.data.dataset import MM_DIAGONAL, check_scan
     from scanimate.data.meshio import read_mesh
+    from scanimate.data.units import UNITS
 
     if frame.gt_path is not None:
         gt = read_mesh(frame.gt_path)
         check_scan(gt, frame.gt_path)
-        if declared_units == "mm" or gt.diagonal() > MM_DIAGONAL:
-            gt = gt.scaled(1e-3)
+        scale = UNITS.get(units, 1.0)
+        if scale == 1.0 and gt.diagonal() > MM_DIAGONAL:
+            scale = 1e-3
+        if scale != 1.0:
+            gt = gt.scaled(scale)
         return TriMesh(gt.vertices, gt.faces, gt.colors), "gt"
     return TriMesh(frame.scan.vertices, frame.scan.faces, frame.scan.colors), "scan"
 
@@ -251,7 +257,7 @@ def evaluate_split(
     rows: list[PictureRow] = []
     for fid in ids:
         frame = ds[fid]
-        reference, references[fid] = reference_mesh(frame, ds.meta["units"])
+        reference, references[fid] = reference_mesh(frame, ds.units)
         for name, predict in predictors.items():
             prediction = predict(frame)
             per_frame[name][fid] = frame_metrics(reference, prediction, num_points, seed)

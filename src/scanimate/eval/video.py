@@ -21,7 +21,7 @@ def split_video(path: Path, avatar, subject_dir: Path, split: str, resolution: i
     from scanimate.render.video import side_by_side, write_video
 
     ds = SubjectDataset(subject_dir, split=split)
-    units = ds.meta.get("units", "m")
+    units = ds.units
     images = []
     for fid in select_frames(ds.ids, max_frames):
         frame = ds[fid]
