@@ -3,7 +3,7 @@ import torch
 
 from scanimate.body.skeleton import HAND_FOOT_JOINTS, JOINT_INDEX
 from scanimate.train.geometry import canonical_samples, hand_foot_vertices, replace_hands_feet
-from tests.models.test_geometry import _box, _small_geometry_config, _sphere_body, _UniformWeights
+from tests.sphere_body import UniformWeights, canonical_box, small_geometry_config, sphere_body
 
 
 def _strip(x0: float, n: int, y: float = 0.0):
@@ -78,13 +78,13 @@ def test_body_prior_learns_the_offset_of_a_larger_surface():
     from scanimate.train.geometry import geometry_losses, total_geometry_loss
 
     torch.manual_seed(0)
-    v, f = _sphere_body(0.3)
-    cfg = _small_geometry_config("body")
-    model = GeometryModel(_box(v), cfg, v, f)
+    v, f = sphere_body(0.3)
+    cfg = small_geometry_config("body")
+    model = GeometryModel(canonical_box(v), cfg, v, f)
     opt = torch.optim.Adam(model.sdf_net.parameters(), lr=cfg.lr)
     g = torch.Generator().manual_seed(0)
     feats = torch.zeros(1, 23, 4)
-    fnet = _UniformWeights()
+    fnet = UniformWeights()
     probe = torch.nn.functional.normalize(torch.randn(1, 200, 3, generator=g), dim=-1)
     first = None
     for _ in range(150):
