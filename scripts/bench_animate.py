@@ -29,8 +29,6 @@ for tests). Peak memory: this process's maximum resident set (``getrusage``), an
 from __future__ import annotations
 
 import argparse
-import json
-import resource
 import sys
 import time
 from pathlib import Path
@@ -38,11 +36,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-
-def peak_rss_mb() -> float:
-    """Maximum resident set size of this process so far (MiB; Linux reports KiB)."""
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return peak / (1024.0 * 1024.0) if sys.platform == "darwin" else peak / 1024.0
+from bench_common import peak_rss_mb, report
 
 
 def bench(run_dir: Path, resolution: int, frames: int, motion_name: str, device_name: str,
@@ -131,21 +125,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--frames must be >= 1")
     if args.warmup < 0:
         parser.error("--warmup must be >= 0")
-    from scanimate.errors import ScanimateError
-
-    torch.set_flush_denormal(True)  # as the scanimate command runs
-    try:
-        result = bench(args.run, args.res, args.frames, args.motion, args.device, args.warmup,
-                       log=lambda m: print(m, file=sys.stderr, flush=True))
-    except ScanimateError as exc:
-        print(f"bench_animate: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    print(format_summary(result), flush=True)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
-        print(f"wrote {args.json}")
-    return 0
+    return report("bench_animate",
+                  lambda log: bench(args.run, args.res, args.frames, args.motion, args.device,
+                                    args.warmup, log=log),
+                  format_summary, args.json)
 
 
 if __name__ == "__main__":

@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from scanimate.cli import main as cli
+from scanimate.utils.io import atomic_write_json
 
 DIRECTIONS = ("ancestors", "descendants")
 
@@ -188,8 +189,7 @@ def main() -> None:
     if args.train:
         report["comparison"] = train_and_score(args)
         print_comparison(report["comparison"])
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=2))
+    atomic_write_json(args.out, report)
     print(f"wrote {args.out}")
 
 

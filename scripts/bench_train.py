@@ -39,9 +39,7 @@ and subject as given (skinning: epochs x ceil(frames / batch_frames); geometry a
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import resource
 import sys
 import tempfile
 import time
@@ -49,6 +47,8 @@ from dataclasses import replace
 from pathlib import Path
 
 import torch
+
+from bench_common import peak_rss_mb, report
 
 STAGE_NAMES = ("pretrain", "joint", "geometry", "texture")
 
@@ -90,12 +90,6 @@ class StepTimer:
 def _stage_entry(timing: dict, total: int) -> dict:
     return {**timing, "total_iterations": int(total),
             "projected_s": timing["s_per_it"] * int(total)}
-
-
-def peak_rss_mb() -> float:
-    """Maximum resident set size of this process so far (MiB; Linux reports KiB)."""
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return peak / (1024.0 * 1024.0) if sys.platform == "darwin" else peak / 1024.0
 
 
 def bench(subject_dir: Path, preset: str, overrides: list[str], iters: int,
@@ -231,8 +225,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("overrides", nargs="*", metavar="key=value",
                         help="config overrides, as for `scanimate train`")
     args = parser.parse_args(argv)
-    from scanimate.errors import ScanimateError
-
     bad = [o for o in args.overrides if "=" not in o]
     if bad:
         parser.error(f"override {bad[0]!r} is not key=value")
@@ -240,19 +232,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--iters must be >= 1")
     if not args.subject.is_dir():
         parser.error(f"subject directory not found: {args.subject}")
-    torch.set_flush_denormal(True)  # as `scanimate train` runs
-    try:
-        result = bench(args.subject, args.preset, args.overrides, args.iters, args.device,
-                       log=lambda m: print(m, file=sys.stderr, flush=True))
-    except ScanimateError as exc:
-        print(f"bench_train: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    print(format_table(result), flush=True)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
-        print(f"wrote {args.json}")
-    return 0
+    return report("bench_train",
+                  lambda log: bench(args.subject, args.preset, args.overrides, args.iters,
+                                    args.device, log=log),
+                  format_table, args.json)
 
 
 if __name__ == "__main__":

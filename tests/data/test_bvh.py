@@ -175,10 +175,15 @@ def max_bone_angle(clip) -> dict[str, float]:
     for a, c in CHECKED_BONES:
         ours = joints[:, JOINT_INDEX[c]] - joints[:, JOINT_INDEX[a]]
         theirs = bvh_pos[:, bvh.index(names[c])] - bvh_pos[:, bvh.index(names[a])]
-        cos = np.sum(ours * theirs, -1) / np.linalg.norm(ours, axis=-1)
-        cos /= np.linalg.norm(theirs, axis=-1)
-        out[f"{a}->{c}"] = float(np.degrees(np.arccos(np.clip(cos, -1, 1))).max())
+        out[f"{a}->{c}"] = largest_angle(ours, theirs)
     return out
+
+
+def largest_angle(ours: np.ndarray, theirs: np.ndarray) -> float:
+    """Largest angle (degrees) between matching rows of two (T, 3) arrays of bone vectors."""
+    cos = np.sum(ours * theirs, -1) / np.linalg.norm(ours, axis=-1)
+    cos /= np.linalg.norm(theirs, axis=-1)
+    return float(np.degrees(np.arccos(np.clip(cos, -1, 1))).max())
 
 
 def test_retargeted_bones_follow_the_bvh(cmu_clip):

@@ -32,14 +32,8 @@ from scanimate.data.retarget import (
     retarget_bvh,
 )
 from scanimate.errors import InputError
+from tests.data.test_bvh import CHECKED_BONES, largest_angle
 
-CHECKED_BONES = [
-    ("left_hip", "left_knee"), ("left_knee", "left_ankle"),
-    ("right_hip", "right_knee"), ("right_knee", "right_ankle"),
-    ("left_shoulder", "left_elbow"), ("left_elbow", "left_wrist"),
-    ("right_shoulder", "right_elbow"), ("right_elbow", "right_wrist"),
-    ("spine1", "spine2"), ("spine2", "spine3"), ("spine3", "neck"), ("neck", "head"),
-]
 Z_UP = Rotation.from_euler("x", 90, degrees=True).as_matrix()  # y-up world -> z-up world
 CGSPEED_M = 0.0254 / 0.45  # metres per cgspeed unit
 # name, target map, world rotation, scale (file units per cgspeed unit), unit, up, prefix
@@ -139,9 +133,7 @@ def bone_angles(joints, bvh_pos, names, bones) -> dict[str, float]:
     for a, c in bones:
         ours = joints[:, JOINT_INDEX[c]] - joints[:, JOINT_INDEX[a]]
         theirs = bvh_pos[:, names.index(names_of(c))] - bvh_pos[:, names.index(names_of(a))]
-        cos = np.sum(ours * theirs, -1) / np.linalg.norm(ours, axis=-1)
-        cos /= np.linalg.norm(theirs, axis=-1)
-        out[f"{a}->{c}"] = float(np.degrees(np.arccos(np.clip(cos, -1, 1))).max())
+        out[f"{a}->{c}"] = largest_angle(ours, theirs)
     return out
 
 
