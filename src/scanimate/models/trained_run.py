@@ -30,7 +30,7 @@ import torch
 from scanimate.config import STAGES, RunConfig, from_yaml, to_yaml
 from scanimate.data.subject import Subject
 from scanimate.errors import InputError
-from scanimate.models.canonical import CanonicalSpace
+from scanimate.models.canonical import CanonicalSpace, canonical_pose
 from scanimate.models.checkpoint import load_checkpoint, save_checkpoint
 from scanimate.models.geometry import GeometryModel
 from scanimate.models.posed_scan import PosedScan, prepare_scans
@@ -129,8 +129,6 @@ class TrainedRun:
         the one its configuration gives for the subject's body."""
         if self.canonical_space_path.is_file():
             return CanonicalSpace.load(self.canonical_space_path)
-        from scanimate.models.canonical import canonical_pose
-
         pose = canonical_pose(self.cfg.canonical)
         return CanonicalSpace.for_body(subject.canonical_body(pose).numpy(), self.cfg.canonical)
 

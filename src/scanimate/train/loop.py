@@ -30,11 +30,6 @@ def iteration_share(seed: int, iteration: int, num_items: int, batch: int) -> D.
     return D.share_of(order[step * batch:(step + 1) * batch])
 
 
-def iteration_rows(seed: int, iteration: int, num_items: int, batch: int) -> np.ndarray:
-    """This rank's frame rows for ``iteration`` (:func:`iteration_share`'s rows)."""
-    return iteration_share(seed, iteration, num_items, batch).rows
-
-
 def adam_with_decays(params: Iterable[torch.nn.Parameter], lr: float, total: int,
                      milestones: Sequence[float], gamma: float, state: dict | None = None):
     """Adam and a step decay by ``gamma`` at the given fractions of ``total`` iterations,
