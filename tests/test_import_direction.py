@@ -17,10 +17,11 @@ RANK = {
     "mesh": 2,
     "data": 3,
     "nets": 4, "render": 4,
-    "models": 5, "synth": 5,
+    "models": 5, "synth": 5, "fit": 5,
     "train": 6,
     "animate": 7,
     "eval": 8, "export": 8,
+    "view": 9,
 }
 """Lower ranks never import higher ones; packages of one rank do not import each other."""
 

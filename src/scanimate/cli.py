@@ -20,6 +20,7 @@ from scanimate.errors import ScanimateError
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "synth": ("scanimate.synth.command", "synthesise a scanned subject with ground truth"),
+    "fit": ("scanimate.fit.command", "fit the body to a folder of raw scans (a subject)"),
     "info": ("scanimate.data.command", "summarise a subject directory"),
     "train": ("scanimate.train.command", "train the avatar's stages on a subject"),
     "eval-skinning": ("scanimate.eval.skinning_command",

@@ -1,0 +1,58 @@
+"""How close a body fit is to the true one (subjects made by ``scanimate synth``).
+
+* MPJPE: mean per-joint position error over the 24 joints and every frame (mm), absolute (no
+  root alignment: the translation is part of the fit);
+* rotation error: mean geodesic angle between fitted and true *global* joint rotations
+  (degrees, root included);
+* rest-body vertex error: mean distance between the fitted and the true rest-pose body of the
+  shape (mm).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from scanimate.body.model import BodyModel
+
+
+def posed_joints_and_rotations(body: BodyModel, pose: np.ndarray, betas: np.ndarray,
+                               transl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 24, 3) joints (metres) and (N, 24, 3, 3) global joint rotations of N fits.
+
+    Args:
+        pose: (N, 72) radians; betas: (K,) shared; transl: (N, 3) metres.
+    """
+    with torch.no_grad():
+        out = body.forward(torch.as_tensor(pose, dtype=torch.float64),
+                           torch.as_tensor(betas, dtype=torch.float64),
+                           torch.as_tensor(transl, dtype=torch.float64))
+    return out.joints.numpy(), out.transforms[..., :3, :3].numpy()
+
+
+def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Geodesic angle (degrees) between (..., 3, 3) rotations ``a`` and ``b``."""
+    rel = np.einsum("...ji,...jk->...ik", a, b)
+    cos = (np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def fit_errors(body: BodyModel, fit_pose: np.ndarray, fit_transl: np.ndarray,
+               fit_betas: np.ndarray, true_pose: np.ndarray, true_transl: np.ndarray,
+               true_betas: np.ndarray) -> dict[str, float]:
+    """MPJPE (mm), rotation error (deg) and rest-body vertex error (mm) of N fitted frames
+    against the truth, all in one world (metres)."""
+    jf, rf = posed_joints_and_rotations(body, fit_pose, fit_betas, fit_transl)
+    jt, rt = posed_joints_and_rotations(body, true_pose, true_betas, true_transl)
+    per_joint = np.linalg.norm(jf - jt, axis=-1)
+    angles = rotation_angle_deg(rf, rt)
+    with torch.no_grad():
+        vf = body.shape(torch.as_tensor(fit_betas, dtype=torch.float64), torch.float64)[0][0]
+        vt = body.shape(torch.as_tensor(true_betas, dtype=torch.float64), torch.float64)[0][0]
+    rest = np.linalg.norm((vf - vt).numpy(), axis=-1)
+    return {
+        "mpjpe_mm": float(1000 * per_joint.mean()),
+        "rotation_deg": float(angles.mean()),
+        "rest_vertex_mm": float(1000 * rest.mean()),
+        "per_frame_mpjpe_mm": (1000 * per_joint.mean(axis=1)).round(2).tolist(),
+    }

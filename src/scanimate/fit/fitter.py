@@ -1,0 +1,250 @@
+"""Fitting a folder of scans end to end (without writing anything): :func:`fit_scans`.
+
+Reads the scans (:mod:`scanimate.fit.scans`), rejects those that are not a standing person,
+fits the first frame of each sequence from the hypotheses and tracks the others
+(:class:`scanimate.fit.solver.Solver`), refines all frames together, and rejects frames whose
+residual stays over a threshold. Returns a :class:`FitResult`.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from scanimate.body.model import BodyModel
+from scanimate.body.skeleton import JOINT_INDEX, NUM_JOINTS
+from scanimate.errors import InputError
+from scanimate.fit import energy as E
+from scanimate.fit.prior import PosePrior
+from scanimate.fit.scans import (
+    Frame,
+    ScanFile,
+    WorldFrame,
+    check_person,
+    find_scans,
+    prepare_frame,
+    read_scan,
+    resolve_world,
+)
+from scanimate.fit.solver import FitState, Solver, SolverConfig, Target
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class FitOptions:
+    """What ``scanimate fit`` is asked (see its ``--help``)."""
+
+    units: str = "auto"
+    up: str = "auto"
+    max_faces: int = 300_000
+    fit_faces: int = 20_000
+    pool_points: int = 12_000
+    reject_mm: float = 30.0
+    """A frame whose body lies on average this far outside its scan (mm) is rejected."""
+    solver: SolverConfig = field(default_factory=SolverConfig)
+
+
+@dataclass
+class FrameFit:
+    """The fit of one frame: pose (72,) radians, transl (3,) metres (y up), residuals in mm."""
+
+    file: ScanFile
+    pose: np.ndarray
+    transl: np.ndarray
+    outside_mm: float
+    median_mm: float
+    seconds: float
+    reinitialised: bool = False
+    floor: float | None = None
+
+
+@dataclass
+class FitResult:
+    """A fitted folder: shared ``betas`` (K,), accepted fits with their frames, rejections."""
+
+    betas: np.ndarray
+    fits: list[FrameFit]
+    frames: dict[str, Frame]
+    rejected: list[dict]
+    world: WorldFrame
+    detected: dict
+    seconds: dict[str, float]
+    warnings: list[str] = field(default_factory=list)
+
+
+def parse_landmarks(path: Path, world: WorldFrame, ids: list[str]) -> dict[str, np.ndarray]:
+    """Landmarks JSON -> frame id -> (24, 3) targets in the fitting world (NaN where none).
+
+    The file is either ``{joint: [x, y, z], ...}`` (every frame) or ``{"frames": {id: {joint:
+    xyz}}, "all": {joint: xyz}}``, coordinates in the scan files' own units and axes.
+
+    Raises:
+        InputError: unreadable JSON, an unknown joint or frame, or a bad coordinate.
+    """
+    import json
+
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(f"cannot read landmarks ({exc})", path) from exc
+    if not isinstance(data, dict):
+        raise InputError("landmarks must be a JSON object", path)
+    if "frames" in data or "all" in data:
+        per_frame, common = data.get("frames", {}), data.get("all", {})
+    else:
+        per_frame, common = {}, data
+
+    def table(entries: dict, where: str) -> np.ndarray:
+        out = np.full((NUM_JOINTS, 3), np.nan)
+        if not isinstance(entries, dict):
+            raise InputError(f"{where}: expected {{joint: [x, y, z]}}", path)
+        for name, xyz in entries.items():
+            if name not in JOINT_INDEX:
+                raise InputError(f"{where}: unknown joint {name!r} (joints: "
+                                 f"{', '.join(JOINT_INDEX)})", path)
+            arr = np.asarray(xyz, dtype=np.float64) if isinstance(xyz, list) else None
+            if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
+                raise InputError(f"{where}: joint {name!r} needs three finite numbers", path)
+            out[JOINT_INDEX[name]] = world.apply(arr[None])[0]
+        return out
+
+    base = table(common, "all frames")
+    unknown = sorted(set(per_frame) - set(ids))
+    if unknown:
+        raise InputError(f"landmarks for unknown frame {unknown[0]!r}", path)
+    out = {}
+    for fid in ids:
+        t = base.copy()
+        if fid in per_frame:
+            own = table(per_frame[fid], f"frame {fid}")
+            t[np.isfinite(own)] = own[np.isfinite(own)]
+        if np.isfinite(t).any():
+            out[fid] = t
+    return out
+
+
+def fit_scans(
+    folder: Path, body: BodyModel, options: FitOptions, device: torch.device | None = None,
+    landmarks: Path | None = None, prior: PosePrior | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> FitResult:
+    """Fit ``body`` to every scan of ``folder``. See the module docstring.
+
+    Raises:
+        InputError: no scans, an unreadable one, mixed units, or no scan left to fit.
+    """
+    t0 = time.perf_counter()
+    files = find_scans(folder)
+    first = read_scan(files[0].path)
+    picks = sorted({0, *np.linspace(0, len(files) - 1, min(len(files), 5)).round().astype(int)})
+    votes = [first] + [read_scan(files[k].path) for k in picks[1:]]
+    world, detected = resolve_world(votes, options.units, options.up)
+    frames: dict[str, Frame] = {}
+    rejected: list[dict] = []
+    warnings: list[str] = []
+    for k, f in enumerate(files):
+        mesh = first if k == 0 else read_scan(f.path)
+        if options.units == "auto" and k:
+            from scanimate.data.units import detect_units
+
+            unit, _ = detect_units(mesh.vertices, world.up)
+            if unit != world.units:
+                raise InputError(f"this scan looks like {unit} but {files[0].path.name} like "
+                                 f"{world.units}; pass --units to say which", f.path)
+        frame = prepare_frame(f, mesh, world, options.max_faces, options.fit_faces,
+                              options.pool_points, seed=k)
+        reason = check_person(frame)
+        if reason:
+            rejected.append({"id": f.id, "file": f.path.name, "reason": reason})
+            continue
+        frames[f.id] = frame
+        if progress:
+            progress("read", k + 1, len(files))
+    if not frames:
+        raise InputError("no scan in the folder looks like a person (see the reasons above)"
+                         if rejected else "no scans to fit", folder)
+    t_read = time.perf_counter() - t0
+
+    fit_body = E.FitBody.from_model(body, options.solver.body_points, options.solver.seed)
+    solver = Solver(fit_body, options.solver, prior, device)
+    marks = parse_landmarks(landmarks, world, list(frames)) if landmarks else {}
+    targets = {fid: Target(E.ScanTarget.build(fr.points, fr.normals), fr.floor, marks.get(fid))
+               for fid, fr in frames.items()}
+
+    # tracking, sequence by sequence
+    t1 = time.perf_counter()
+    betas: torch.Tensor | None = None
+    states: dict[str, FitState] = {}
+    fits: dict[str, FrameFit] = {}
+    previous: FitState | None = None
+    before: FitState | None = None
+    previous_seq = None
+    history: list[float] = []
+    order = [f for f in files if f.id in frames]
+    for n, f in enumerate(order):
+        ts = time.perf_counter()
+        target = targets[f.id]
+        reinit = False
+        if previous is None or f.seq != previous_seq:
+            state, terms = solver.initialise(target, betas, fit_shape=betas is None)
+            if betas is None:
+                betas = state.betas.detach().clone()
+            history, before = [], None
+        else:
+            state, terms = solver.track(previous, target, before)
+            if terms["uncovered"] > min(history) + options.solver.lost_share:
+                again, terms2 = solver.recover(state, target)
+                reinit = True
+                if solver.score(terms2) < solver.score(terms):
+                    state, terms = again, terms2
+            before = previous
+        history.append(terms["uncovered"])
+        states[f.id] = state
+        fits[f.id] = FrameFit(f, state.pose[0].numpy().astype(np.float64),
+                              state.transl[0].numpy().astype(np.float64),
+                              1000 * terms["outside"], 1000 * terms["median"],
+                              time.perf_counter() - ts, reinit, target.floor)
+        previous, previous_seq = state, f.seq
+        if progress:
+            progress("fit", n + 1, len(order))
+    t_track = time.perf_counter() - t1
+
+    # joint refinement: all frames, shared shape, temporal smoothness
+    t2 = time.perf_counter()
+    ids = [f.id for f in order]
+    joint = FitState(torch.cat([states[i].pose for i in ids]),
+                     torch.cat([states[i].transl for i in ids]), betas.clone())
+    pairs = [(k, k + 1) for k in range(len(order) - 1) if order[k].seq == order[k + 1].seq]
+    pairs_t = torch.as_tensor(pairs, dtype=torch.int64).reshape(-1, 2)
+    if options.solver.refine_iterations > 0:
+        terms = solver.refine(joint, [targets[i] for i in ids], pairs_t)
+        for k, fid in enumerate(ids):
+            fits[fid].pose = joint.pose[k].numpy().astype(np.float64)
+            fits[fid].transl = joint.transl[k].numpy().astype(np.float64)
+            fits[fid].outside_mm = 1000 * float(terms["outside"][k])
+            fits[fid].median_mm = 1000 * float(terms["median"][k])
+    t_refine = time.perf_counter() - t2
+
+    accepted = []
+    for fid in ids:
+        fit = fits[fid]
+        if fit.outside_mm > options.reject_mm:
+            rejected.append({"id": fid, "file": fit.file.path.name,
+                             "reason": f"the body lies {fit.outside_mm:.1f} mm outside the scan "
+                                       f"on average (threshold {options.reject_mm:g} mm)"})
+        else:
+            accepted.append(fit)
+    if not accepted:
+        raise InputError("every scan was rejected: no body fits them", folder)
+    seconds = {"read": t_read, "track": t_track, "refine": t_refine,
+               "total": time.perf_counter() - t0,
+               "per_frame": (t_track + t_refine) / max(len(order), 1)}
+    return FitResult(joint.betas[0].numpy().astype(np.float64), accepted, frames, rejected,
+                     world, detected, seconds, warnings)
