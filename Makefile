@@ -20,6 +20,16 @@ $(STAMP): pyproject.toml
 		libegl1 libgl1 libosmesa6; } || echo "warning: could not install EGL/OSMesa"
 	{ $(PY) -m pip install --quiet pyrender && \
 		$(PY) -m pip install --quiet -U 'pyopengl>=3.1.10'; } || echo "warning: no pyrender"
+	# the browser tests and the demo's viewer screenshots: Debian's Chromium and chromedriver
+	{ command -v chromium && command -v chromedriver; } >/dev/null || { apt-get update -qq && \
+		apt-get install -y -qq chromium chromium-driver; } || \
+		echo "warning: no chromium (the browser tests skip)"
+	# Blender as a Python module (GPL) for the Blender GLB test, in an environment of its own:
+	# bpy 5.0.1 pins numpy < 2, which must not replace this venv's numpy
+	ls -d $(VENV)/bpy/lib/python*/site-packages/bpy >/dev/null 2>&1 || { \
+		$(PYTHON) -m venv $(VENV)/bpy && \
+		$(VENV)/bpy/bin/python -m pip install --quiet bpy==5.0.1; } || \
+		{ rm -rf $(VENV)/bpy; echo "warning: no bpy (the Blender tests skip)"; }
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -16,6 +16,29 @@ import numpy as np
 from scanimate.cli import main
 from scanimate.data.meshio import read_mesh
 from scanimate.render.video import read_video_info
+from tests.fit.conftest import quick_overrides
+
+
+def test_demo_fit_step(tiny_subject, tmp_path):
+    """The demo's fit step: the scans fitted without their true fits, the ground truth
+    attached for eval, and fit.json with the fit's figures against the truth."""
+    import argparse
+
+    from scanimate.demo import _fit
+
+    fitted = tmp_path / "fitted"
+    settings = quick_overrides()
+    _fit(tiny_subject, fitted, argparse.Namespace(quiet=True, fit_setting=settings))
+    meta = json.loads((fitted / "subject.json").read_text())
+    truth = json.loads((tiny_subject / "subject.json").read_text())
+    # --extrap and --every rebuild the synthetic split (frames in name order)
+    assert {k: sorted(v) for k, v in meta["split"].items()} == {
+        k: sorted(v) for k, v in truth["split"].items()}
+    assert sorted(p.name for p in (fitted / "gt").glob("*.ply")) == sorted(
+        p.name for p in (tiny_subject / "frames").glob("*.ply"))
+    fit = json.loads((tmp_path / "fit.json").read_text())
+    assert fit["frames"] == 13 and fit["rejected"] == []
+    assert fit["rest_vertex_mm"] < 40 and np.median(fit["per_frame_mpjpe_mm"]) < 40
 
 TINY_TRAIN = ["skinning.net.widths=[32,32,32]", "skinning.scan_points=300",
               "skinning.body_points=300", "skinning.smooth_triangles=100",
@@ -28,8 +51,11 @@ TINY_TRAIN = ["skinning.net.widths=[32,32,32]", "skinning.scan_points=300",
 
 def test_tiny_demo(tmp_path, capsys):
     out = tmp_path / "demo"
+    # the true fits: this test holds the trained stages to figures; the fit step is tested on
+    # its own below (the tiny preset's 5 frames per motion are too far apart to track well)
     code = main(["demo", "--out", str(out), "--preset", "tiny", "--quiet", "--motion-frames",
-                 "0:1200", "--stride", "400", "--res", "32", "--eval-frames", "1", *TINY_TRAIN])
+                 "0:1200", "--stride", "400", "--res", "32", "--eval-frames", "1",
+                 "--true-fits", *TINY_TRAIN])
     assert code == 0, capsys.readouterr().err
     for name in ("report.md", "report.html", "animation.mp4", "turntable.png", "interp.png",
                  "extrap.png", "interp.mp4", "extrap.mp4", "metrics.json",

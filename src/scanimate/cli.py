@@ -29,6 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval": ("scanimate.eval.command", "surface metrics on a split, with baselines"),
     "render": ("scanimate.render.command", "headless pictures and videos of meshes"),
     "export": ("scanimate.export.command", "the rigged avatar as a skinned GLB"),
+    "view": ("scanimate.view.command", "the avatar in a web browser (three.js viewer)"),
     "demo": ("scanimate.demo", "run the main job on the built-in default subject"),
 }
 

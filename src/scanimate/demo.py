@@ -1,17 +1,18 @@
 """``scanimate demo``: the README's main job on the built-in default subject.
 
-synthesise the subject -> train every stage (fast preset) -> animate the shipped CMU clip ->
-render the video and a turntable -> evaluate both splits against ground truth and baselines ->
-write ``report.md`` and ``report.html``. Each step prints its wall time. Steps whose output is
-already complete are reused (``--force`` starts over).
+synthesise the subject -> fit the body to its raw scans (``scanimate fit``; the true fits are
+not read) -> train every stage (fast preset) on the fitted bodies -> animate the shipped CMU
+clip -> render the video and a turntable -> evaluate both splits against ground truth and
+baselines -> write ``report.md`` and ``report.html``. Each step prints its wall time. Steps
+whose output is already complete are reused (``--force`` starts over).
 """
 
 from __future__ import annotations
 
 import argparse
-import html
 import json
 import shutil
+import subprocess
 import time
 from pathlib import Path
 
@@ -31,6 +32,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stride", type=int, default=24, help="take every N-th motion frame")
     parser.add_argument("--res", type=int, default=128, help="marching-cubes resolution")
     parser.add_argument("--eval-frames", type=int, default=4, help="frames per split to score")
+    parser.add_argument("--true-fits", action="store_true",
+                        help="train on the synthetic subject's true body fits instead of the "
+                             "bodies `scanimate fit` finds in its scans")
+    parser.add_argument("--fit-setting", action="append", default=[], metavar="KEY=VALUE",
+                        help="a `scanimate fit` solver setting (repeatable), e.g. "
+                             "track_iterations=20")
     parser.add_argument("--force", action="store_true", help="start over")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     parser.add_argument("overrides", nargs="*", metavar="key=value",
@@ -75,7 +82,16 @@ def run(args: argparse.Namespace) -> int:
             shutil.rmtree(subject)
         timer.run("synthesise", _cli, ["synth", "--out", str(subject), "--preset", args.preset,
                                        "--seed", str(args.seed), "--preview"])
-    train_args = ["train", str(subject), "--out", str(run_dir), "--preset", args.train_preset,
+    if args.true_fits:
+        data = subject
+    else:  # fit the body to the raw scans, as a user without body fits does
+        data = out / "fitted"
+        if not (data / "fit_report.json").is_file():
+            timer.run("fit", _fit, subject, data, args)
+        else:
+            timer.seconds["fit"] = json.loads((data / "fit_report.json").read_text())[
+                "seconds"]["total"]
+    train_args = ["train", str(data), "--out", str(run_dir), "--preset", args.train_preset,
                   *quiet, f"seed={args.seed}", *args.overrides]
     if (run_dir / "config.yaml").is_file():
         train_args.append("--resume")
@@ -96,14 +112,73 @@ def run(args: argparse.Namespace) -> int:
     timer.run("render turntable", _cli, ["render", "turntable",
                                          str(sorted(anim.glob("frame_*.ply"))[0]), "--out",
                                          str(out / "turntable.png")])
-    timer.run("evaluate", _cli, ["eval", str(run_dir), "--data", str(subject), "--split", "both",
+    timer.run("evaluate", _cli, ["eval", str(run_dir), "--data", str(data), "--split", "both",
                                  "--json", str(out / "metrics.json"), "--picture", str(out),
                                  "--video", str(out),
                                  "--frames", str(args.eval_frames), "--res", str(args.res)])
+    viewer = out / "viewer"
+    timer.run("viewer", _cli, ["view", str(run_dir), "--out", str(viewer), "--no-serve",
+                               "--animation", str(anim), "--metrics", str(out / "metrics.json"),
+                               "--data", str(data), "--res", str(args.res),
+                               "--eval-frames", "2"])
+    timer.run("viewer screenshots", _viewer_screenshots, viewer)
     timer.seconds["total"] = time.perf_counter() - t_all
     write_report(out, timer.seconds, args)
     print(f"report: {out / 'report.html'} (and report.md); total {timer.seconds['total']:.1f} s")
     return 0
+
+
+def _fit(subject: Path, fitted: Path, args: argparse.Namespace) -> None:
+    """``scanimate fit`` on the synthetic scans (their true fits unread), the synthetic clean
+    meshes attached as the fitted subject's ground truth, and ``fit.json``: the fit against the
+    truth (:func:`scanimate.eval.fit_truth.fit_figures`)."""
+    from scanimate.body import load_body_model
+    from scanimate.eval.fit_truth import attach_ground_truth, fit_figures
+    from scanimate.utils.io import atomic_write_json
+
+    meta = json.loads((subject / "subject.json").read_text())
+    extrap = sorted({fid.rsplit("_", 1)[0] for fid in meta["split"]["extrap"]})
+    _cli(["fit", str(subject / "frames"), "--out", str(fitted), "--body", meta["body_model"],
+          "--extrap", ",".join(extrap), "--every", "5", "--fps", str(meta.get("fps", 30.0)),
+          "--force", *(["--quiet"] if args.quiet else []), *args.fit_setting])
+    attach_ground_truth(subject, fitted)
+    figures = fit_figures(load_body_model(meta["body_model"]), fitted, subject)
+    report = json.loads((fitted / "fit_report.json").read_text())
+    figures["seconds"] = report["seconds"]
+    figures["rejected"] = report["rejected"]
+    figures["refitted"] = report["summary"]["refitted"]
+    atomic_write_json(fitted.parent / "fit.json", figures)
+
+
+def _viewer_screenshots(viewer: Path) -> None:
+    """Pictures of the viewer with headless Chromium (a note when it is not installed)."""
+    from scanimate.view.screenshots import screenshot_viewer
+
+    try:
+        shots = screenshot_viewer(viewer)
+    except (RuntimeError, OSError, subprocess.SubprocessError) as exc:
+        print(f"viewer screenshots failed: {exc}")
+        return
+    if not shots:
+        print("no Chromium installed: no screenshots of the viewer (apt-get install chromium)")
+    for path, caption in shots:
+        print(f"screenshot: {path} ({caption})")
+
+
+def _fit_summary(out: Path) -> str:
+    """One paragraph on the body fits the avatar was trained on (from ``fit.json``)."""
+    path = out / "fit.json"
+    if not path.is_file():
+        return "The avatar was trained on the synthetic subject's true body fits."
+    fit = json.loads(path.read_text())
+    sec = fit["seconds"]
+    return (f"Body fits: found by `scanimate fit` in the raw scans (the true fits were not "
+            f"read; `fitted/fit_report.html`), against the truth over {fit['frames']} frames: "
+            f"MPJPE {fit['mpjpe_mm']:.1f} mm, global joint rotation error "
+            f"{fit['rotation_deg']:.1f} degrees, rest-body vertex error "
+            f"{fit['rest_vertex_mm']:.1f} mm; {len(fit['rejected'])} scans rejected, "
+            f"{fit['refitted']} re-fitted after tracking lost them; {sec['total']:.0f} s "
+            f"({sec['per_frame']:.2f} s per frame). The avatar was trained on these fits.")
 
 
 def write_report(out: Path, seconds: dict[str, float], args: argparse.Namespace) -> None:
@@ -119,12 +194,17 @@ def write_report(out: Path, seconds: dict[str, float], args: argparse.Namespace)
     motion = json.loads((out / "animation" / "motion.json").read_text())
     pictures = sorted(p.name for p in out.glob("*.png"))
     times = "\n".join(f"| {k} | {v:.1f} |" for k, v in seconds.items())
+    shots = sorted((out / "viewer" / "screenshots").glob("*.png"))
+    viewer_md = "".join(f"\n![viewer: {p.stem}](viewer/screenshots/{p.name})" for p in shots)
+    intro = (f"Subject: synthetic `{subject['name']}` ({args.preset} preset, seed {args.seed}), "
+             f"garments {', '.join(subject.get('garments', []))}, "
+             f"{sum(len(v) for v in subject['split'].values())} scans (train "
+             f"{len(subject['split']['train'])}, interp {len(subject['split']['interp'])}, "
+             f"extrap {len(subject['split']['extrap'])}). Training preset: "
+             f"`{args.train_preset}`. {_fit_summary(out)}")
     md = f"""# scanimate demo report
 
-Subject: synthetic `{subject['name']}` ({args.preset} preset, seed {args.seed}), garments
-{', '.join(subject.get('garments', []))}, {sum(len(v) for v in subject['split'].values())} scans
-(train {len(subject['split']['train'])}, interp {len(subject['split']['interp'])},
-extrap {len(subject['split']['extrap'])}). Training preset: `{args.train_preset}`.
+{intro}
 
 ## Surface error against ground truth (lower is better)
 
@@ -146,6 +226,11 @@ baseline needs a second training run and is left out of the demo (see `scanimate
 -> `animation.mp4`, meshes in `animation/`. Held-out scans side by side (GT | prediction |
 error): `interp.mp4`, `extrap.mp4`.
 
+## Viewer
+
+The rigged avatar (every motion as an animation): `viewer/avatar.glb`. The web viewer:
+`viewer/index.html`, served with `scanimate view {out / 'viewer'}`.
+{viewer_md}
 ## Pictures
 
 {chr(10).join(f'![{p}]({p})' for p in pictures)}
@@ -157,18 +242,24 @@ error): `interp.mp4`, `extrap.mp4`.
 {times}
 """
     atomic_write_text(out / "report.md", md)
-    body = "".join(f'<h3>{html.escape(p)}</h3><img src="{html.escape(p)}" style="max-width:100%">'
-                   for p in pictures)
-    page = f"""<!doctype html><html><head><meta charset="utf-8"><title>scanimate demo</title>
-<style>body{{font-family:sans-serif;max-width:1100px;margin:auto}}table{{border-collapse:collapse}}
-td,th{{border:1px solid #ccc;padding:3px 8px}}</style></head><body>
-<h1>scanimate demo report</h1>
-<pre>{html.escape(md.split('## Pictures')[0])}</pre>
-<h2>Animation</h2><video src="animation.mp4" controls loop width="480"></video>
-<h2>Held-out scans: GT | prediction | error</h2>
-<video src="interp.mp4" controls loop width="720"></video>
-<video src="extrap.mp4" controls loop width="720"></video>
-<h2>Pictures</h2>{body}
-<h2>Timings</h2><pre>{html.escape(md.split('## Wall time per step (s, 2 CPU cores)')[1])}</pre>
-</body></html>"""
-    atomic_write_text(out / "report.html", page)
+    from scanimate.view.report_html import write_report_html
+
+    viewer = None
+    if (out / "viewer" / "index.html").is_file():
+        viewer = {"index": "viewer/index.html", "glb": "viewer/avatar.glb",
+                  "serve": f"scanimate view {out / 'viewer'}",
+                  "screenshots": [(f"viewer/screenshots/{p.name}", p.stem) for p in
+                                  sorted((out / "viewer" / "screenshots").glob("*.png"))]}
+    videos = [(name, caption) for name, caption in (
+        ("animation.mp4", f"{args.motion}: the avatar animated"),
+        ("interp.mp4", "held-out interpolation frames: GT | prediction | error"),
+        ("extrap.mp4", "held-out extrapolation frames: GT | prediction | error"))
+        if (out / name).is_file()]
+    extra = [p for p in ("subject/preview.png", "fitted/fit_overlay.png") if (out / p).is_file()]
+    write_report_html(
+        out / "report.html", "scanimate demo report",
+        intro.replace("\n", " "), table, colors, splits,
+        f"{args.motion} frames {args.motion_frames} every {args.stride}: {motion['frames']} "
+        f"meshes at {motion['fps']:g} fps, {motion['seconds_per_frame']:.2f} s per frame at "
+        f"{motion['resolution']}^3.",
+        [(p, p) for p in pictures + extra], videos, viewer, seconds)

@@ -177,3 +177,46 @@ def test_landmarks_pull_a_joint(tmp_path, capsys, small_body):
                                                fit["transl"][None])
         heights.append(np.linalg.norm(joints[0, wrist] - goal))
     assert heights[1] < 0.5 * heights[0], heights
+
+
+def _textured_obj(folder, small_body, write_image: bool):
+    from PIL import Image
+
+    from scanimate.data.meshio import read_mesh
+
+    poses, transl = true_poses(1)
+    write_scans(folder / "ply", small_body, poses, transl)
+    mesh = read_mesh(folder / "ply" / "walk_0000.ply")
+    uv = np.stack([np.linspace(0, 1, mesh.n_vertices), np.full(mesh.n_vertices, 0.5)], 1)
+    lines = ["mtllib scan.mtl", "usemtl skin"]
+    lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in mesh.vertices]
+    lines += [f"vt {u:.6f} {v:.6f}" for u, v in uv]
+    lines += [f"f {a + 1}/{a + 1} {b + 1}/{b + 1} {c + 1}/{c + 1}" for a, b, c in mesh.faces]
+    scans = folder / "scans"
+    scans.mkdir()
+    (scans / "walk_0000.obj").write_text("\n".join(lines) + "\n")
+    (scans / "scan.mtl").write_text("newmtl skin\nmap_Kd skin.png\n")
+    if write_image:
+        Image.new("RGB", (8, 8), (20, 200, 40)).save(scans / "skin.png")
+    return scans
+
+
+@pytest.mark.parametrize("with_image", [True, False])
+def test_textured_obj_colours_or_a_warning(tmp_path, capsys, small_body, with_image):
+    import warnings
+
+    from scanimate.data.meshio import read_mesh
+
+    scans = _textured_obj(tmp_path, small_body, with_image)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        code, err = _run([str(scans), "--out", str(tmp_path / "o")], capsys)
+    assert code == 0, err
+    said = " ".join(str(w.message) for w in caught)
+    written = read_mesh(tmp_path / "o" / "frames" / "walk_0000.ply")
+    if with_image:
+        assert written.colors is not None
+        assert np.allclose(written.colors.mean(0), np.array([20, 200, 40]) / 255, atol=0.02)
+    else:
+        assert "skin.png" in said
+        assert written.colors is None

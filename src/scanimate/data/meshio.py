@@ -337,9 +337,78 @@ def _read_obj(data: bytes, path: Path, notes: list[str]) -> Mesh:
     return mesh
 
 
+
+
 def _obj_corners(text: str):
-    """One pass over the OBJ text: mtllib names, UVs (T, 2), and every face corner's
-    (vertex index, uv index, material name), 0-based, relative indices resolved."""
+    """Mtllib names, UVs (T, 2), and every face corner's (vertex index, uv index, material),
+    0-based, as :func:`_obj_corners_lines` returns them; parsed by numpy per block of faces
+    for the common case of a large scan (one corner layout, no relative indices, no line
+    continuations), else by the line loop."""
+    data = text.encode()
+    if b"\\\n" in data or b"\t" in data:
+        return _obj_corners_lines(text)
+    libs: list[str] = []
+    uv_lines: list[bytes] = []
+    materials: list[str | None] = [None]
+    blocks: list[tuple[int, list[bytes]]] = [(0, [])]
+    n_v = 0
+    for line in data.split(b"\n"):
+        head = line[:2]
+        if head == b"f ":
+            blocks[-1][1].append(line[2:])
+        elif head == b"v ":
+            n_v += 1
+        elif head == b"vt":
+            uv_lines.append(line[3:])
+        elif line.startswith(b"usemtl"):
+            name = line[6:].decode(errors="replace").strip()
+            if name not in materials:
+                materials.append(name)
+            blocks.append((materials.index(name), []))
+        elif line.startswith(b"mtllib"):
+            libs.append(line[6:].decode(errors="replace").strip())
+    uvs = np.zeros((len(uv_lines), 2))
+    if uv_lines:
+        values = np.array(b" ".join(uv_lines).split(), dtype=np.float64)
+        if len(values) not in (2 * len(uv_lines), 3 * len(uv_lines)):
+            return _obj_corners_lines(text)
+        uvs = values.reshape(len(uv_lines), -1)[:, :2].copy()
+    cv, ct, cm = [], [], []
+    for index, lines in blocks:
+        if not lines:
+            continue
+        pairs = _corner_pairs(b" ".join(lines))
+        if pairs is None:  # relative indices or mixed corner layouts: the line loop
+            return _obj_corners_lines(text)
+        cv.append(pairs[:, 0] - 1)
+        ct.append(pairs[:, 1] - 1)
+        cm.append(np.full(len(pairs), index, dtype=np.int64))
+    corners = (np.stack([np.concatenate(cv), np.concatenate(ct), np.concatenate(cm)])
+               if cv else np.zeros((3, 0), dtype=np.int64))
+    return libs, uvs, corners, materials, n_v
+
+
+def _corner_pairs(faces: bytes) -> np.ndarray | None:
+    """(C, 2) vertex and UV index (1-based) of every corner of the face tokens when they all
+    share one ``v/vt`` or ``v/vt/vn`` layout, parsed in one numpy call; (0, 2) when none has a
+    UV (``v``, ``v//vn``); None otherwise (relative indices, mixed layouts)."""
+    if b"-" in faces:
+        return None
+    slashes = faces.count(b"/")
+    if not slashes or (b"//" in faces and faces.count(b"//") * 2 == slashes):
+        return np.zeros((0, 2), dtype=np.int64)
+    if b"//" in faces:
+        return None
+    per = faces.split(None, 1)[0].count(b"/") + 1
+    numbers = np.array(faces.replace(b"/", b" ").split(), dtype=np.int64)
+    if len(numbers) % per or slashes * per != len(numbers) * (per - 1):
+        return None
+    return numbers.reshape(-1, per)[:, :2]
+
+
+def _obj_corners_lines(text: str):
+    """One pass over the OBJ text, line by line: mtllib names, UVs (T, 2), and every face
+    corner's (vertex index, uv index, material name), 0-based, relative indices resolved."""
     libs: list[str] = []
     uvs: list[tuple[float, float]] = []
     corner_v: list[int] = []

@@ -39,10 +39,20 @@ def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def fit_errors(body: BodyModel, fit_pose: np.ndarray, fit_transl: np.ndarray,
                fit_betas: np.ndarray, true_pose: np.ndarray, true_transl: np.ndarray,
-               true_betas: np.ndarray) -> dict[str, float]:
+               true_betas: np.ndarray, world: tuple[float, np.ndarray] | None = None
+               ) -> dict[str, float]:
     """MPJPE (mm), rotation error (deg) and rest-body vertex error (mm) of N fitted frames
-    against the truth, all in one world (metres)."""
+    against the truth (metres).
+
+    Args:
+        world: (k, M) when the fit lives in another world than the truth, x_fit = k M x_true
+            (M a rotation); the fitted joints and rotations are mapped back before comparing.
+    """
     jf, rf = posed_joints_and_rotations(body, fit_pose, fit_betas, fit_transl)
+    if world is not None:
+        k, m = world
+        jf = jf @ np.asarray(m) / k  # rows: M^T x / k
+        rf = np.einsum("ij,nqjk->nqik", np.asarray(m).T, rf)
     jt, rt = posed_joints_and_rotations(body, true_pose, true_betas, true_transl)
     per_joint = np.linalg.norm(jf - jt, axis=-1)
     angles = rotation_angle_deg(rf, rt)

@@ -25,11 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
+from scanimate.export.animation import RigAnimation, axis_transform, write_pose_animation
+from scanimate.export.atlas import TextureAtlas
 from scanimate.export.glb import (
     ARRAY_BUFFER,
     ELEMENT_ARRAY_BUFFER,
     GlbBuilder,
-    axis_angle_to_quat,
     linear_to_srgb,
     srgb_to_linear,
 )
@@ -37,9 +38,9 @@ from scanimate.export.gltf_read import RiggedGlb, read_glb_mesh, read_rigged_glb
 from scanimate.mesh.normals import vertex_normals
 
 __all__ = [
-    "RiggedGlb", "linear_to_srgb", "read_glb_mesh", "read_rigged_glb", "renormalised_dense",
-    "same_topology", "srgb_to_linear", "top_weights", "write_animated_glb", "write_glb",
-    "write_rigged_glb",
+    "RigAnimation", "RiggedGlb", "linear_to_srgb", "read_glb_mesh", "read_rigged_glb",
+    "renormalised_dense", "same_topology", "srgb_to_linear", "top_weights",
+    "write_animated_glb", "write_glb", "write_rigged_glb",
 ]
 
 MeshTuple = tuple[np.ndarray, np.ndarray, "np.ndarray | None"]
@@ -76,13 +77,30 @@ def _material(builder: GlbBuilder) -> int:
     })
 
 
+def _textured_material(builder: GlbBuilder, png: bytes) -> int:
+    """A material like :func:`_material` whose base colour is an embedded PNG (sRGB)."""
+    image = builder.add("images", {"bufferView": builder.view(png), "mimeType": "image/png",
+                                   "name": "atlas"})
+    sampler = builder.add("samplers", {"magFilter": 9729, "minFilter": 9729,
+                                       "wrapS": 33071, "wrapT": 33071})  # linear, clamped
+    texture = builder.add("textures", {"source": image, "sampler": sampler})
+    return builder.add("materials", {
+        "name": "scanimate_atlas", "doubleSided": True,
+        "pbrMetallicRoughness": {"baseColorTexture": {"index": texture},
+                                 "metallicFactor": 0.0, "roughnessFactor": 0.9},
+    })
+
+
 def _primitive(builder: GlbBuilder, vertices, faces, colors, srgb: bool, material: int,
-               extra: dict | None = None) -> dict:
-    """A triangle primitive with POSITION, NORMAL, optional COLOR_0 and ``extra`` attributes."""
+               extra: dict | None = None, normals: np.ndarray | None = None) -> dict:
+    """A triangle primitive with POSITION, NORMAL (``normals`` or computed), optional COLOR_0
+    and ``extra`` attributes."""
+    if normals is None:
+        normals = _normals(vertices, faces)
     attributes = {
         "POSITION": builder.accessor(vertices.astype(np.float32), target=ARRAY_BUFFER,
                                      bounds=True),
-        "NORMAL": builder.accessor(_normals(vertices, faces), target=ARRAY_BUFFER),
+        "NORMAL": builder.accessor(np.asarray(normals, dtype=np.float32), target=ARRAY_BUFFER),
     }
     if colors is not None:
         stored = srgb_to_linear(colors) if srgb else colors
@@ -259,24 +277,36 @@ def write_rigged_glb(
     trans: np.ndarray | None = None,
     fps: float = 30.0,
     srgb: bool = True,
+    animations: Sequence[RigAnimation] = (),
+    up: str = "y",
+    scale: float = 1.0,
+    atlas: TextureAtlas | None = None,
 ) -> Path:
-    """A mesh skinned to a joint tree, optionally with one animation.
+    """A mesh skinned to a joint tree, optionally with animations.
 
     The rest pose is the given mesh; joint frames are aligned with the world at rest (as in
     :mod:`scanimate.body.lbs`), so joint j's node is translated by ``joints[j] -
     joints[parent]`` with no rotation and its inverse bind matrix is a translation by
     ``-joints[j]``. Posed, the file reproduces :func:`scanimate.body.lbs.lbs` with the top-4
-    renormalised weights (see :func:`renormalised_dense`).
+    renormalised weights (see :func:`renormalised_dense`), converted by ``M`` of
+    :func:`scanimate.export.animation.axis_transform` (``up``, ``scale``).
 
     Args:
-        vertices: (V, 3) rest-pose vertices, metres; faces: (F, 3); colors: (V, 3) or None.
+        vertices: (V, 3) rest-pose vertices, metres, y up; faces: (F, 3); colors: (V, 3) or None.
         weights: (V, J) skinning weights (J = 24 for SMPL).
         joints: (J, 3) rest joint positions; parents: (J,) parent index, -1 for the root,
             parents before children; joint_names: (J,) node names.
-        poses: (N, J*3) axis-angle per frame (radians, joint 0 = global orientation), or None.
+        poses: (N, J*3) axis-angle per frame (radians, joint 0 = global orientation), or None:
+            written as one animation named "pose" (before ``animations``).
         trans: (N, 3) root translation per frame (added in world space), or None.
-        fps: key frames per second of the animation.
+        fps: key frames per second of that animation.
         srgb: as in :func:`write_glb`.
+        animations: further named clips (names must be unique).
+        up: "y" (glTF's own convention, what Blender and three.js expect) or "z".
+        scale: length multiplier (100: centimetres).
+        atlas: a baked texture (:func:`scanimate.export.atlas.bake_atlas`): the mesh is written
+            with the atlas's split vertices, ``TEXCOORD_0`` and the image as base colour, and
+            without ``COLOR_0`` (glTF multiplies the two, which would darken the colours).
     """
     vertices, faces, colors = _check_mesh(vertices, faces, colors)
     joints = np.asarray(joints, dtype=np.float64).reshape(-1, 3)
@@ -289,6 +319,25 @@ def write_rigged_glb(
         raise ValueError(f"need {n_joints} parents and joint names")
     if any(p >= j for j, p in enumerate(parents)) or parents[0] != -1:
         raise ValueError("parents must list each joint after its parent, root first")
+    clips = list(animations)
+    if poses is not None:
+        clips.insert(0, RigAnimation("pose", poses, trans, fps))
+    names = [c.name for c in clips]
+    if len(set(names)) != len(names):
+        raise ValueError(f"animation names must be unique, got {names}")
+    M = axis_transform(up, scale)
+    R = M / float(scale)
+    normals = _normals(vertices, faces) @ R.T.astype(np.float32)
+    vertices, joints = vertices @ M.T, joints @ M.T
+    weights = np.asarray(weights, dtype=np.float64)
+    uvs = None
+    if atlas is not None:
+        if len(atlas.source) and atlas.source.max() >= len(vertices):
+            raise ValueError("the texture atlas was baked on another mesh")
+        vertices, normals, weights = (vertices[atlas.source], normals[atlas.source],
+                                      weights[atlas.source])
+        colors = None  # glTF multiplies COLOR_0 into the base colour: the texture alone
+        faces, uvs = atlas.faces, atlas.uvs
     order, values = top_weights(weights, 4)
     order[values == 0] = 0  # glTF: unused slots point at joint 0
     builder = GlbBuilder()
@@ -297,7 +346,12 @@ def write_rigged_glb(
                                      target=ARRAY_BUFFER),
         "WEIGHTS_0": builder.accessor(values.astype(np.float32), target=ARRAY_BUFFER),
     }
-    prim = _primitive(builder, vertices, faces, colors, srgb, _material(builder), extra)
+    if atlas is not None:
+        extra["TEXCOORD_0"] = builder.accessor(uvs.astype(np.float32), target=ARRAY_BUFFER)
+        material = _textured_material(builder, atlas.png())
+    else:
+        material = _material(builder)
+    prim = _primitive(builder, vertices, faces, colors, srgb, material, extra, normals)
     mesh = builder.add("meshes", {"name": "body", "primitives": [prim]})
     first_joint = len(builder.gltf["nodes"]) + 1
     mesh_node = builder.add("nodes", {"name": "body", "mesh": mesh, "skin": 0})
@@ -316,35 +370,7 @@ def write_rigged_glb(
         "inverseBindMatrices": builder.accessor(inverse_bind.astype(np.float32)),
     })
     builder.gltf["scenes"][0]["nodes"] += [mesh_node, first_joint]
-    if poses is not None:
-        _pose_animation(builder, poses, trans, joints, first_joint, fps)
+    builder.gltf["asset"]["extras"] = {"up": up, "scale": float(scale)}
+    for clip in clips:
+        write_pose_animation(builder, clip, joints, first_joint, R, float(scale))
     return builder.write(path)
-
-
-def _pose_animation(builder: GlbBuilder, poses, trans, joints, first_joint: int,
-                    fps: float) -> None:
-    """Rotation channels for every joint (and a root translation channel with ``trans``)."""
-    n_joints = len(joints)
-    poses = np.asarray(poses, dtype=np.float64).reshape(-1, n_joints, 3)
-    if fps <= 0:
-        raise ValueError(f"fps must be > 0, got {fps}")
-    quats = axis_angle_to_quat(poses)  # (N, J, 4)
-    # keep consecutive keys in one hemisphere so interpolation takes the short way
-    for k in range(1, len(quats)):
-        flip = (quats[k] * quats[k - 1]).sum(-1) < 0
-        quats[k, flip] *= -1
-    times = _times(builder, len(poses), fps)
-    samplers, channels = [], []
-    for j in range(n_joints):
-        samplers.append({"input": times, "interpolation": "LINEAR",
-                         "output": builder.accessor(quats[:, j].astype(np.float32))})
-        channels.append({"sampler": j, "target": {"node": first_joint + j, "path": "rotation"}})
-    if trans is not None:
-        trans = np.asarray(trans, dtype=np.float64).reshape(-1, 3)
-        if len(trans) != len(poses):
-            raise ValueError(f"{len(trans)} translations for {len(poses)} poses")
-        samplers.append({"input": times, "interpolation": "LINEAR",
-                         "output": builder.accessor((joints[0] + trans).astype(np.float32))})
-        channels.append({"sampler": n_joints,
-                         "target": {"node": first_joint, "path": "translation"}})
-    builder.add("animations", {"name": "pose", "samplers": samplers, "channels": channels})

@@ -37,8 +37,8 @@ class RiggedGlb:
         joint_names (J,), parents (J,) (-1 for the root), translations (J, 3) node offsets,
         rest_joints (J, 3) world joint positions at rest, inverse_bind (J, 4, 4) row-major;
         times (N,) seconds, rotations (N, J, 4) quaternions (x, y, z, w) and root_translation
-        (N, 3) (the root node's translation keys: rest root joint + trans) of the first
-        animation, or None where absent.
+        (N, 3) (the root node's translation keys: rest root joint + trans) of the chosen
+        animation, or None where absent; animation_names: the names of every animation.
     """
 
     vertices: np.ndarray
@@ -55,10 +55,12 @@ class RiggedGlb:
     times: np.ndarray | None = None
     rotations: np.ndarray | None = None
     root_translation: np.ndarray | None = None
+    animation_names: list[str] | None = None
 
 
-def read_rigged_glb(path: str | Path) -> RiggedGlb:
-    """Read the first skinned mesh, its skeleton and its first animation from a GLB."""
+def read_rigged_glb(path: str | Path, animation: int | str = 0) -> RiggedGlb:
+    """Read the first skinned mesh, its skeleton and one animation (index or name; the first
+    by default) from a GLB."""
     glb = read_glb(path)
     gltf = glb.gltf
     mesh_node = next(n for n in gltf["nodes"] if "skin" in n)
@@ -84,8 +86,15 @@ def read_rigged_glb(path: str | Path) -> RiggedGlb:
     out = RiggedGlb(vertices, faces, colors, indices, values, dense,
                     [gltf["nodes"][n].get("name", "") for n in node_ids], parents, translations,
                     rest, glb.accessor(skin["inverseBindMatrices"]).astype(np.float64))
-    if gltf.get("animations"):
-        animation = gltf["animations"][0]
+    animations = gltf.get("animations", [])
+    out.animation_names = [a.get("name", f"animation_{k}") for k, a in enumerate(animations)]
+    if animations:
+        if isinstance(animation, str):
+            if animation not in out.animation_names:
+                raise ValueError(f"no animation {animation!r}; the file has "
+                                 f"{', '.join(out.animation_names)}")
+            animation = out.animation_names.index(animation)
+        animation = animations[animation]
         rotations = np.tile([0.0, 0.0, 0.0, 1.0], (1, len(node_ids), 1))
         for channel in animation["channels"]:
             sampler = animation["samplers"][channel["sampler"]]

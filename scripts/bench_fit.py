@@ -1,0 +1,180 @@
+"""Body fitting against the truth: ``scanimate fit`` on subjects ``scanimate synth`` made.
+
+    python scripts/bench_fit.py [--rows default,skirt,pose_noise,mm_zup,shuffled]
+        [--work out/bench_fit] [--json out/bench_fit/fit.json] [--downstream]
+
+Rows (each fits the scans only; the true fits in the subject are never read by the fitter):
+
+* ``default``: the default subject (seed 0);
+* ``skirt``: ``--garments tshirt,skirt`` (seed 12), the formula skirt;
+* ``pose_noise``: the default subject written with ``--pose-noise 0.05`` (the noise is in the
+  written fits, which the fitter ignores: the row checks that it does);
+* ``mm_zup``: the default subject's scans rewritten in millimetres with z up;
+* ``shuffled``: the default subject's scans copied in a random order (names kept).
+
+Figures per row: MPJPE (mm, absolute, 24 joints), mean global joint rotation error (degrees),
+rest-body vertex error (mm), seconds for the first frame and per later frame (the fitter's own
+timings), and the rows' largest MPJPE difference from ``default`` (the input-variant figure).
+``--downstream`` also trains the fast preset on the fitted default subject and on the true
+fits, and scores both with ``scanimate eval`` (D_s2m, mm, interp and extrap). Synthetic
+subjects and fits are cached under ``--work``. Prints a table and writes JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from bench_common import report
+
+ROWS = ("default", "skirt", "pose_noise", "mm_zup", "shuffled")
+SYNTH = {"default": ["--preset", "default", "--seed", "0"],
+         "skirt": ["--preset", "default", "--seed", "12", "--garments", "tshirt,skirt"],
+         "pose_noise": ["--preset", "default", "--seed", "0", "--pose-noise", "0.05"]}
+SPLIT = ["--extrap", "twist,kick", "--every", "5"]
+
+
+def _cli(args: list[str]) -> None:
+    from scanimate.cli import main
+    from scanimate.errors import InputError
+
+    if main(args) != 0:
+        raise InputError(f"step failed: scanimate {' '.join(args[:2])}")
+
+
+def synthetic(work: Path, name: str) -> Path:
+    out = work / "synth" / name
+    if not (out / "subject.json").is_file():
+        if out.exists():
+            shutil.rmtree(out)
+        _cli(["synth", "--out", str(out), *SYNTH[name]])
+    return out
+
+
+def variant_scans(work: Path, row: str, source: Path) -> tuple[Path, tuple[float, np.ndarray]]:
+    """The folder of scans a row fits and how its files relate to the synthetic world."""
+    from scanimate.data.meshio import read_mesh, write_mesh
+    from scanimate.data.units import rotation_to_y_up
+
+    if row in SYNTH:
+        return source / "frames", (1.0, np.eye(3))
+    folder = work / "scans" / row
+    a = rotation_to_y_up("z").T if row == "mm_zup" else np.eye(3)
+    s = 1000.0 if row == "mm_zup" else 1.0
+    scans = sorted((source / "frames").glob("*.ply"))
+    if not folder.is_dir() or len(list(folder.glob("*.ply"))) != len(scans):
+        if folder.exists():
+            shutil.rmtree(folder)
+        folder.mkdir(parents=True)
+        order = np.random.default_rng(0).permutation(len(scans)) if row == "shuffled" else \
+            range(len(scans))
+        for k in order:
+            mesh = read_mesh(scans[k])
+            mesh.vertices = s * mesh.vertices @ a.T
+            write_mesh(folder / scans[k].name, mesh)
+    return folder, (s, a)
+
+
+def fit_row(work: Path, row: str, log) -> dict:
+    from scanimate.body import load_body_model
+    from scanimate.eval.fit_truth import fit_figures
+
+    source = synthetic(work, "default" if row in ("mm_zup", "shuffled") else row)
+    scans, transform = variant_scans(work, row, source)
+    out = work / "fits" / row
+    if not (out / "fit_report.json").is_file():
+        log(f"fitting {row} ...")
+        _cli(["fit", str(scans), "--out", str(out), "--quiet", "--force", *SPLIT])
+    rep = json.loads((out / "fit_report.json").read_text())
+    body = load_body_model(json.loads((source / "subject.json").read_text())["body_model"])
+    fig = fit_figures(body, out, source, transform)
+    per_frame = fig.pop("per_frame_mpjpe_mm")
+    secs = [f["seconds"] for f in rep["frames"]]
+    return {**{k: round(v, 3) for k, v in fig.items() if isinstance(v, float)},
+            "frames": fig["frames"], "rejected": len(rep["rejected"]),
+            "refitted": rep["summary"]["refitted"],
+            "seconds_first_frame": round(secs[0], 2),
+            "seconds_per_later_frame": round(float(np.mean(secs[1:])) if len(secs) > 1 else 0,
+                                             3),
+            "seconds_refine_per_frame": round(rep["seconds"]["refine"] / len(secs), 3),
+            "seconds_per_frame": round(rep["seconds"]["per_frame"], 3),
+            "units": rep["world"]["units"], "up": rep["world"]["up"],
+            "worst_frames": sorted(zip(per_frame, fig["ids"], strict=True))[-3:]}
+
+
+def downstream(work: Path, log) -> dict:
+    """D_s2m of the fast preset trained on the fitted default subject and on the true fits."""
+    from scanimate.eval.fit_truth import attach_ground_truth
+
+    source = synthetic(work, "default")
+    fitted = work / "fits" / "default"
+    attach_ground_truth(source, fitted)
+    out = {}
+    for name, subject in (("fitted", fitted), ("true", source)):
+        run = work / "runs" / name
+        metrics = work / "runs" / f"{name}.json"
+        if not metrics.is_file():
+            log(f"training on the {name} fits ...")
+            _cli(["train", str(subject), "--out", str(run), "--preset", "fast", "--quiet",
+                  *(["--resume"] if (run / "config.yaml").is_file() else [])])
+            _cli(["eval", str(run), "--data", str(subject), "--split", "both", "--json",
+                  str(metrics), "--frames", "4", "--res", "128"])
+        splits = json.loads(metrics.read_text())
+        splits = splits.get("splits", splits)
+        out[name] = {s: round(float(splits[s]["methods"]["ours"]["s2m_mm"]), 3)
+                     for s in ("interp", "extrap") if s in splits}
+    out["ratio"] = {s: round(out["fitted"][s] / out["true"][s], 3) for s in out["true"]}
+    return out
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rows", default=",".join(ROWS))
+    parser.add_argument("--work", type=Path, default=Path("out/bench_fit"))
+    parser.add_argument("--json", type=Path, default=Path("out/bench_fit/fit.json"))
+    parser.add_argument("--downstream", action="store_true")
+    args = parser.parse_args()
+    rows = [r.strip() for r in args.rows.split(",") if r.strip()]
+    unknown = set(rows) - set(ROWS)
+    if unknown:
+        print(f"bench_fit: error: unknown rows {sorted(unknown)}; rows: {', '.join(ROWS)}",
+              file=sys.stderr)
+        return 2
+
+    def measure(log) -> dict:
+        result = {"rows": {r: fit_row(args.work, r, log) for r in rows}}
+        if "default" in result["rows"]:
+            base = result["rows"]["default"]["mpjpe_mm"]
+            result["variant_spread_mm"] = round(max(
+                abs(v["mpjpe_mm"] - base) for k, v in result["rows"].items()
+                if k in ("mm_zup", "shuffled", "pose_noise", "default")), 3)
+        if args.downstream:
+            result["downstream_d_s2m_mm"] = downstream(args.work, log)
+        return result
+
+    def table(result: dict) -> str:
+        lines = ["| row | MPJPE mm | rotation deg | rest vertex mm | s first | s/later frame "
+                 "| refitted | rejected |", "|---|---|---|---|---|---|---|---|"]
+        for name, r in result["rows"].items():
+            lines.append(f"| {name} | {r['mpjpe_mm']:.1f} | {r['rotation_deg']:.1f} | "
+                         f"{r['rest_vertex_mm']:.1f} | {r['seconds_first_frame']:.1f} | "
+                         f"{r['seconds_per_frame']:.2f} | {r['refitted']} | {r['rejected']} |")
+        if "variant_spread_mm" in result:
+            lines.append(f"\ninput variants: MPJPE within {result['variant_spread_mm']:.2f} mm "
+                         "of the default row")
+        if "downstream_d_s2m_mm" in result:
+            d = result["downstream_d_s2m_mm"]
+            lines.append(f"downstream D_s2m (mm): fitted {d['fitted']}, true {d['true']}, "
+                         f"ratio {d['ratio']}")
+        return "\n".join(lines)
+
+    return report("bench_fit", measure, table, args.json)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
