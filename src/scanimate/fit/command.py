@@ -70,6 +70,11 @@ def apply_overrides(config, overrides: list[str]) -> None:
         if key not in kinds:
             raise InputError(f"unknown fit setting {key!r}; settings: {', '.join(kinds)}")
         kind = type(getattr(config, key))
+        if kind is bool:
+            if value.lower() not in ("true", "false", "1", "0"):
+                raise InputError(f"fit setting {key} needs true or false, got {value!r}")
+            setattr(config, key, value.lower() in ("true", "1"))
+            continue
         try:
             setattr(config, key, kind(value))
         except ValueError as exc:

@@ -207,8 +207,8 @@ def fit_scans(
             before = previous
         history.append(terms["uncovered"])
         states[f.id] = state
-        fits[f.id] = FrameFit(f, state.pose[0].numpy().astype(np.float64),
-                              state.transl[0].numpy().astype(np.float64),
+        fits[f.id] = FrameFit(f, state.pose[0].detach().cpu().numpy().astype(np.float64),
+                              state.transl[0].detach().cpu().numpy().astype(np.float64),
                               1000 * terms["outside"], 1000 * terms["median"],
                               time.perf_counter() - ts, reinit, target.floor)
         previous, previous_seq = state, f.seq
@@ -224,10 +224,11 @@ def fit_scans(
     pairs = [(k, k + 1) for k in range(len(order) - 1) if order[k].seq == order[k + 1].seq]
     pairs_t = torch.as_tensor(pairs, dtype=torch.int64).reshape(-1, 2)
     if options.solver.refine_iterations > 0:
-        terms = solver.refine(joint, [targets[i] for i in ids], pairs_t)
+        terms = solver.refine(joint, [targets[i] for i in ids], pairs_t,
+                              fit_shape=options.solver.refine_shape)
         for k, fid in enumerate(ids):
-            fits[fid].pose = joint.pose[k].numpy().astype(np.float64)
-            fits[fid].transl = joint.transl[k].numpy().astype(np.float64)
+            fits[fid].pose = joint.pose[k].detach().cpu().numpy().astype(np.float64)
+            fits[fid].transl = joint.transl[k].detach().cpu().numpy().astype(np.float64)
             fits[fid].outside_mm = 1000 * float(terms["outside"][k])
             fits[fid].median_mm = 1000 * float(terms["median"][k])
     t_refine = time.perf_counter() - t2
@@ -246,5 +247,5 @@ def fit_scans(
     seconds = {"read": t_read, "track": t_track, "refine": t_refine,
                "total": time.perf_counter() - t0,
                "per_frame": (t_track + t_refine) / max(len(order), 1)}
-    return FitResult(joint.betas[0].numpy().astype(np.float64), accepted, frames, rejected,
-                     world, detected, seconds, warnings)
+    betas_out = joint.betas[0].detach().cpu().numpy().astype(np.float64)
+    return FitResult(betas_out, accepted, frames, rejected, world, detected, seconds, warnings)

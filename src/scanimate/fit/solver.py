@@ -4,8 +4,8 @@
    facing +z, +x, -z and -x with the arms down, in A and in T; each is refined briefly (all of
    them in one batch) and the best by the data term is refined further.
 2. **Tracking**: each later frame of a sequence starts from the previous frame's fit.
-3. **Refinement**: every frame at once, the shape shared and free, with the temporal smoothness
-   of pose and translation between neighbouring frames of a sequence.
+3. **Refinement**: every frame at once, with the temporal smoothness of pose and translation
+   between neighbouring frames of a sequence (the shape held, unless ``refine_shape``).
 
 Everything is a :class:`FitState` of tensors optimised by Adam on :func:`energy`.
 """
@@ -35,7 +35,11 @@ class SolverConfig:
     init_refine_iterations: int = 150
     track_iterations: int = 35
     recover_iterations: int = 25
-    refine_iterations: int = 60
+    refine_iterations: int = 20
+    refine_shape: bool = False
+    """Whether the joint refinement also moves the shape. Off: the shape of the first frame's
+    fit is kept (refining it with every frame made it worse on the benchmark, see the notes:
+    poorly fitted frames pull it)."""
     lr: float = 0.02
     sigma_body: float = 0.03
     sigma_scan: float = 0.03
@@ -45,7 +49,7 @@ class SolverConfig:
     w_body: float = 1.0
     w_scan: float = 1.0
     w_limits: float = 1.0
-    w_pose_prior: float = 0.002
+    w_pose_prior: float = 0.02
     w_shape: float = 0.0005
     w_smooth_pose: float = 0.5
     w_smooth_transl: float = 20.0
