@@ -183,6 +183,17 @@ def format_table(results: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
+def skinning_truth_absent(subject_dir: Path) -> str | None:
+    """Why a subject has no skinning-weight ground truth, when its ``subject.json`` says so
+    (``gt.skinning_weights`` false, as a simulated-garment subject writes), else None."""
+    from scanimate.data.dataset import SubjectDataset
+
+    gt = SubjectDataset(subject_dir).meta.get("gt")
+    if isinstance(gt, dict) and gt.get("skinning_weights") is False:
+        return str(gt.get("note") or "the subject has no ground-truth skinning weights")
+    return None
+
+
 def load_gt(subject_dir: Path, ids: list[str]):
     """GT canonical mesh, weights and posed vertices of a synthetic subject (or None)."""
     from scanimate.data.dataset import SubjectDataset

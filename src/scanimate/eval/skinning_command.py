@@ -22,14 +22,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def evaluate_run(run_dir: Path, data: Path | None = None, frames: int | None = None) -> dict:
     """Load a run and its subject, and compute the skinning figures (on ``frames`` scans,
-    evenly spaced; all of them for None)."""
+    evenly spaced; all of them for None). A subject whose ``subject.json`` says it has no
+    skinning-weight ground truth (a simulated garment) gives ``{"run", "skipped": reason}``:
+    the figures are skipped, never computed against a stand-in."""
     if frames is not None and frames < 1:
         raise ConfigError("--frames must be >= 1")
-    from scanimate.eval.skinning import evaluate_skinning, load_gt
+    from scanimate.eval.skinning import evaluate_skinning, load_gt, skinning_truth_absent
     from scanimate.eval.surface import select_frames
     from scanimate.models.trained_run import TrainedRun
 
     run = TrainedRun.open(run_dir, data)
+    absent = skinning_truth_absent(run.subject_dir)
+    if absent is not None:
+        return {"run": str(run_dir), "skipped": absent}
     cfg = run.cfg
     subject = run.subject()
     space = run.canonical_space(subject)
@@ -62,6 +67,11 @@ def run(args: argparse.Namespace) -> int:
 
     res = evaluate_run(args.run, args.data, args.frames)
     public = {k: v for k, v in res.items() if not k.startswith("_")}
+    if "skipped" in public:
+        print(f"skinning figures skipped: {public['skipped']}")
+        if args.json:
+            atomic_write_json(args.json, public)
+        return 0
     print(format_table({"learned": public}))
     floor = public["canonicalisation"].get("gt_weights")
     if floor:

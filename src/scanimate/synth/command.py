@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from scanimate.synth.cloth.templates import CLOTH_GARMENTS
 from scanimate.synth.garments import GARMENTS
 from scanimate.synth.motions import PROCEDURAL
 
@@ -21,11 +22,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--out", required=True, metavar="DIR", help="subject directory to write")
     parser.add_argument("--preset", default="default", choices=sorted(PRESETS),
-                        help="recipe: 'default' (anny24, ~100 frames) or 'tiny' (small body, "
-                             "12 frames, for tests)")
+                        help="recipe: 'default' (anny24, ~100 frames), 'tiny' (small body, "
+                             "12 frames, for tests), or 'loose' (a Blender-simulated long "
+                             "dress; 'loose-skirt', 'loose-trousers': knee-length skirt, wide "
+                             "trousers; needs the optional bpy)")
     parser.add_argument("--seed", type=int, default=0, help="seed of shape, colours, noise")
     parser.add_argument("--garments", metavar="LIST",
-                        help=f"comma-separated, one top and one bottom from {', '.join(GARMENTS)}")
+                        help=f"comma-separated, one top and one bottom from {', '.join(GARMENTS)}"
+                             f"; or a simulated bottom from {', '.join(CLOTH_GARMENTS)}")
     parser.add_argument("--motions", metavar="LIST",
                         help="training motions NAME[:FRAMES],...: procedural "
                              f"({', '.join(PROCEDURAL)}), built-in clips (cmu_01_01, "
@@ -42,6 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="re-meshing resolution of the scans in mm (preset: 5, tiny 10)")
     parser.add_argument("--workers", type=int, metavar="N",
                         help="worker processes for the frames (preset: 2, tiny 1)")
+    parser.add_argument("--cloth-cache", metavar="DIR",
+                        help="cache of simulated garments (default ~/.cache/scanimate/cloth, "
+                             "or $SCANIMATE_CACHE/cloth)")
     parser.add_argument("--preview", action="store_true", help="also write DIR/preview.png")
     parser.add_argument("--force", action="store_true",
                         help="replace the layout in an existing non-empty DIR")
@@ -58,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     )
     start = time.perf_counter()
     out = synthesize_subject(args.out, preview=args.preview, force=args.force, progress=True,
-                             config=cfg)
+                             config=cfg, cloth_cache=args.cloth_cache)
     n_frames = sum(n for _, n in cfg.train + cfg.extrap)
     print(f"wrote {out} ({n_frames} frames, {', '.join(cfg.garments)}) "
           f"in {time.perf_counter() - start:.1f} s")

@@ -47,7 +47,9 @@ class FrameContext:
 
 @dataclass
 class FrameJob:
-    """One frame: its id, true pose and translation (metres), the written fit pose."""
+    """One frame: its id, true pose and translation (metres), the written fit pose, and for a
+    subject in a simulated garment that garment's (Vd, 3) world positions (metres), appended to
+    the posed body as the last vertices of the GT mesh."""
 
     id: str
     seq: str
@@ -57,12 +59,15 @@ class FrameJob:
     fit_pose: np.ndarray
     transforms: np.ndarray
     seed: int
+    cloth: np.ndarray | None = None
 
 
 def render_frame(ctx: FrameContext, job: FrameJob) -> dict:
     """Compute and write one frame (scan, fit, GT mesh); returns its scan statistics."""
     gt = posed_surface(ctx.model, ctx.canonical, job.transforms, job.pose[:3], ctx.root_joint,
                        job.transl)
+    if job.cloth is not None:
+        gt = np.concatenate([gt, job.cloth])
     rng = frame_rng(job.seed, job.seq, job.index, 0)
     verts, faces, cols = scan(gt, ctx.faces, ctx.colors, ctx.dense_faces, ctx.dense_matrix,
                               ctx.scanner, rng)

@@ -11,6 +11,12 @@
     <subject>/gt/weights.npy          (V, 24) float32 ground-truth skinning weights
     <subject>/gt/poses.npz            ids (N,), pose (N, 72) true poses, transl (N, 3)
 
+A subject in a simulated garment (:mod:`scanimate.synth.cloth`) has no ``gt/canonical.ply`` or
+``gt/weights.npy`` (free cloth has no skinning weights; ``subject.json``'s ``gt`` says so with
+``skinning_weights: false``), its ``gt/<id>.ply`` and ``gt/rest.ply`` are the clothed body
+followed by the garment, and ``subject.json`` has a ``cloth`` entry (solver, settings, seconds
+per solver frame per motion).
+
 Every mesh and translation is in the subject's ``units`` ("m" or "mm"); poses are radians.
 Every file is written atomically and deterministically (no timestamps; same inputs -> same
 bytes).

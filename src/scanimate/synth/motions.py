@@ -24,6 +24,8 @@ With bump(p) = (1 - cos 2 pi p) / 2 and w = 2 pi p cycles:
 * ``kick``: front kicks, left then right, 2.4 s: hip flexion 75 deg bump(s), knee
   70 deg sin(pi s)(1 - 0.7 bump(s)) for kick phase s, arms out 45 deg down.
 * ``bend``: forward bow, root tilt 35 deg bump(p) with the thighs kept vertical, spine 30 deg.
+* ``turn``: fast turns on the spot, root yaw 60 deg sin(w) over one cycle in 1.6 s (peak
+  ~4 rad/s), arms lowered 65 deg, spine2 following 10 deg: the cloth lags behind the body.
 * ``jacks``: jumping jacks without the jump, 2 cycles in 2.4 s: arms 75 deg down to 70 deg up,
   legs abducted 18 deg.
 
@@ -156,6 +158,13 @@ def _jacks(p: float) -> tuple[Pose, tuple]:
     return pose, ("y", 0.0)
 
 
+def _turn(p: float) -> tuple[Pose, tuple]:
+    w = 2.0 * np.pi * p
+    pose = _arms(65 * DEG)
+    pose["spine2"] = ("y", 10 * DEG * np.sin(w))
+    return pose, ("y", 60 * DEG * np.sin(w))
+
+
 PROCEDURAL: dict[str, tuple[float, Callable[[float], tuple[Pose, tuple]]]] = {
     "walk": (2.5, _walk),
     "squat": (2.5, _squat),
@@ -164,6 +173,7 @@ PROCEDURAL: dict[str, tuple[float, Callable[[float], tuple[Pose, tuple]]]] = {
     "kick": (2.4, _kick),
     "bend": (2.5, _bend),
     "jacks": (2.4, _jacks),
+    "turn": (1.6, _turn),
 }
 
 

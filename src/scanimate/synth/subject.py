@@ -27,6 +27,8 @@ from scanimate.body.skeleton import PARENTS, VITRUVIAN_HIP_DEGREES
 from scanimate.errors import ConfigError
 from scanimate.synth import layout as L
 from scanimate.synth import motions as M
+from scanimate.synth.cloth.simulate import ClothParams, default_cache_dir
+from scanimate.synth.cloth.templates import split_garments
 from scanimate.synth.clothed import ClothedBody, build_clothed
 from scanimate.synth.deform import deform_model, local_transforms
 from scanimate.synth.frames import FrameContext, FrameJob, bootstrapping, frame_rng, run_frames
@@ -56,6 +58,13 @@ PRESETS: dict[str, Preset] = {
     "tiny": Preset("tiny", "anny24-small", ("longsleeve", "shorts"),
                    (("walk", 5), ("arms", 5)), (("kick", 3),), cell_mm=10.0, workers=1),
 }
+LOOSE_TRAIN = (("walk", 16), ("jacks", 12), ("bend", 12))
+LOOSE_EXTRAP = (("kick", 12), ("turn", 10))  # kicks and fast turns: where cloth lags most
+for _name, _garments in (("loose", ("tshirt", "dress")),
+                         ("loose-skirt", ("tshirt", "cloth_skirt")),
+                         ("loose-trousers", ("tshirt", "wide_trousers"))):
+    # Blender-simulated garments (needs the optional bpy, see scanimate.synth.cloth)
+    PRESETS[_name] = Preset(_name, "anny24", _garments, LOOSE_TRAIN, LOOSE_EXTRAP, cell_mm=5.0)
 
 
 @dataclass(frozen=True)
@@ -74,6 +83,7 @@ class SynthConfig:
     interp_every: int = 5
     workers: int = 2
     scanner: ScannerConfig = field(default_factory=ScannerConfig)
+    cloth: ClothParams = field(default_factory=ClothParams)
 
     @property
     def scale(self) -> float:
@@ -116,6 +126,7 @@ def make_config(
     names = p.garments if garments is None else garments
     names = tuple(n.strip() for n in (names.split(",") if isinstance(names, str) else names)
                   if n.strip())
+    split_garments(names)  # one simulated garment at most, and no formula bottom with it
     train = p.train if motions is None else tuple(M.parse_motion_list(motions, p.train[0][1]))
     extrap = p.extrap if extrap_motions is None else tuple(
         M.parse_motion_list(extrap_motions, p.extrap[0][1]))
@@ -183,14 +194,15 @@ def frame_jobs(cfg: SynthConfig, clips, clothed: ClothedBody) -> list[FrameJob]:
     return jobs
 
 
-def subject_metadata(cfg: SynthConfig, out_dir: Path, betas, clothed, clips, split, stats) -> dict:
-    """The contents of ``subject.json``."""
+def subject_metadata(cfg: SynthConfig, out_dir: Path, betas, clothed, clips, split, stats,
+                     garment=None) -> dict:
+    """The contents of ``subject.json`` (``garment``: the simulated garment, if any)."""
     motions = {
         clip.name: {"frames": int(len(clip.poses)), "source": clip.source, "role": role,
                     "fps": round(float(clip.fps), 6), "source_frames": clip.frames.tolist()}
         for clip, role in clips
     }
-    return {
+    out = {
         "name": out_dir.resolve().name,
         "preset": cfg.preset,
         "scanimate_version": __version__,
@@ -214,6 +226,16 @@ def subject_metadata(cfg: SynthConfig, out_dir: Path, betas, clothed, clips, spl
                   "faces": L.summarise([s["faces"] for s in stats]),
                   "holes": L.summarise([s["holes"] for s in stats])},
     }
+    if garment is not None:
+        out["gt"] |= {
+            "vertices": clothed.num_vertices + len(garment.rest), "faces": int(
+                len(clothed.faces) + len(garment.faces)),
+            "canonical": None, "weights": None, "skinning_weights": False,
+            "note": "the simulated garment moves on its own: there are no ground-truth skinning "
+                    "weights and no canonical mesh; each gt/<id>.ply is the clothed body "
+                    f"({clothed.num_vertices} vertices) followed by the garment"}
+        out["cloth"] = garment.stats
+    return out
 
 
 def synthesize_subject(
@@ -231,11 +253,15 @@ def synthesize_subject(
     workers: int | None = None,
     progress: bool = False,
     config: SynthConfig | None = None,
+    cloth_cache: str | Path | None = None,
 ) -> Path:
     """Make one synthetic scanned subject with exact ground truth; returns ``out_dir``.
 
     Arguments as :func:`make_config` (or a ready ``config``); ``preview`` also writes
     ``preview.png``; ``force`` allows a non-empty ``out_dir`` (its layout is replaced).
+    A simulated garment (:data:`scanimate.synth.cloth.templates.CLOTH_GARMENTS`) is solved by
+    Blender in a separate process, once per motion, cached under ``cloth_cache`` (default
+    :func:`~scanimate.synth.cloth.simulate.default_cache_dir`).
 
     Raises:
         InputError: ``out_dir`` not empty without ``force``; bad motion files.
@@ -250,39 +276,67 @@ def synthesize_subject(
     L.check_output(out, force)  # refuse before any work; clear only once inputs are good
     body = load_body_model(cfg.body)
     betas = draw_betas(cfg.seed, body.num_betas, body.betas_std)
-    clothed = build_clothed(body, betas, cfg.garments, cfg.seed, cfg.subdivisions)
+    formula, cloth_name = split_garments(cfg.garments)
+    clothed = build_clothed(body, betas, formula, cfg.seed, cfg.subdivisions)
     clips = load_clips(cfg, body, clothed)
     jobs = frame_jobs(cfg, clips, clothed)
-    dense_faces, dense_matrix = dense_topology(clothed.faces, clothed.num_vertices,
-                                               clothed.edge_length, cfg.scanner)
-    ctx = FrameContext(deform_model(clothed), clothed.canonical_vertices, clothed.faces,
-                       clothed.colors, dense_faces, dense_matrix, clothed.rest_joints[0],
-                       betas, cfg.scanner, out, cfg.scale)
+    faces, colors, garment = clothed.faces, clothed.colors, None
+    if cloth_name is not None:
+        from scanimate.synth.cloth.dressing import simulate_garment
+
+        cache = default_cache_dir() if cloth_cache is None else Path(cloth_cache)
+        garment = simulate_garment(cloth_name, body, clothed, clips, cfg.seed, cfg.cloth, cache,
+                                   log=_progress_log if progress else None)
+        for job in jobs:
+            job.cloth = garment.positions[job.seq][job.index]
+        faces = np.concatenate([faces, garment.faces + clothed.num_vertices])
+        colors = np.concatenate([colors, garment.colors])
+    dense_faces, dense_matrix = dense_topology(faces, len(colors), clothed.edge_length,
+                                               cfg.scanner)
+    ctx = FrameContext(deform_model(clothed), clothed.canonical_vertices, faces, colors,
+                       dense_faces, dense_matrix, clothed.rest_joints[0], betas, cfg.scanner,
+                       out, cfg.scale)
     L.prepare_output(out, force)
-    write_static(out, cfg, body, betas, clothed, jobs)
+    write_static(out, cfg, body, betas, clothed, jobs, garment)
     stats = run_frames(ctx, jobs, cfg.workers, progress)
     split = L.split_ids([(c.name, len(c.poses)) for c, r in clips if r == "train"],
                         [(c.name, len(c.poses)) for c, r in clips if r == "extrap"],
                         cfg.interp_every)
     atomic_write_json(out / "subject.json",
-                      subject_metadata(cfg, out, betas, clothed, clips, split, stats))
+                      subject_metadata(cfg, out, betas, clothed, clips, split, stats, garment))
     if preview:
-        L.write_preview(out, [j.id for j in jobs], clothed)
+        L.write_preview(out, [j.id for j in jobs], clothed if garment is None else None)
     return out
 
 
-def write_static(out: Path, cfg: SynthConfig, body, betas, clothed: ClothedBody, jobs) -> None:
-    """minimal_body.ply, gt/rest.ply, gt/canonical.ply, gt/weights.npy, gt/poses.npz."""
+def _progress_log(line: str) -> None:
+    import sys
+
+    sys.stderr.write(line + "\n")
+    sys.stderr.flush()
+
+
+def write_static(out: Path, cfg: SynthConfig, body, betas, clothed: ClothedBody, jobs,
+                 garment=None) -> None:
+    """minimal_body.ply, gt/rest.ply, gt/canonical.ply, gt/weights.npy, gt/poses.npz; with a
+    simulated ``garment`` gt/rest.ply holds it too (its rest template) and there is no
+    canonical mesh or weights file (free cloth has no skinning weights)."""
     from scanimate.utils.io import atomic_save_npz
 
     v_shaped, _ = body.shape(np.asarray(betas), dtype=torch.float64)
     s = cfg.scale
     L.write_mesh_scaled(out / "minimal_body.ply", v_shaped[0].numpy(), body.faces, None, s)
-    L.write_mesh_scaled(out / "gt" / "rest.ply", clothed.rest_vertices, clothed.faces,
-                        clothed.colors, s)
-    L.write_mesh_scaled(out / "gt" / "canonical.ply", clothed.canonical_vertices,
-                        clothed.faces, clothed.colors, s)
-    L.save_npy(out / "gt" / "weights.npy", clothed.weights.astype(np.float32))
+    if garment is not None:
+        L.write_mesh_scaled(out / "gt" / "rest.ply",
+                            np.concatenate([clothed.rest_vertices, garment.rest]),
+                            np.concatenate([clothed.faces, garment.faces + clothed.num_vertices]),
+                            np.concatenate([clothed.colors, garment.colors]), s)
+    else:
+        L.write_mesh_scaled(out / "gt" / "rest.ply", clothed.rest_vertices, clothed.faces,
+                            clothed.colors, s)
+        L.write_mesh_scaled(out / "gt" / "canonical.ply", clothed.canonical_vertices,
+                            clothed.faces, clothed.colors, s)
+        L.save_npy(out / "gt" / "weights.npy", clothed.weights.astype(np.float32))
     atomic_save_npz(out / "gt" / "poses.npz", ids=np.array([j.id for j in jobs]),
                     pose=np.stack([j.pose for j in jobs]),
                     transl=np.stack([j.transl for j in jobs]) * s)
