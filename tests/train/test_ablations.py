@@ -78,7 +78,9 @@ def test_inverse_mode_pose_regresses_the_code_from_the_pose(body_subject):
     assert not any("latents" in k for k in keys) and any("pose_encoder" in k for k in keys)
     pose = torch.stack([scans[0].pose, scans[0].pose, scans[1].pose])
     codes = model.codes(torch.tensor([0, 1, 2]), pose)  # the indices are not read
-    assert torch.equal(codes[0], codes[1]) and not torch.equal(codes[0], codes[2])
+    # one pose, one code (to rounding: batched kernels may round rows differently)
+    assert torch.allclose(codes[0], codes[1], atol=1e-6)
+    assert (codes[0] - codes[2]).abs().max() > 1e-3
     before = model.inverse_net.pose_encoder.weight.detach().clone()
     _train(model, scans, "pretrain", cfg)
     assert not torch.equal(before, model.inverse_net.pose_encoder.weight)
