@@ -121,3 +121,10 @@ def test_solver_pins_falls_collides_and_caches(tmp_path):
     again = S.run_solver(inputs, tmp_path)
     assert again["cached"]
     np.testing.assert_array_equal(again["positions"], pos)
+
+
+def test_missing_bpy_is_one_config_error(tmp_path, monkeypatch):
+    monkeypatch.setattr(S, "blender_python", lambda: None)
+    with pytest.raises(ConfigError, match="need Blender's bpy"):
+        S.run_solver({"x": np.zeros(3)}, tmp_path / "cache")
+    assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").iterdir())
