@@ -37,9 +37,7 @@ def fitted(scans, tmp_path_factory):
     return out
 
 
-def _errors(small_body, subject, poses, transl, world=None):
-    ds = SubjectDataset(subject, split="all") if False else None
-    del ds
+def _errors(small_body, subject, poses, transl):
     fits = [np.load(subject / "frames" / f"walk_{i:04d}.npz") for i in range(FRAMES)]
     pose = np.stack([f["pose"] for f in fits])
     tr = np.stack([f["transl"] for f in fits])

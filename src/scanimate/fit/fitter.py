@@ -142,15 +142,14 @@ def fit_scans(
     """
     t0 = time.perf_counter()
     files = find_scans(folder)
-    first = read_scan(files[0].path)
     picks = sorted({0, *np.linspace(0, len(files) - 1, min(len(files), 5)).round().astype(int)})
-    votes = [first] + [read_scan(files[k].path) for k in picks[1:]]
-    world, detected = resolve_world(votes, options.units, options.up)
+    voters = {int(k): read_scan(files[k].path) for k in picks}  # read once, used below too
+    world, detected = resolve_world(list(voters.values()), options.units, options.up)
     frames: dict[str, Frame] = {}
     rejected: list[dict] = []
     warnings: list[str] = []
     for k, f in enumerate(files):
-        mesh = first if k == 0 else read_scan(f.path)
+        mesh = voters.pop(k) if k in voters else read_scan(f.path)
         if options.units == "auto" and k:
             from scanimate.data.units import detect_units
 
