@@ -61,10 +61,14 @@ class StepTimer:
     """An ``on_step`` callback recording the time after each iteration; stops the loop after
     ``iters + 1`` iterations."""
 
-    def __init__(self, iters: int, device: torch.device):
+    def __init__(self, iters: int, device: torch.device, profile: Path | None = None,
+                 name: str = ""):
         self.iters = iters
         self.device = device
+        self.profile = profile
+        self.name = name
         self.stamps: list[float] = []
+        self._profiler = None
 
     def __call__(self, iteration: int, total: int, losses: dict) -> None:
         if self.device.type == "cuda":
@@ -72,13 +76,22 @@ class StepTimer:
         self.stamps.append(time.perf_counter())
         if len(self.stamps) >= self.iters + 1:
             raise _Done
+        if len(self.stamps) == 1 and self.profile is not None:
+            self._profiler = _start_profiler(self.device)
 
     def run(self, fn) -> dict:
-        """Run ``fn(on_step)`` until stopped; seconds per iteration of iterations 2..N+1."""
+        """Run ``fn(on_step)`` until stopped; seconds per iteration of iterations 2..N+1.
+        With ``profile``, iterations 2..N+1 run under ``torch.profiler`` (which slows them)
+        and its table of operators is written to ``profile/<name>.txt``."""
         try:
             fn(self)
         except _Done:
             pass
+        finally:
+            if self._profiler is not None:
+                self._profiler.__exit__(None, None, None)
+                _write_profile(self._profiler, self.profile, self.name, self.iters)
+                self._profiler = None
         if len(self.stamps) < self.iters + 1:
             raise RuntimeError(f"the loop ran {len(self.stamps)} iterations, "
                                f"{self.iters + 1} needed")
@@ -87,13 +100,35 @@ class StepTimer:
                 "iterations_timed": timed}
 
 
+def _start_profiler(device: torch.device):
+    from torch.profiler import ProfilerActivity, profile
+
+    activities = [ProfilerActivity.CPU]
+    if device.type == "cuda":
+        activities.append(ProfilerActivity.CUDA)
+    prof = profile(activities=activities)
+    prof.__enter__()
+    return prof
+
+
+def _write_profile(prof, folder: Path, name: str, iters: int) -> None:
+    """The operators by their own time (CPU, and CUDA when present), summed over ``iters``
+    iterations, to ``folder/<name>.txt``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    sort = "self_cuda_time_total" if any(e.device_type.name == "CUDA"
+                                         for e in prof.events()) else "self_cpu_time_total"
+    table = prof.key_averages().table(sort_by=sort, row_limit=40)
+    (folder / f"{name}.txt").write_text(f"{name}: {iters} iterations under torch.profiler\n"
+                                        f"{table}\n")
+
+
 def _stage_entry(timing: dict, total: int) -> dict:
     return {**timing, "total_iterations": int(total),
             "projected_s": timing["s_per_it"] * int(total)}
 
 
 def bench(subject_dir: Path, preset: str, overrides: list[str], iters: int,
-          device_name: str | None, log=print) -> dict:
+          device_name: str | None, log=print, profile: Path | None = None) -> dict:
     """Time every stage (see the module docstring); returns the JSON-ready result."""
     from scanimate.config import load_config
     from scanimate.models.trained_run import TrainedRun
@@ -107,7 +142,7 @@ def bench(subject_dir: Path, preset: str, overrides: list[str], iters: int,
     )
     from scanimate.train.skinning import stage_iterations, train_stage
     from scanimate.train.texture import train_texture
-    from scanimate.utils.device import resolve_device
+    from scanimate.utils.device import resolve_device, resolve_precision
 
     if iters < 1:
         raise ValueError("--iters must be >= 1")
@@ -116,6 +151,7 @@ def bench(subject_dir: Path, preset: str, overrides: list[str], iters: int,
         cfg.device = device_name
     cfg.subject = str(Path(subject_dir).resolve())
     device = resolve_device(cfg.device)
+    precision = resolve_precision(cfg.precision, device)
     if device.type == "cuda":
         torch.cuda.reset_peak_memory_stats(device)
     needed = iters + 1
@@ -140,9 +176,10 @@ def bench(subject_dir: Path, preset: str, overrides: list[str], iters: int,
                 timed_cfg = replace(skin_cfg, **{name: replace(
                     stage_cfg, epochs=math.ceil(needed / per_epoch))})
             log(f"timing skinning/{name} ({needed} iterations) ...")
-            timing = StepTimer(iters, device).run(
+            timing = StepTimer(iters, device, profile, name).run(
                 lambda on_step, name=name, c=timed_cfg, s=s_idx: train_stage(
-                    skin, posed, name, c, seed=cfg.seed + s, on_step=on_step))
+                    skin, posed, name, c, seed=cfg.seed + s, on_step=on_step,
+                    precision=precision))
             stages[name] = _stage_entry(timing, total)
 
         log("canonicalising the scans (not timed) ...")
@@ -159,9 +196,10 @@ def bench(subject_dir: Path, preset: str, overrides: list[str], iters: int,
         geo_total = max(1, cfg.geometry.iterations)
         geo_cfg = replace(cfg.geometry, iterations=max(geo_total, needed))
         log(f"timing geometry ({needed} iterations) ...")
-        timing = StepTimer(iters, device).run(
+        timing = StepTimer(iters, device, profile, "geometry").run(
             lambda on_step: train_geometry(geometry, skin.forward_net, geo_scans, body, geo_cfg,
-                                           seed=cfg.seed + 2, on_step=on_step))
+                                           seed=cfg.seed + 2, on_step=on_step,
+                                           precision=precision))
         stages["geometry"] = _stage_entry(timing, geo_total)
 
         if all(s.corner_colors is None for s in scans):
@@ -174,14 +212,16 @@ def bench(subject_dir: Path, preset: str, overrides: list[str], iters: int,
             tex_total = max(1, cfg.texture.iterations)
             tex_cfg = replace(cfg.texture, iterations=max(tex_total, needed))
             log(f"timing texture ({needed} iterations) ...")
-            timing = StepTimer(iters, device).run(
+            timing = StepTimer(iters, device, profile, "texture").run(
                 lambda on_step: train_texture(texture, geometry, skin.forward_net, scans,
-                                              tex_cfg, seed=cfg.seed + 3, on_step=on_step))
+                                              tex_cfg, seed=cfg.seed + 3, on_step=on_step,
+                                              precision=precision))
             stages["texture"] = _stage_entry(timing, tex_total)
         frames = len(posed)
     peak_cuda = (torch.cuda.max_memory_allocated(device) / 2**20 if device.type == "cuda"
                  else None)
     return {"stages": stages, "device": str(device), "preset": preset,
+            "precision": "float32" if precision is None else str(precision).split(".")[-1],
             "overrides": list(overrides), "subject": cfg.subject, "frames": frames,
             "iters": iters, "peak_rss_mb": peak_rss_mb(), "peak_cuda_mb": peak_cuda}
 
@@ -195,6 +235,7 @@ def format_table(result: dict) -> str:
     head = (f"{'stage':<10} {'ms/it':>10} {'timed':>6} {'total its':>10} {'projected s':>12} "
             f"{'h:mm:ss':>9}")
     lines = [f"device {result['device']}, preset {result['preset']}, "
+             f"precision {result.get('precision', 'float32')}, "
              f"{result['frames']} frames, overrides: {' '.join(result['overrides']) or '-'}",
              head, "-" * len(head)]
     total = 0.0
@@ -222,6 +263,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="auto (CUDA when present), cpu, cuda:N (default: the config's)")
     parser.add_argument("--iters", type=int, default=10, help="timed iterations per stage")
     parser.add_argument("--json", type=Path, default=None, help="write the result here")
+    parser.add_argument("--profile", type=Path, default=None, metavar="DIR",
+                        help="run the timed iterations under torch.profiler (slower) and write "
+                             "each stage's operator table to DIR/<stage>.txt")
     parser.add_argument("overrides", nargs="*", metavar="key=value",
                         help="config overrides, as for `scanimate train`")
     args = parser.parse_args(argv)
@@ -234,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"subject directory not found: {args.subject}")
     return report("bench_train",
                   lambda log: bench(args.subject, args.preset, args.overrides, args.iters,
-                                    args.device, log=log),
+                                    args.device, log=log, profile=args.profile),
                   format_table, args.json)
 
 

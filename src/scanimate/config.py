@@ -258,6 +258,11 @@ class RunConfig:
     seed: int = 0
     device: str = "auto"
     """"auto" (CUDA when available), "cpu" or "cuda[:N]"."""
+    precision: str = "auto"
+    """Matrix products of the nets while training: "float32", "bf16" (bfloat16 under
+    ``torch.autocast``; weights, optimiser, skinning and losses stay float32) or "auto" (bf16
+    on a CUDA GPU that supports it and on a CPU with AMX tiles, float32 elsewhere). Inference
+    is float32."""
     subject: str = ""
     """The subject directory the run was trained on (filled by ``scanimate train``)."""
     body_path: str = ""

@@ -161,7 +161,7 @@ def test_atomic_write_failure_leaves_destination(tmp_path, monkeypatch):
     write_mesh(dest, sphere_mesh(colors=False))
     before = dest.read_bytes()
 
-    def half_then_crash(handle, mesh, binary):
+    def half_then_crash(handle, mesh, binary, positions="double"):
         handle.write(b"ply\nformat binary_little_endian 1.0\n")
         raise RuntimeError("disk on fire")
 
@@ -174,6 +174,23 @@ def test_atomic_write_failure_leaves_destination(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError):
         write_mesh(tmp_path / "new.ply", sphere_mesh())
     assert sorted(os.listdir(tmp_path)) == ["scan.ply"]
+
+
+def test_float_positions_halve_the_vertex_bytes(tmp_path):
+    mesh = sphere_mesh()
+    write_mesh(tmp_path / "d.ply", mesh)
+    write_mesh(tmp_path / "f.ply", mesh, positions="float")
+    write_mesh(tmp_path / "fa.ply", mesh, binary=False, positions="float")
+    header = (tmp_path / "f.ply").read_bytes().split(b"end_header")[0]
+    assert b"property float x" in header and b"double" not in header
+    saved = (tmp_path / "d.ply").stat().st_size - (tmp_path / "f.ply").stat().st_size
+    assert saved == 12 * mesh.n_vertices + 3  # and "double" -> "float" in three header lines
+    for name in ("f.ply", "fa.ply"):
+        back = read_mesh(tmp_path / name)
+        assert np.array_equal(back.vertices, mesh.vertices.astype(np.float32))
+        assert np.array_equal(back.faces, mesh.faces)
+    with pytest.raises(ValueError, match="positions"):
+        write_mesh(tmp_path / "x.ply", mesh, positions="half")
 
 
 def test_atomic_helpers(tmp_path):

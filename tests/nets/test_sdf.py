@@ -155,3 +155,61 @@ def test_small_net_fits_a_sphere(one_thread):
     near = target.abs() < 0.05
     _, grad = net.gradient(x[:, near[0]], create_graph=False)
     assert ((grad.norm(dim=-1) - 1).abs().mean()) < 0.1
+
+
+PAPER_LIKE = SDFNetConfig(widths=(48, 48, 40, 48), skip_layer=3, skip_reduce=True, num_freqs=3,
+                          cond_dim=5)
+
+
+@pytest.mark.parametrize("cfg", [PAPER_LIKE, SMALL,
+                                 SDFNetConfig(widths=(32, 32), skip_layer=None, num_freqs=2,
+                                              cond_dim=0, use_weight_norm=False)])
+def test_value_and_gradient_is_forward_and_autograd(cfg):
+    """The explicit reverse pass gives forward's values, autograd's gradient, and the same
+    weight gradients of an eikonal + normal loss as double backpropagation."""
+    torch.manual_seed(3)
+    net = SDFNet(cfg).double()
+    with torch.no_grad():  # away from the sphere init, so every weight matters
+        for p in net.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    x = _points(40, 5).double()
+    cond = torch.randn(1, 40, cfg.cond_dim, dtype=torch.float64) if cfg.cond_dim else None
+    target = torch.nn.functional.normalize(torch.randn(1, 40, 3, dtype=torch.float64), dim=-1)
+
+    def loss_of(grad):
+        return ((grad.norm(dim=-1) - 1) ** 2).mean() + (grad - target).norm(dim=-1).mean()
+
+    sdf, feature = net(x, cond)
+    sdf_ref, grad_ref = net.gradient(x, cond)
+    loss_of(grad_ref).backward()
+    def grads():  # the last bias does not move the gradient: no grad there
+        return [torch.zeros_like(p) if p.grad is None else p.grad.clone()
+                for p in net.parameters()]
+
+    want = grads()
+    net.zero_grad()
+    sdf_e, feature_e, grad_e = net.value_and_gradient(x, cond)
+    loss_of(grad_e).backward()
+    got = grads()
+    assert torch.allclose(sdf_e, sdf, atol=1e-12) and torch.allclose(feature_e, feature)
+    assert torch.allclose(grad_e, grad_ref, atol=1e-12)
+    # softplus turns linear where beta z > 20 (slope exactly 1, sigmoid's 1 - 2e-9)
+    assert all(torch.allclose(g, w, atol=1e-7) for g, w in zip(got, want, strict=True))
+
+
+def test_value_and_gradient_in_bfloat16_is_close_and_float32():
+    from scanimate.nets.mlp import matmul_precision
+
+    torch.manual_seed(0)
+    net = SDFNet(PAPER_LIKE)
+    x = _points(500, 1)
+    cond = torch.randn(1, 500, PAPER_LIKE.cond_dim)
+    sdf, _, grad = net.value_and_gradient(x, cond)
+    with matmul_precision(torch.bfloat16):
+        sdf_b, feature_b, grad_b = net.value_and_gradient(x, cond)
+        sdf_f, _ = net(x, cond)
+    assert sdf_b.dtype == grad_b.dtype == feature_b.dtype == sdf_f.dtype == torch.float32
+    assert not torch.equal(grad_b, grad)  # the reduced precision was used
+    assert (sdf_b - sdf).abs().max() < 0.02 and (sdf_f - sdf).abs().max() < 0.02
+    rel = ((grad_b - grad).norm(dim=-1) / grad.norm(dim=-1)).mean()
+    assert rel < 0.02

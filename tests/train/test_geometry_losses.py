@@ -10,6 +10,7 @@ from torch import nn
 
 from scanimate.config import GeometryConfig, SDFNetConfig
 from scanimate.models.geometry import GeometryModel
+from scanimate.nets.sdf import spatial_gradient
 from scanimate.train.geometry import geometry_losses, total_geometry_loss
 from tests.analytic import OneHotWeights
 
@@ -27,6 +28,11 @@ class ScaledSphere(nn.Module):
 
     def forward(self, x_n, cond=None):
         return (self.k * (x_n.norm(dim=-1) - self.r_n))[..., None], x_n
+
+    def value_and_gradient(self, x_n, cond=None):
+        """As :meth:`SDFNet.value_and_gradient` (what the training losses read); by autograd."""
+        f, grad = spatial_gradient(lambda p: self.forward(p)[0], x_n)
+        return f, x_n, grad
 
 
 def _model(k: float) -> GeometryModel:

@@ -684,25 +684,30 @@ def _merge_duplicates(mesh: Mesh) -> Mesh:
 # ---------------------------------------------------------------------------------------- write
 
 
-def write_mesh(path: str | Path, mesh: Mesh, binary: bool = True) -> None:
+def write_mesh(path: str | Path, mesh: Mesh, binary: bool = True,
+               positions: str = "double") -> None:
     """Write ``mesh`` to a ``.ply`` (binary little-endian by default, or ascii) or ``.obj`` file.
 
-    Positions are written as doubles in PLY (exact round trip), colours as uint8 RGB, normals
-    as floats. The write is atomic: on failure the destination is left untouched.
+    Positions are written as doubles in PLY (exact round trip) unless ``positions="float"``
+    (float32: half the bytes, rounding below a micrometre on a body), colours as uint8 RGB,
+    normals as floats. The write is atomic: on failure the destination is left untouched.
 
     Args:
         path: destination; the suffix picks the format. Missing parent folders are created.
         mesh: the mesh to write.
         binary: PLY only: binary (True) or ascii (False).
+        positions: PLY only: "double" or "float".
 
     Raises:
         InputError: unsupported suffix.
     """
     path = Path(path)
     suffix = path.suffix.lower()
+    if positions not in ("double", "float"):
+        raise ValueError(f"positions must be 'double' or 'float', got {positions!r}")
     if suffix == ".ply":
         with atomic_write(path, "wb") as handle:
-            _write_ply(handle, mesh, binary)
+            _write_ply(handle, mesh, binary, positions)
     elif suffix == ".obj":
         with atomic_write(path, "w", newline="\n") as handle:
             _write_obj(handle, mesh)
@@ -710,8 +715,9 @@ def write_mesh(path: str | Path, mesh: Mesh, binary: bool = True) -> None:
         raise InputError(f"cannot write mesh format {suffix or '(none)'!r}; use .ply or .obj", path)
 
 
-def _write_ply(handle, mesh: Mesh, binary: bool) -> None:
-    groups = [("double", "<f8", "%.17g", ("x", "y", "z"), mesh.vertices)]
+def _write_ply(handle, mesh: Mesh, binary: bool, positions: str = "double") -> None:
+    groups = [("double", "<f8", "%.17g", ("x", "y", "z"), mesh.vertices) if positions == "double"
+              else ("float", "<f4", "%.9g", ("x", "y", "z"), mesh.vertices)]
     if mesh.normals is not None:
         groups.append(("float", "<f4", "%.9g", ("nx", "ny", "nz"), mesh.normals))
     if mesh.colors is not None:

@@ -81,7 +81,7 @@ def write_subject(out: Path, result: FitResult, body: BodyModel, split: dict[str
         (tmp / "frames").mkdir()
         for fit in result.fits:
             frame = result.frames[fit.file.id]
-            write_mesh(tmp / "frames" / f"{fit.file.id}.ply", frame.mesh)
+            write_mesh(tmp / "frames" / f"{fit.file.id}.ply", frame.mesh, positions="float")
             atomic_save_npz(tmp / "frames" / f"{fit.file.id}.npz",
                             pose=fit.pose.reshape(72), transl=fit.transl.reshape(3),
                             betas=result.betas.reshape(-1))

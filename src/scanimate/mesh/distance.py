@@ -64,11 +64,17 @@ class MeshDistance:
 
     def __call__(self, points: Tensor) -> Tensor:
         """(..., 3) points -> (...) signed distances, differentiable in ``points``."""
+        return self.value_and_direction(points)[0]
+
+    def value_and_direction(self, points: Tensor) -> tuple[Tensor, Tensor]:
+        """(..., 3) points -> (...) signed distances (differentiable in ``points``, as
+        :meth:`__call__`) and (..., 3) their gradient, the unit directions ``n`` (constant)."""
         flat = points.reshape(-1, 3)
         c, n = self.closest(flat.detach().cpu().numpy())
         c = torch.as_tensor(c, dtype=points.dtype, device=points.device)
         n = torch.as_tensor(n, dtype=points.dtype, device=points.device)
-        return ((flat - c) * n).sum(-1).reshape(points.shape[:-1])
+        d = ((flat - c) * n).sum(-1)
+        return d.reshape(points.shape[:-1]), n.reshape(points.shape)
 
 
 def barycentric(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:

@@ -72,9 +72,21 @@ class GeometryModel(nn.Module):
 
     def normalized_gradient(self, x_n: Tensor, cond: Tensor, create_graph: bool = True
                             ) -> tuple[Tensor, Tensor]:
-        """f (B, N, 1) and df/dx_n (B, N, 3) in normalised units, ``cond`` held fixed."""
-        return spatial_gradient(lambda p: self.normalized_sdf(p, cond)[0], x_n.detach(),
-                                create_graph)
+        """f (B, N, 1) and df/dx_n (B, N, 3) in normalised units, ``cond`` held fixed.
+
+        With ``create_graph`` (training: the eikonal and normal terms) the net's gradient is
+        its explicit reverse pass (:meth:`SDFNet.value_and_gradient`), differentiable in the
+        weights; the body prior adds its distance and that distance's gradient, the unit
+        direction from the closest body point (constant in the weights)."""
+        if not create_graph:
+            return spatial_gradient(lambda p: self.normalized_sdf(p, cond)[0], x_n.detach(),
+                                    create_graph)
+        f, _, grad = self.sdf_net.value_and_gradient(x_n.detach(), cond)
+        if self.body_distance is not None:
+            d, direction = self.body_distance.value_and_direction(self.centre + self.scale * x_n)
+            f = f + d[..., None] / self.scale
+            grad = grad + direction
+        return f, grad
 
     def condition(self, x: Tensor, features: Tensor, forward_net: nn.Module) -> Tensor:
         """(B, N, 92) pose encoding of canonical points (B, N, 3) for (B, 23, 4) features."""

@@ -64,3 +64,17 @@ class PositionalEncoding(nn.Module):
         parts = [torch.sin(scaled), torch.cos(scaled)]
         enc = torch.stack(parts, dim=-2).flatten(-3)  # (..., L*2*D)
         return torch.cat([x, enc], dim=-1) if self.include_input else enc
+
+    def backward_to_input(self, x: Tensor, grad_out: Tensor) -> Tensor:
+        """The chain rule through the encoding: d(loss)/dx (..., D) from d(loss)/d(gamma(x))
+        ``grad_out`` (..., out_dim), at the (..., D) inputs ``x``; differentiable."""
+        d = self.in_dim
+        x = x.to(grad_out.dtype)
+        scaled = x[..., None, :] * self.freqs[:, None]  # (..., L, D)
+        if self.include_input:
+            grad_x, grad_out = grad_out[..., :d], grad_out[..., d:]
+        else:
+            grad_x = torch.zeros_like(x)
+        g = grad_out.unflatten(-1, (self.num_freqs, 2, d))  # (..., L, sin|cos, D)
+        per_octave = g[..., 0, :] * torch.cos(scaled) - g[..., 1, :] * torch.sin(scaled)
+        return grad_x + (per_octave * self.freqs[:, None]).sum(-2)

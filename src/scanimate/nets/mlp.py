@@ -2,10 +2,43 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import contextlib
+import contextvars
+from collections.abc import Callable, Iterator, Sequence
 
 import torch
 from torch import Tensor, nn
+
+_MATMUL_DTYPE: contextvars.ContextVar[torch.dtype | None] = contextvars.ContextVar(
+    "scanimate_matmul_dtype", default=None)
+
+
+@contextlib.contextmanager
+def matmul_precision(dtype: torch.dtype | None) -> Iterator[None]:
+    """Within this context the MLP blocks (:class:`SkipMLP`, the SDF net) run their layers
+    under ``torch.autocast`` in ``dtype`` (``torch.bfloat16``): matrix products in that
+    precision, the backward pass of what was computed here too; weights stay float32 and the
+    blocks return float32, so what the caller does with their outputs (softmax, skinning,
+    losses) is float32. ``None`` (the default outside any context): float32 throughout."""
+    token = _MATMUL_DTYPE.set(dtype)
+    try:
+        yield
+    finally:
+        _MATMUL_DTYPE.reset(token)
+
+
+def full_precision(t: Tensor) -> Tensor:
+    """``t`` as float32 when autocast left it in a half type, else unchanged (float64 stays)."""
+    return t.float() if t.dtype in (torch.bfloat16, torch.float16) else t
+
+
+def block_autocast(device: torch.device) -> contextlib.AbstractContextManager:
+    """The autocast context an MLP block enters for its layers on ``device``: the one
+    :func:`matmul_precision` asks for, or a no-op."""
+    dtype = _MATMUL_DTYPE.get()
+    if dtype is None:
+        return contextlib.nullcontext()
+    return torch.autocast(device.type, dtype=dtype)
 
 
 class SkipMLP(nn.Module):
@@ -49,12 +82,13 @@ class SkipMLP(nn.Module):
         return self.layers[-1].out_features
 
     def forward(self, x: Tensor) -> Tensor:
-        """(..., in_dim) -> (..., widths[-1])."""
-        h = x
-        for i, layer in enumerate(self.layers):
-            if i == self.skip_layer:
-                h = torch.cat([h, x], dim=-1)
-            h = layer(h)
-            if i < len(self.acts):
-                h = self.acts[i](h)
-        return h
+        """(..., in_dim) -> (..., widths[-1]), float32 (see :func:`matmul_precision`)."""
+        with block_autocast(x.device):
+            h = x
+            for i, layer in enumerate(self.layers):
+                if i == self.skip_layer:
+                    h = torch.cat([h, x.to(h.dtype)], dim=-1)
+                h = layer(h)
+                if i < len(self.acts):
+                    h = self.acts[i](h)
+        return full_precision(h)

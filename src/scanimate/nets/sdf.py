@@ -24,11 +24,13 @@ from __future__ import annotations
 import math
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 from torch.nn.utils.parametrizations import weight_norm
 
 from scanimate.config import SDFNetConfig
 from scanimate.nets.encoding import PositionalEncoding
+from scanimate.nets.mlp import block_autocast, full_precision
 
 
 def _init_hidden(layer: nn.Linear, active_inputs: slice | None = None) -> None:
@@ -146,16 +148,18 @@ class SDFNet(nn.Module):
 
         Returns:
             sdf (B, N, 1), negative inside; feature (B, N, H): the activation feeding the last
-            layer (the second-to-last layer's output, after softplus).
+            layer (the second-to-last layer's output, after softplus). Both float32 (see
+            :func:`scanimate.nets.mlp.matmul_precision`).
         """
         inp = self.net_input(x, cond)
-        h = inp
-        for i, layer in enumerate(self.layers):
-            if i == self.skip_layer:
-                h = torch.cat([h, inp], dim=-1) / math.sqrt(2.0)
-            if i == len(self.layers) - 1:
-                return layer(h), h
-            h = self.activation(layer(h))
+        with block_autocast(x.device):
+            h = inp
+            for i, layer in enumerate(self.layers):
+                if i == self.skip_layer:
+                    h = torch.cat([h, inp.to(h.dtype)], dim=-1) / math.sqrt(2.0)
+                if i == len(self.layers) - 1:
+                    return full_precision(layer(h)), full_precision(h)
+                h = self.activation(layer(h))
         raise AssertionError("unreachable")
 
     def sdf(self, x: Tensor, cond: Tensor | None = None) -> Tensor:
@@ -180,6 +184,70 @@ class SDFNet(nn.Module):
         """
         return spatial_gradient(lambda p: self.forward(p, cond)[0], x, create_graph)
 
+    def value_and_gradient(self, x: Tensor, cond: Tensor | None = None
+                           ) -> tuple[Tensor, Tensor, Tensor]:
+        """Signed distance, feature and the spatial gradient with ``cond`` held fixed, the
+        gradient written out as a reverse pass of explicit matrix products.
+
+        The same values as :meth:`forward` and :meth:`gradient` (up to rounding), but the
+        gradient is a plain differentiable expression of the weights: a loss on it (the
+        eikonal term) is backpropagated once, with no double-backward of softplus, and every
+        matrix product, the gradient's included, runs in the precision that
+        :func:`scanimate.nets.mlp.matmul_precision` asks for; activations and the gradient
+        are float32. Uses softplus' derivative sigmoid(beta z).
+
+        Args:
+            x: (B, N, 3) normalised points.
+            cond: (B, N, C) or None.
+
+        Returns:
+            sdf (B, N, 1); feature (B, N, H) as :meth:`forward`; grad (B, N, 3) = df/dx in
+            normalised units (float32 under reduced precision).
+        """
+        with block_autocast(x.device):
+            return self._value_and_gradient(x, cond)
+
+    def _value_and_gradient(self, x: Tensor, cond: Tensor | None
+                            ) -> tuple[Tensor, Tensor, Tensor]:
+        beta = self.cfg.beta
+        inp = self.net_input(x, cond)
+        enc_dim = self.encoding.out_dim
+        weights = [layer.weight for layer in self.layers]  # weight norm computed once
+        if self.skip_layer is not None:  # the skip's 1/sqrt(2) folded into its weights
+            weights[self.skip_layer] = weights[self.skip_layer] / math.sqrt(2.0)
+        last = len(self.layers) - 1
+        slopes = []  # (B, N, width) sigmoid(beta z) of every hidden layer
+        h = inp
+        for i, layer in enumerate(self.layers):
+            if i == self.skip_layer:
+                h = torch.cat([h, inp.to(h.dtype)], dim=-1)
+            z = F.linear(h, weights[i], layer.bias)
+            if i == last:
+                sdf, feature = full_precision(z), h
+                break
+            h = F.softplus(z, beta=beta)
+            slopes.append(torch.sigmoid(beta * z))
+        # reverse pass: d f / d (each layer's input), only the encoded point's columns of inp;
+        # in the activations' precision (bfloat16 under matmul_precision), summed in float32
+        delta = weights[last][0].to(slopes[-1].dtype) * slopes[last - 1]  # df/dz, last hidden
+        grad_enc = None
+        for i in range(last - 1, -1, -1):
+            w = weights[i]
+            if i == 0:
+                part = full_precision(torch.matmul(delta, w[:, :enc_dim]))
+                grad_enc = part if grad_enc is None else grad_enc + part
+                break
+            if i == self.skip_layer:
+                h_dim = w.shape[1] - self.in_dim
+                cols = torch.cat([w[:, :h_dim], w[:, h_dim:h_dim + enc_dim]], dim=1)
+                both = torch.matmul(delta, cols)
+                grad_h = both[..., :h_dim]
+                part = full_precision(both[..., h_dim:])
+                grad_enc = part if grad_enc is None else grad_enc + part
+            else:
+                grad_h = torch.matmul(delta, w)
+            delta = grad_h * slopes[i - 1]
+        return sdf, full_precision(feature), self.encoding.backward_to_input(x, grad_enc)
 
 def spatial_gradient(fn, x: Tensor, create_graph: bool = True) -> tuple[Tensor, Tensor]:
     """``fn(x)`` (B, N, 1) and its gradient (B, N, 3) in the (B, N, 3) points, by autograd.

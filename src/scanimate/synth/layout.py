@@ -73,9 +73,12 @@ def save_npy(path: Path, array: np.ndarray) -> None:
 
 
 def write_mesh_scaled(path: Path, vertices: np.ndarray, faces: np.ndarray,
-                      colors: np.ndarray | None, scale: float) -> None:
-    """Write a mesh whose (V, 3) metre vertices are multiplied by ``scale`` (1 or 1000)."""
-    write_mesh(path, Mesh(np.asarray(vertices, dtype=np.float64) * scale, faces, colors))
+                      colors: np.ndarray | None, scale: float, positions: str = "double"
+                      ) -> None:
+    """Write a mesh whose (V, 3) metre vertices are multiplied by ``scale`` (1 or 1000);
+    ``positions``: "double" or "float" (float32 PLY, as :func:`write_mesh`)."""
+    write_mesh(path, Mesh(np.asarray(vertices, dtype=np.float64) * scale, faces, colors),
+               positions=positions)
 
 
 def write_fit(path: Path, pose: np.ndarray, transl: np.ndarray, betas: np.ndarray,

@@ -18,6 +18,7 @@ from scanimate.config import GeometryConfig
 from scanimate.mesh.normals import face_areas_torch, face_normals_torch
 from scanimate.mesh.sampling import sample_faces_torch
 from scanimate.models.geometry import GeometryModel
+from scanimate.nets.mlp import matmul_precision
 from scanimate.nets.pose_encoding import joint_rotation_features
 from scanimate.train.loop import (
     adam_with_decays,
@@ -167,8 +168,10 @@ def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[Can
                    start_iteration: int = 0, optimizer_state: dict | None = None,
                    on_step: Callable[[int, int, dict[str, float]], None] | None = None,
                    checkpoint: Callable[[int, dict], None] | None = None,
-                   checkpoint_every: int = 0) -> dict[str, float]:
-    """Train f with g^c frozen; returns the last iteration's loss terms."""
+                   checkpoint_every: int = 0, precision: torch.dtype | None = None
+                   ) -> dict[str, float]:
+    """Train f with g^c frozen; returns the last iteration's loss terms. ``precision``: the
+    nets' matrix products (:func:`scanimate.nets.mlp.matmul_precision`)."""
     device = model.box.device
     forward_net.requires_grad_(False)
     total = max(1, cfg.iterations)
@@ -180,9 +183,11 @@ def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[Can
         share = iteration_share(seed, it, len(scans), cfg.batch_frames)
         loss = logged = None  # an empty share computes nothing but joins the step
         if not share.empty:
-            batch = [t.to(device) for t in
-                     make_geometry_batch(scans, body, box, cfg, seed, it, share.rows)]
-            terms = geometry_losses(model, forward_net, *batch)
+            with torch.profiler.record_function("make_batch"):
+                batch = [t.to(device) for t in
+                         make_geometry_batch(scans, body, box, cfg, seed, it, share.rows)]
+            with torch.profiler.record_function("loss_terms"), matmul_precision(precision):
+                terms = geometry_losses(model, forward_net, *batch)
             loss = total_geometry_loss(terms, cfg)
             logged = {**terms, "total": loss}
         last = optimizer_step(loss, logged, model.sdf_net, opt, sched, it, total, on_step,

@@ -68,13 +68,15 @@ def optimizer_step(loss: torch.Tensor | None, logged: dict[str, torch.Tensor] | 
     weight = 1.0 if share is None else share.weight
     opt.zero_grad(set_to_none=True)
     if loss is not None:
-        loss.backward()
-    D.average_gradients(module, weight)
-    grad_norm = None
-    if clip_norm > 0:
-        grad_norm = torch.nn.utils.clip_grad_norm_(module.parameters(), clip_norm)
-    opt.step()
-    sched.step()
+        with torch.profiler.record_function("backward"):
+            loss.backward()
+    with torch.profiler.record_function("optimizer"):
+        D.average_gradients(module, weight)
+        grad_norm = None
+        if clip_norm > 0:
+            grad_norm = torch.nn.utils.clip_grad_norm_(module.parameters(), clip_norm)
+        opt.step()
+        sched.step()
     names = None
     if share is not None and share.some_empty:  # the empty shares learn rank 0's keys
         names = D.broadcast_names(None if logged is None else sorted(logged))

@@ -22,7 +22,7 @@ from scanimate.models.trained_run import TrainedRun
 from scanimate.train import distributed as D
 from scanimate.train.logger import RunLogger
 from scanimate.train.skinning import train_stage
-from scanimate.utils.device import resolve_device
+from scanimate.utils.device import resolve_device, resolve_precision
 from scanimate.utils.io import atomic_save_npz, atomic_write_json
 
 log = logging.getLogger(__name__)
@@ -86,7 +86,8 @@ def train_skinning(run: TrainedRun, subject: Subject, resume: bool, progress: bo
 
         last = train_stage(model, scans, stage, cfg.skinning, seed=cfg.seed + s_idx,
                            start_iteration=start, optimizer_state=opt_state, on_step=on_step,
-                           checkpoint=checkpoint, checkpoint_every=cfg.checkpoint_every)
+                           checkpoint=checkpoint, checkpoint_every=cfg.checkpoint_every,
+                           precision=resolve_precision(cfg.precision, device))
         bar.close()
         summary["times"][stage] = summary["times"].get(stage, 0.0) + time.perf_counter() - t0
         summary["losses"][stage] = last
@@ -236,7 +237,8 @@ def train_geometry_stage(run: TrainedRun, subject: Subject, resume: bool, progre
         return train_geometry(model, skin.forward_net, scans, body, cfg.geometry,
                               seed=cfg.seed + 2, start_iteration=start,
                               optimizer_state=opt_state, on_step=on_step,
-                              checkpoint=checkpoint, checkpoint_every=every)
+                              checkpoint=checkpoint, checkpoint_every=every,
+                              precision=resolve_precision(cfg.precision, device))
 
     def preview():
         return canonical_preview(model, skin.forward_net)
@@ -290,7 +292,8 @@ def train_texture_stage(run: TrainedRun, subject: Subject, resume: bool, progres
         return train_texture(model, geometry, skin.forward_net, scans, cfg.texture,
                              seed=cfg.seed + 3, start_iteration=start,
                              optimizer_state=opt_state, on_step=on_step,
-                             checkpoint=checkpoint, checkpoint_every=every)
+                             checkpoint=checkpoint, checkpoint_every=every,
+                             precision=resolve_precision(cfg.precision, device))
 
     return _resumable_stage(run, "texture", model, train_fn, cfg.texture.iterations, resume,
                             progress, logger, ("color_l1",))

@@ -21,6 +21,7 @@ from scanimate.config import SkinningConfig, SkinningStageConfig
 from scanimate.mesh.sampling import sample_surface_torch
 from scanimate.models.posed_scan import PosedScan
 from scanimate.models.skinning import SkinningModel
+from scanimate.nets.mlp import matmul_precision
 from scanimate.train import distributed as D
 from scanimate.train import skinning_losses as L
 from scanimate.train.loop import (
@@ -161,11 +162,13 @@ def train_stage(
     on_step: Callable[[int, int, dict[str, float]], None] | None = None,
     checkpoint: Callable[[int, dict], None] | None = None,
     checkpoint_every: int = 0,
+    precision: torch.dtype | None = None,
 ) -> dict[str, float]:
     """Run one stage; returns the last iteration's loss terms (floats).
 
     ``on_step(iteration, total, losses)`` is called after each step (progress bar, logs);
-    ``checkpoint(iteration, state)`` every ``checkpoint_every`` steps with the optimiser state.
+    ``checkpoint(iteration, state)`` every ``checkpoint_every`` steps with the optimiser state;
+    ``precision``: the nets' matrix products (:func:`scanimate.nets.mlp.matmul_precision`).
     """
     stage: SkinningStageConfig = getattr(cfg, stage_name)
     total = stage_iterations(len(scans), stage, cfg.batch_frames)
@@ -179,8 +182,9 @@ def train_stage(
     model.train()
     for it in range(start_iteration, total):
         share = iteration_share(seed, it, len(scans), cfg.batch_frames)
-        batch = None if share.empty else make_batch([scans[r] for r in share.rows], model, cfg,
-                                                    seed, it).to(device)
+        with torch.profiler.record_function("make_batch"):
+            batch = None if share.empty else make_batch([scans[r] for r in share.rows], model,
+                                                        cfg, seed, it).to(device)
         kept_total = None
         if count_kept:  # a collective: an empty share joins with 0
             kept = (torch.zeros((), dtype=torch.float64) if batch is None else
@@ -188,7 +192,8 @@ def train_stage(
             kept_total = D.sum_across(kept)
         loss = logged = None
         if batch is not None:
-            terms = loss_terms(model, batch, stage_name, cfg)
+            with torch.profiler.record_function("loss_terms"), matmul_precision(precision):
+                terms = loss_terms(model, batch, stage_name, cfg)
             if kept_total is not None:
                 terms = share_smoothness(terms, batch.keep, share.weight, kept_total)
             loss = L.total_loss(terms, stage.loss_weights(it / total))

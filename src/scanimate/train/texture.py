@@ -12,6 +12,7 @@ from torch import nn
 from scanimate.config import TextureConfig
 from scanimate.models.geometry import GeometryModel
 from scanimate.models.texture import TextureModel
+from scanimate.nets.mlp import matmul_precision
 from scanimate.train.geometry import CanonicalSamples, sample_colored
 from scanimate.train.loop import (
     adam_with_decays,
@@ -26,8 +27,10 @@ def train_texture(model: TextureModel, geometry: GeometryModel, forward_net: nn.
                   start_iteration: int = 0, optimizer_state: dict | None = None,
                   on_step: Callable[[int, int, dict[str, float]], None] | None = None,
                   checkpoint: Callable[[int, dict], None] | None = None,
-                  checkpoint_every: int = 0) -> dict[str, float]:
-    """Fit f^c; returns the last iteration's losses."""
+                  checkpoint_every: int = 0, precision: torch.dtype | None = None
+                  ) -> dict[str, float]:
+    """Fit f^c; returns the last iteration's losses. ``precision``: the nets' matrix products
+    (:func:`scanimate.nets.mlp.matmul_precision`)."""
     scans = [s for s in scans if s.corner_colors is not None]
     if not scans:
         raise ValueError("no scan has colours")
@@ -50,7 +53,8 @@ def train_texture(model: TextureModel, geometry: GeometryModel, forward_net: nn.
                 cols.append(c)
                 feats.append(scans[int(r)].features)
             x, target, f = (torch.stack(t).to(device) for t in (pts, cols, feats))
-            pred = model(geometry, forward_net, x, f)
+            with matmul_precision(precision):
+                pred = model(geometry, forward_net, x, f)
             loss = (pred - target).abs().sum(-1).mean()
             logged = {"color_l1": loss}
         last = optimizer_step(loss, logged, model.color_net, opt, sched, it, total, on_step,
