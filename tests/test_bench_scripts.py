@@ -1,5 +1,5 @@
-"""scripts/bench_train.py and scripts/bench_animate.py end to end on the tiny body subject, as
-subprocesses (one thread each), checking the JSON they write."""
+"""scripts/bench_train.py, bench_animate.py (on the tiny body subject) and bench_precision.py
+end to end, as subprocesses (one thread each), checking the JSON they write."""
 
 import json
 import math
@@ -30,8 +30,12 @@ def test_bench_train_json(body_subject, tmp_path):
     out = tmp_path / "train.json"
     iters = 3
     stdout = _run([SCRIPTS / "bench_train.py", "--subject", body_subject, "--preset", "fast",
-                   "--device", "cpu", "--iters", iters, "--json", out, *TINY], tmp_path)
+                   "--device", "cpu", "--iters", iters, "--json", out,
+                   "--profile", tmp_path / "profile", *TINY], tmp_path)
     result = json.loads(out.read_text())
+    for name in STAGES:  # the profiler's tables, with the loops' own ranges
+        table = (tmp_path / "profile" / f"{name}.txt").read_text()
+        assert f"{name}: {iters} iterations" in table and "backward" in table, name
     assert set(result["stages"]) == set(STAGES)
     for name in STAGES:
         s = result["stages"][name]
@@ -46,8 +50,9 @@ def test_bench_train_json(body_subject, tmp_path):
     assert result["stages"]["pretrain"]["total_iterations"] == 15 * 3
     assert result["stages"]["joint"]["total_iterations"] == 25 * 3
     assert result["stages"]["geometry"]["total_iterations"] == 450
-    assert result["stages"]["texture"]["total_iterations"] == 300
+    assert result["stages"]["texture"]["total_iterations"] == 700
     assert result["device"] == "cpu" and result["preset"] == "fast"
+    assert result["precision"] in ("float32", "bfloat16")
     assert result["overrides"] == TINY
     assert result["peak_rss_mb"] > 0 and result["peak_cuda_mb"] is None
 
@@ -68,6 +73,20 @@ def test_bench_animate_json(body_subject, tmp_path):
     assert result["faces_per_mesh"] > 0
     assert result["peak_rss_mb"] > 0 and result["peak_cuda_mb"] is None
     assert "meshes per second" in stdout
+
+
+def test_bench_precision_json(tmp_path):
+    out = tmp_path / "precision.json"
+    stdout = _run([SCRIPTS / "bench_precision.py", "--points", 300, "--json", out], tmp_path)
+    result = json.loads(out.read_text())
+    sdf, skin = result["sdf"], result["skinning"]
+    # bf16 is in use (errors above zero) and close to float32 (paper sizes)
+    assert 0 < sdf["sdf_mean_abs"] <= sdf["sdf_max_abs"] < 0.05
+    assert 0 < sdf["grad_mean_rel"] < 0.05 and sdf["grad_mean_angle_deg"] < 3.0
+    assert abs(sdf["eikonal_bf16"] - sdf["eikonal_f32"]) < 0.05 * sdf["eikonal_f32"]
+    assert sdf["weight_grad_cosine"] > 0.99
+    assert 0 < skin["weights_mean_abs"] < 0.01
+    assert "SDF gradient" in stdout
 
 
 def test_bench_animate_rejects_tiny_res(tmp_path):

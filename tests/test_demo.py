@@ -85,6 +85,7 @@ def test_tiny_demo(tmp_path, capsys):
         color = splits[split]["color"]
         assert color["ours"] < 0.1 and color["ours"] < 0.5 * constant_color
         assert color["nearest_scan"] < 0.05
+        assert color["field_at_gt"] < 0.1
     report = (out / "report.md").read_text()
     assert "| ours |" in report and "Wall time per step" in report
     assert "nearest training-scan point" in report

@@ -54,6 +54,6 @@ texture:
   # CPU budget: a smaller net, fewer steps and samples
   widths: [128, 128, 128, 128]
   skip_layer: 2
-  iterations: 300
+  iterations: 700
   batch_frames: 2
   surface_points: 2000

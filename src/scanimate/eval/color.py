@@ -2,7 +2,11 @@
 
 Figure: mean absolute RGB difference (per channel, colours in [0, 1]) at the vertices of the GT
 posed clothed mesh, for
-  * ours: the colour of the nearest vertex of the animated avatar mesh (texture field);
+  * ours: the colour of the nearest vertex of the animated avatar mesh (texture field), what a
+    user gets (its vertices are a marching-cubes cell apart, about 1 cm at 128);
+  * ours, field at the true surface: the texture field itself evaluated at the GT vertex's
+    canonical position with the frame's pose, the same points the baseline reads (the colour
+    model alone, without the mesh's sampling and the geometry's error);
   * baseline "nearest scan": the colour of the nearest point of any training scan carried to
     canonical space (kept triangles), looked up at the GT vertex's canonical position.
 """
@@ -39,8 +43,8 @@ def canonical_scan_colors(run, frame_ids: list[str]) -> tuple[np.ndarray, np.nda
 
 def color_errors(avatar, subject_dir: Path, split: str, resolution: int = 128,
                  max_frames: int | None = None) -> dict | None:
-    """{"ours", "nearest_scan": mean |dRGB|, "per_frame": {...}} or None without GT colours
-    or without a texture field."""
+    """{"ours", "field_at_gt", "nearest_scan": mean |dRGB|, "per_frame": {...}} or None
+    without GT colours or without a texture field."""
     ds = SubjectDataset(subject_dir, split=split)
     gt = ds.gt_canonical()
     if avatar.texture is None or gt is None or gt[0].colors is None:
@@ -62,13 +66,15 @@ def color_errors(avatar, subject_dir: Path, split: str, resolution: int = 128,
         _, near = KDTree(np.ascontiguousarray(posed.vertices)).query(
             np.ascontiguousarray(ref.vertices), k=1)
         ours = posed.colors[near.astype(np.int64)]
+        field = avatar.colors(canon_gt, frame.pose)
         per_frame[fid] = {"ours": float(np.abs(ours - ref.colors).mean()),
+                          "field_at_gt": float(np.abs(field - ref.colors).mean()),
                           "nearest_scan": float(np.abs(baseline_cols - ref.colors).mean())}
     if not per_frame:
         return None
-    return {"ours": float(np.mean([v["ours"] for v in per_frame.values()])),
-            "nearest_scan": float(np.mean([v["nearest_scan"] for v in per_frame.values()])),
-            "per_frame": per_frame}
+    means = {k: float(np.mean([v[k] for v in per_frame.values()]))
+             for k in ("ours", "field_at_gt", "nearest_scan")}
+    return {**means, "per_frame": per_frame}
 
 
 def format_color_table(results: dict[str, dict]) -> str:
@@ -78,8 +84,11 @@ def format_color_table(results: dict[str, dict]) -> str:
         return ""
     lines = ["| colour error (mean abs RGB) | " + " | ".join(splits) + " |",
              "|---" + "|---:" * len(splits) + "|"]
-    for method, label in (("ours", "ours (texture field)"),
+    for method, label in (("ours", "ours (texture field, avatar mesh)"),
+                          ("field_at_gt", "ours (texture field at the true surface)"),
                           ("nearest_scan", "nearest training-scan point")):
+        if not all(method in results[s]["color"] for s in splits):
+            continue  # figures written before this row existed
         cells = [f"{results[s]['color'][method]:.4f}" for s in splits]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
