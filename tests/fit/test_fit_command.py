@@ -61,6 +61,12 @@ def test_fit_writes_a_subject_that_training_reads(fitted, scans, small_body):
     assert "<table>" in (subject / "fit_report.html").read_text()
     err = _errors(small_body, subject, poses, transl)
     assert err["mpjpe_mm"] < 30 and err["rest_vertex_mm"] < 15, err
+    # the per-joint figures average to the whole ones
+    assert len(err["per_joint_rotation_deg"]) == 24
+    assert np.isclose(np.mean(list(err["per_joint_rotation_deg"].values())),
+                      err["rotation_deg"], atol=0.01)
+    assert np.isclose(np.mean(list(err["per_joint_mpjpe_mm"].values())), err["mpjpe_mm"],
+                      atol=0.01)
 
 
 def test_units_and_up_axis_do_not_change_the_fit(fitted, scans, small_body):

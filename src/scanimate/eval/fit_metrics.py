@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from scanimate.body.model import BodyModel
+from scanimate.body.skeleton import JOINT_NAMES
 
 
 def posed_joints_and_rotations(body: BodyModel, pose: np.ndarray, betas: np.ndarray,
@@ -65,4 +66,8 @@ def fit_errors(body: BodyModel, fit_pose: np.ndarray, fit_transl: np.ndarray,
         "rotation_deg": float(angles.mean()),
         "rest_vertex_mm": float(1000 * rest.mean()),
         "per_frame_mpjpe_mm": (1000 * per_joint.mean(axis=1)).round(2).tolist(),
+        "per_joint_rotation_deg": dict(zip(JOINT_NAMES, angles.mean(axis=0).round(2).tolist(),
+                                           strict=True)),
+        "per_joint_mpjpe_mm": dict(zip(JOINT_NAMES, (1000 * per_joint.mean(axis=0)).round(2)
+                                       .tolist(), strict=True)),
     }
