@@ -42,9 +42,12 @@ def canonical_scan_colors(run, frame_ids: list[str]) -> tuple[np.ndarray, np.nda
 
 
 def color_errors(avatar, subject_dir: Path, split: str, resolution: int = 128,
-                 max_frames: int | None = None) -> dict | None:
+                 max_frames: int | None = None, posed_meshes: dict | None = None
+                 ) -> dict | None:
     """{"ours", "field_at_gt", "nearest_scan": mean |dRGB|, "per_frame": {...}} or None
-    without GT colours or without a texture field."""
+    without GT colours or without a texture field. ``posed_meshes``: the avatar's posed
+    meshes by frame id at ``resolution`` (what ``evaluate_split(ours_meshes=...)`` kept), used
+    instead of posing the avatar again where present."""
     ds = SubjectDataset(subject_dir, split=split)
     gt = ds.gt_canonical()
     if avatar.texture is None or gt is None or gt[0].colors is None:
@@ -62,7 +65,9 @@ def color_errors(avatar, subject_dir: Path, split: str, resolution: int = 128,
         if ref.colors is None or ref.n_vertices != len(canon_gt):
             continue
         frame = ds[fid]
-        posed = avatar.pose_mesh(frame.pose, frame.transl, resolution=resolution)
+        posed = (posed_meshes or {}).get(fid)
+        if posed is None or posed.colors is None:
+            posed = avatar.pose_mesh(frame.pose, frame.transl, resolution=resolution)
         _, near = KDTree(np.ascontiguousarray(posed.vertices)).query(
             np.ascontiguousarray(ref.vertices), k=1)
         ours = posed.colors[near.astype(np.int64)]

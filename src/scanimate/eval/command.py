@@ -90,13 +90,15 @@ def run(args: argparse.Namespace) -> int:
     for split in splits:
         picture = None if args.picture is None else Path(args.picture) / f"{split}.png"
         print(f"evaluating {split} ...", file=sys.stderr, flush=True)
+        meshes: dict = {}  # "ours" posed once per frame, for the surface and the colours
         results[split] = evaluate_split(
             avatar, subject_dir, split, resolution=args.res, num_points=args.points,
             seed=args.seed, baselines=() if args.no_baselines else BASELINES,
             global_avatar=baseline, rig_frame=args.rig_frame, max_frames=args.frames,
-            picture=picture)
+            picture=picture, ours_meshes=meshes)
         results[split]["color"] = color_errors(avatar, subject_dir, split,
-                                               resolution=args.res, max_frames=args.frames)
+                                               resolution=args.res, max_frames=args.frames,
+                                               posed_meshes=meshes)
     print(format_report(results))
     colors = format_color_table(results)
     if colors:

@@ -199,6 +199,7 @@ def evaluate_split(
     max_frames: int | None = None,
     picture: str | Path | None = None,
     picture_frames: int = 3,
+    ours_meshes: dict | None = None,
 ) -> dict:
     """Figures of the avatar and the baselines on every frame of one split.
 
@@ -214,6 +215,9 @@ def evaluate_split(
         rig_frame: id of the scan the rigged-scan baseline uses (default: first train frame).
         max_frames: keep at most this many frames, spread over the split.
         picture: write :func:`error_picture` of ``picture_frames`` frames of "ours" here.
+        ours_meshes: when given, the posed meshes of "ours" (:class:`TriMesh`, world space,
+            with colours) are stored in it by frame id, for :func:`scanimate.eval.color.
+            color_errors` to reuse.
 
     Returns:
         JSON-able ``{"split", "frames": [ids], "reference": "gt"|"scan"|"mixed",
@@ -231,8 +235,13 @@ def evaluate_split(
     ds = SubjectDataset(subject_dir, split=split)
     ids = select_frames(ds.ids, max_frames)
     body, betas = avatar.subject.body, avatar.subject.betas
-    predictors: dict[str, Callable[[object], TriMesh]] = {
-        "ours": lambda f: avatar_mesh(avatar, f, resolution)}
+    def ours(frame) -> TriMesh:
+        mesh = avatar_mesh(avatar, frame, resolution)
+        if ours_meshes is not None:
+            ours_meshes[frame.id] = mesh
+        return mesh
+
+    predictors: dict[str, Callable[[object], TriMesh]] = {"ours": ours}
     extra: dict = {}
     if global_avatar is not None:
         encoding = global_avatar.cfg.geometry.pose_encoding
