@@ -172,12 +172,6 @@ class SkinningConfig:
     """... and this is added, so a flat region has H = 0.5 and -H >= 0.2 needs c <= -14 /m."""
     concave_exclusion: bool = True
     """Ablation switch: False applies E_Sm on concave triangles too."""
-    prior_diffusion: float = 0.0
-    """Metres (impl). 0: the posed-space prior weights of a scan point (E_S's target, g^s's
-    prior with ``net.inverse_prior = body``) are its nearest posed body vertex's. > 0: the
-    nearest body vertex's weights of every scan vertex are first diffused along the scan's own
-    surface over about this length, and a point takes its nearest scan vertex's, so cloth
-    that bridges two limbs (a skirt between the legs) blends them instead of following one."""
     cycle: bool = True
     """Ablation switch: False turns both cycle terms off in stage 2."""
     cycle_trains_forward: bool = True

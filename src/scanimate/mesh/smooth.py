@@ -11,12 +11,6 @@ import scipy.sparse as sp
 from scanimate.mesh.topology import adjacency
 
 
-def diffusion_steps(length: float, edge: float, alpha: float = 0.5) -> int:
-    """Explicit smoothing steps whose diffusion length is about ``length`` on ``edge`` edges
-    (same units)."""
-    return max(1, int(round((length / max(edge, 1e-6)) ** 2 / alpha)))
-
-
 def smoothing_operator(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
     """(V, V) uniform averaging operator: row v holds 1/deg(v) on v's edge neighbours.
 

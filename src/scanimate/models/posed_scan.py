@@ -39,8 +39,6 @@ class PosedScan:
         body_vertices: (V, 3) float32 posed body (root removed).
         box: (2, 3) float32 posed body box.
         colors: (N, 3) float32 or None.
-        diffused_weights: (N, J) float32 prior weights of the vertices diffused along the
-            scan (``skinning.prior_diffusion``), or None: the nearest body vertex's.
     """
 
     id: str
@@ -56,10 +54,8 @@ class PosedScan:
     body_vertices: Tensor
     box: Tensor
     colors: Tensor | None
-    diffused_weights: Tensor | None = None
     _tree: KDTree | None = None
     _vertex_nearest: Tensor | None = None
-    _scan_tree: KDTree | None = None
 
     def nearest_body(self, points: np.ndarray) -> np.ndarray:
         """Index (M,) of the nearest posed body vertex of (M, 3) points."""
@@ -69,26 +65,10 @@ class PosedScan:
         return idx.astype(np.int64)
 
     def nearest_body_weights(self, body_weights: Tensor, points: Tensor) -> Tensor:
-        """(M, J) prior weights of (M, 3) points on the scan, on ``body_weights``' device:
-        E_S's target, g^s's prior, the baseline. The rows of ``body_weights`` (V, J) at each
-        point's nearest posed body vertex, or, when the scan has :attr:`diffused_weights`,
-        those of its nearest scan vertex."""
-        query = points.detach().cpu().numpy()
-        if self.diffused_weights is not None:
-            if self._scan_tree is None:
-                self._scan_tree = KDTree(self.vertices.numpy().astype(np.float64))
-            _, idx = self._scan_tree.query(np.asarray(query, dtype=np.float64), k=1)
-            idx = torch.as_tensor(idx.astype(np.int64))
-            return self.diffused_weights[idx].to(body_weights)
-        idx = torch.as_tensor(self.nearest_body(query))
+        """(M, J) rows of ``body_weights`` (V, J) at the nearest posed body vertex of (M, 3)
+        points, on ``body_weights``' device: E_S's target, g^s's prior, the baseline."""
+        idx = torch.as_tensor(self.nearest_body(points.detach().cpu().numpy()))
         return body_weights[idx.to(body_weights.device)]
-
-    def vertex_prior_weights(self, body_weights: Tensor, index: Tensor) -> Tensor:
-        """(..., J) prior weights of the scan vertices ``index`` (...) (see
-        :meth:`nearest_body_weights`)."""
-        if self.diffused_weights is not None:
-            return self.diffused_weights[index].to(body_weights)
-        return body_weights[self.vertex_nearest_body()[index].to(body_weights.device)]
 
     def vertex_nearest_body(self) -> Tensor:
         """(N,) int64 nearest posed body vertex of each scan vertex (computed once)."""
@@ -114,36 +94,12 @@ def posed_body(
     return out.vertices, transforms, rest_joints
 
 
-def diffused_prior(vertices: Tensor, faces: Tensor, body_vertices: Tensor,
-                   body_weights: np.ndarray, length: float) -> Tensor:
-    """(N, J) float32: each scan vertex's nearest posed body vertex's weights, diffused along
-    the scan's surface over about ``length`` metres (umbrella smoothing; rows sum to 1).
-
-    Args:
-        vertices: (N, 3) scan vertices; faces: (F, 3); body_vertices: (V, 3) posed body;
-        body_weights: (V, J) its weights.
-    """
-    from scanimate.mesh.smooth import diffusion_steps, laplacian_smooth, smoothing_operator
-
-    v = vertices.numpy().astype(np.float64)
-    f = faces.numpy()
-    _, idx = KDTree(body_vertices.numpy().astype(np.float64)).query(v, k=1)
-    start = np.asarray(body_weights, dtype=np.float64)[idx.astype(np.int64)]
-    edges = unique_edges_torch(faces).numpy()
-    edge = float(np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1).mean()) if len(
-        edges) else 1.0
-    smoothed = laplacian_smooth(start, smoothing_operator(f, len(v)),
-                                diffusion_steps(length, edge))
-    return torch.as_tensor(smoothed, dtype=torch.float32)
-
-
 def prepare_scans(
     frames, body: BodyModel, canonical_pose: np.ndarray, concave_threshold: float = 0.2,
-    curvature_scale: float = 20.0, curvature_offset: float = 0.5, prior_diffusion: float = 0.0,
+    curvature_scale: float = 20.0, curvature_offset: float = 0.5,
 ) -> list[PosedScan]:
     """Turn dataset frames (``scanimate.data.dataset.Frame``) into :class:`PosedScan` s, with
-    bone transforms relative to the run's (72,) ``canonical_pose``; ``prior_diffusion`` > 0
-    (metres) gives them :func:`diffused_prior` weights."""
+    bone transforms relative to the run's (72,) ``canonical_pose``."""
     canon = torch.as_tensor(canonical_pose, dtype=torch.float32)
     scans = []
     for i, frame in enumerate(frames):
@@ -166,7 +122,5 @@ def prepare_scans(
             boundary_vertices=boundary_vertex_mask_torch(faces, verts.shape[0]),
             pose=pose[0], transl=transl[0], transforms=transforms[0], body_vertices=body_v[0],
             box=torch.stack([body_v[0].amin(0), body_v[0].amax(0)]), colors=colors,
-            diffused_weights=None if prior_diffusion <= 0 else diffused_prior(
-                verts, faces, body_v[0], body.weights, prior_diffusion),
         ))
     return scans

@@ -139,7 +139,7 @@ class TrainedRun:
         """The subject's loaded frames in posed space, as the skinning stages see them."""
         skin = self.cfg.skinning
         return prepare_scans(subject.frames, subject.body, space.pose, skin.concave_threshold,
-                             skin.curvature_scale, skin.curvature_offset, skin.prior_diffusion)
+                             skin.curvature_scale, skin.curvature_offset)
 
     # -- building -------------------------------------------------------------------------
 

@@ -26,7 +26,7 @@ from scanimate.body import lbs, lbs_numpy
 from scanimate.body.model import BodyModel
 from scanimate.body.skeleton import vitruvian_pose
 from scanimate.mesh.normals import vertex_normals
-from scanimate.mesh.smooth import diffusion_steps, laplacian_smooth, smoothing_operator
+from scanimate.mesh.smooth import laplacian_smooth, smoothing_operator
 from scanimate.mesh.subdivide import subdivide_n
 from scanimate.mesh.topology import compact, unique_edges
 from scanimate.synth import garments as G
@@ -78,6 +78,11 @@ class ClothedBody:
     @property
     def num_vertices(self) -> int:
         return int(len(self.rest_vertices))
+
+
+def diffusion_steps(length: float, edge: float, alpha: float = 0.5) -> int:
+    """Explicit smoothing steps whose diffusion length is about ``length`` on ``edge`` edges."""
+    return max(1, int(round((length / max(edge, 1e-6)) ** 2 / alpha)))
 
 
 def canonical_transforms(rest_joints: np.ndarray, canonical_pose: np.ndarray, parents) -> tuple:

@@ -75,7 +75,7 @@ def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig
         tri = torch.randint(0, s.faces.shape[0], (cfg.smooth_triangles,), generator=generator)
         corners.append(s.vertices[s.faces[tri]])
         if model.inverse_net.uses_prior:
-            corner_w.append(s.vertex_prior_weights(weights, s.faces[tri]))
+            corner_w.append(weights[s.vertex_nearest_body()[s.faces[tri]]])
         keep.append(~s.concave_faces[tri] if cfg.concave_exclusion else
                     torch.ones(cfg.smooth_triangles, dtype=torch.bool))
     return Batch(
