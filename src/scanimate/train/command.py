@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     from scanimate.train import distributed as D
     from scanimate.train.logger import RunLogger
     from scanimate.train.run import train_geometry_stage, train_skinning, train_texture_stage
-    from scanimate.utils.device import resolve_device
+    from scanimate.utils.device import resolve_device, resolve_precision
 
     stages = [s.strip() for s in args.stages.split(",") if s.strip()]
     unknown = [s for s in stages if s not in C.STAGES]
@@ -57,7 +57,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("subject directory not found", args.subject)
     cfg = C.load_config(args.preset, args.overrides)
     cfg.subject = str(Path(args.subject).resolve())
-    D.init_from_env(resolve_device(cfg.device))
+    device = resolve_device(cfg.device)
+    resolve_precision(cfg.precision, device)  # a bad value fails before the run is made
+    D.init_from_env(device)
     if D.is_main():
         TrainedRun.create(args.out, cfg, resume=args.resume, force=args.force)
     D.barrier()

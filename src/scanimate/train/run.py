@@ -123,8 +123,9 @@ def write_canonical_scans(run: TrainedRun, model: SkinningModel, scans: list[Pos
     for c in canon:
         mesh_path, keep_path = run.canonical_scan_paths(c.id)
         colors = None if c.colors is None else c.colors.numpy()
+        # the canonical vertices are float32 tensors: float32 positions lose nothing
         write_mesh(mesh_path, Mesh(c.vertices.numpy().astype(np.float64), c.faces.numpy(),
-                                   colors))
+                                   colors), positions="float")
         atomic_save_npz(keep_path, keep=c.keep.numpy())
     return canon
 
