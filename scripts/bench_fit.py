@@ -104,7 +104,9 @@ def fit_row(work: Path, row: str, log) -> dict:
             "seconds_refine_per_frame": round(rep["seconds"]["refine"] / len(secs), 3),
             "seconds_per_frame": round(rep["seconds"]["per_frame"], 3),
             "units": rep["world"]["units"], "up": rep["world"]["up"],
-            "worst_frames": sorted(zip(per_frame, fig["ids"], strict=True))[-3:]}
+            "worst_frames": sorted(zip(per_frame, fig["ids"], strict=True))[-3:],
+            "per_joint_rotation_deg": fig["per_joint_rotation_deg"],
+            "per_joint_mpjpe_mm": fig["per_joint_mpjpe_mm"]}
 
 
 def downstream(work: Path, log) -> dict:
