@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 import torch
 
 from scanimate.body.skeleton import HAND_FOOT_JOINTS, JOINT_INDEX
@@ -73,8 +74,12 @@ def test_replace_hands_feet_swaps_exactly_the_region_triangles():
     assert out.features.shape == (23, 4)
 
 
-def test_body_prior_learns_the_offset_of_a_larger_surface():
+@pytest.mark.parametrize("precision", [None, torch.bfloat16], ids=["float32", "bf16"])
+def test_body_prior_learns_the_offset_of_a_larger_surface(precision):
+    """The losses train the net, in float32 and with bf16 matrix products (precision=bf16:
+    the explicit gradient chain included)."""
     from scanimate.models.geometry import GeometryModel
+    from scanimate.nets.mlp import matmul_precision
     from scanimate.train.geometry import geometry_losses, total_geometry_loss
 
     torch.manual_seed(0)
@@ -92,7 +97,8 @@ def test_body_prior_learns_the_offset_of_a_larger_surface():
         surface = 0.33 * n  # the "clothing": 3 cm outside the body
         box = torch.rand(1, 100, 3, generator=g) * 1.4 - 0.7
         near = surface + 0.05 * torch.randn(1, 400, 3, generator=g)
-        terms = geometry_losses(model, fnet, surface, n, box, near, feats)
+        with matmul_precision(precision):
+            terms = geometry_losses(model, fnet, surface, n, box, near, feats)
         loss = total_geometry_loss(terms, cfg)
         first = first if first is not None else terms["surface"].item()
         opt.zero_grad()

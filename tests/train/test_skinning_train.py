@@ -25,15 +25,29 @@ def tiny(body_subject):
     return cfg, (run, subject, space), scans
 
 
-def _run(stage, cfg, subject, scans, epochs, model=None):
+def _run(stage, cfg, subject, scans, epochs, model=None, precision=None):
     torch.manual_seed(0)
     getattr(cfg.skinning, stage).epochs = epochs
     run, subj, space = subject
     model = model or run.build_skinning(subj, space, len(scans))
     history = []
     train_stage(model, scans, stage, cfg.skinning, seed=0,
-                on_step=lambda it, total, losses: history.append(losses))
+                on_step=lambda it, total, losses: history.append(losses), precision=precision)
     return model, history
+
+
+def test_bf16_matrix_products_train_like_float32(tiny):
+    """precision=bf16 (whatever the CPU): the same schedule lowers the losses as float32 does,
+    to about the same values, and the nets' outputs stay float32."""
+    cfg, subject, scans = tiny
+    _, f32 = _run("pretrain", cfg, subject, scans, epochs=20)
+    model, b16 = _run("pretrain", cfg, subject, scans, epochs=20, precision=torch.bfloat16)
+    assert f32[-1] != b16[-1]  # bf16 was used
+    for key in ("body", "scan_prior", "total"):
+        first, last = _window_means(b16, key, n=10)
+        assert last < 0.8 * first, (key, first, last)
+        assert last == pytest.approx(_window_means(f32, key, n=10)[1], rel=0.2), key
+    assert model.forward_net(scans[0].vertices[None, :50]).dtype == torch.float32
 
 
 def _window_means(history, key, n=20):
