@@ -48,7 +48,9 @@ def body_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float
     blend = 1.0 / np.maximum(dist, 1e-4) ** 2
     blend /= blend.sum(axis=1, keepdims=True)
     table = weights.detach().double().cpu().numpy()
-    node_w = np.einsum("nk,nkj->nj", blend, table[idx])
+    node_w = np.zeros((len(nodes), table.shape[1]))
+    for j in range(k):  # one neighbour at a time: no (nodes, k, J) temporary
+        node_w += blend[:, j, None] * table[idx[:, j]]
     return torch.as_tensor(node_w.reshape(nx, ny, nz, -1), dtype=torch.float32)
 
 
