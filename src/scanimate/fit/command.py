@@ -87,14 +87,15 @@ def run(args: argparse.Namespace) -> int:
     from scanimate.body import load_body_model
     from scanimate.errors import InputError
     from scanimate.fit.fitter import FitOptions, fit_scans
-    from scanimate.fit.output import check_output, make_split, write_subject
+    from scanimate.fit.output import make_split, write_subject
     from scanimate.fit.prior import PosePrior
     from scanimate.fit.report import fit_pictures, report_dict, report_html
     from scanimate.utils.device import resolve_device
+    from scanimate.utils.io import check_output_dir
 
     if args.every < 0 or args.max_faces < 1000 or not args.fps > 0:
         raise InputError("--every must be >= 0, --max-faces >= 1000 and --fps > 0")
-    check_output(args.out, args.force)  # refuse before any work
+    check_output_dir(args.out, args.force)  # refuse before any work
     if args.landmarks is not None and not args.landmarks.is_file():
         raise InputError("landmarks file not found", args.landmarks)
     body = load_body_model(args.body, path=args.body_path or None)

@@ -28,15 +28,7 @@ from scanimate.body.model import BodyModel
 from scanimate.data.meshio import Mesh, write_mesh
 from scanimate.errors import InputError
 from scanimate.fit.fitter import FitResult
-from scanimate.utils.io import atomic_save_npz, atomic_write_json
-
-
-def check_output(out: Path, force: bool) -> None:
-    """Refuse a file, or an existing folder without ``force`` (InputError)."""
-    if out.exists() and not out.is_dir():
-        raise InputError("exists and is not a directory", out)
-    if out.is_dir() and any(out.iterdir()) and not force:
-        raise InputError("output folder exists; pass --force to replace it", out)
+from scanimate.utils.io import atomic_save_npz, atomic_write_json, check_output_dir
 
 
 def make_split(ids: list[str], seqs: list[str], extrap: list[str], every: int
@@ -74,7 +66,7 @@ def write_subject(out: Path, result: FitResult, body: BodyModel, split: dict[str
     """Write the fitted subject (see the module docstring) into ``out``."""
     from scanimate.render.raster import write_png
 
-    check_output(out, force)
+    check_output_dir(out, force)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:

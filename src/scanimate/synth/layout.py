@@ -32,28 +32,20 @@ from pathlib import Path
 import numpy as np
 
 from scanimate.data.meshio import Mesh, read_mesh, write_mesh
-from scanimate.errors import InputError
-from scanimate.utils.io import atomic_save_npz, atomic_write_bytes
+from scanimate.utils.io import atomic_save_npz, atomic_write_bytes, check_output_dir
 
 LAYOUT_FILES = ("subject.json", "minimal_body.ply", "preview.png")
 LAYOUT_DIRS = ("frames", "gt")
 
 
-def check_output(out_dir: Path, force: bool) -> None:
-    """Refuse a file, or a non-empty folder without ``force`` (raises InputError)."""
-    if out_dir.exists() and not out_dir.is_dir():
-        raise InputError("exists and is not a directory", out_dir)
-    if out_dir.is_dir() and any(out_dir.iterdir()) and not force:
-        raise InputError("output directory is not empty; pass --force to overwrite it", out_dir)
-
-
 def prepare_output(out_dir: Path, force: bool) -> None:
-    """Create ``out_dir`` (see :func:`check_output`); with ``force``, clear its layout.
+    """Create ``out_dir`` (see :func:`scanimate.utils.io.check_output_dir`); with ``force``,
+    clear its layout.
 
     Only what this layout writes is removed (``frames/``, ``gt/`` and the top-level files
     above); anything else in the folder is left alone.
     """
-    check_output(out_dir, force)
+    check_output_dir(out_dir, force)
     if out_dir.is_dir() and any(out_dir.iterdir()):
         for name in LAYOUT_DIRS:
             if (out_dir / name).is_dir():

@@ -33,7 +33,7 @@ from scanimate.synth.clothed import ClothedBody, build_clothed
 from scanimate.synth.deform import deform_model, local_transforms
 from scanimate.synth.frames import FrameContext, FrameJob, bootstrapping, frame_rng, run_frames
 from scanimate.synth.scanner import ScannerConfig, dense_topology
-from scanimate.utils.io import atomic_write_json
+from scanimate.utils.io import atomic_write_json, check_output_dir
 
 
 @dataclass(frozen=True)
@@ -273,7 +273,7 @@ def synthesize_subject(
     cfg = config or make_config(preset, seed, garments, motions, extrap_motions, units,
                                 noise_mm, pose_noise, workers=workers)
     out = Path(out_dir)
-    L.check_output(out, force)  # refuse before any work; clear only once inputs are good
+    check_output_dir(out, force)  # refuse before any work; clear only once inputs are good
     body = load_body_model(cfg.body)
     betas = draw_betas(cfg.seed, body.num_betas, body.betas_std)
     formula, cloth_name = split_garments(cfg.garments)

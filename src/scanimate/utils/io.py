@@ -18,6 +18,8 @@ from typing import IO, Any
 
 import numpy as np
 
+from scanimate.errors import InputError
+
 # Read the process umask once (os.umask can only be read by setting it) so that atomically
 # written files get the same permissions as files made by a plain open().
 _UMASK = os.umask(0o022)
@@ -126,3 +128,13 @@ def atomic_save_npz(
     save = np.savez_compressed if compressed else np.savez
     with atomic_write(path, "wb") as handle:
         save(handle, **data)
+
+
+def check_output_dir(out: str | Path, force: bool) -> None:
+    """Refuse an output folder that would be replaced unasked: a path that is a file, or a
+    non-empty folder without ``force`` (raises InputError naming it)."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError("exists and is not a directory", out)
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise InputError("output folder is not empty; pass --force to replace it", out)
