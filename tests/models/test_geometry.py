@@ -27,3 +27,27 @@ def test_body_prior_starts_at_the_bodys_signed_distance():
         GeometryModel(canonical_box(v), small_geometry_config("body"))
     with pytest.raises(ValueError, match="prior"):
         GeometryModel(canonical_box(v), small_geometry_config("bones"), v, f)
+
+
+def test_normalized_gradient_is_the_autograd_gradient_of_normalized_sdf():
+    """The explicit gradient (net + body prior) that training reads equals autograd's
+    gradient of the field the avatar evaluates, and keeps its graph only when asked."""
+    from scanimate.models.geometry import GeometryModel
+    from scanimate.nets.sdf import spatial_gradient
+
+    torch.manual_seed(0)
+    v, f = sphere_body()
+    model = GeometryModel(canonical_box(v), small_geometry_config("body"), v, f)
+    with torch.no_grad():  # a net part large enough to matter
+        for p in model.sdf_net.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    x = torch.rand(1, 300, 3) * 1.2 - 0.6
+    cond = model.condition(x, torch.zeros(1, 23, 4), UniformWeights())
+    x_n = model.normalize(x)
+    want_f, want_g = spatial_gradient(lambda p: model.normalized_sdf(p, cond)[0], x_n)
+    got_f, got_g = model.normalized_gradient(x_n, cond)
+    assert torch.allclose(got_f, want_f, atol=1e-5)
+    assert torch.allclose(got_g, want_g, atol=1e-4)
+    assert got_g.requires_grad
+    _, detached = model.normalized_gradient(x_n, cond, create_graph=False)
+    assert not detached.requires_grad and torch.allclose(detached, got_g)

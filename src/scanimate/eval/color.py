@@ -55,11 +55,11 @@ def color_errors(avatar, subject_dir: Path, split: str, resolution: int = 128,
     if avatar.texture is None or gt is None or gt[0].colors is None:
         return None
     canon_gt = np.asarray(gt[0].vertices)
-    if scan_colors is None or "points" not in scan_colors:
-        pts, cols = canonical_scan_colors(avatar.run, list(avatar.subject.ids))
-        scan_colors = {} if scan_colors is None else scan_colors
-        scan_colors.update(points=pts, colors=cols)
-    scan_pts, scan_cols = scan_colors["points"], scan_colors["colors"]
+    cache = {} if scan_colors is None else scan_colors
+    if "points" not in cache:
+        cache["points"], cache["colors"] = canonical_scan_colors(avatar.run,
+                                                                 list(avatar.subject.ids))
+    scan_pts, scan_cols = cache["points"], cache["colors"]
     _, idx = KDTree(scan_pts).query(canon_gt, k=1)
     baseline_cols = scan_cols[idx.astype(np.int64)]
     per_frame = {}

@@ -16,7 +16,7 @@ from torch import Tensor, nn
 from scanimate.config import GeometryConfig
 from scanimate.mesh.distance import MeshDistance
 from scanimate.nets.pose_encoding import GlobalPoseEncoding, LocalPoseEncoding, ancestor_map
-from scanimate.nets.sdf import SDFNet, spatial_gradient
+from scanimate.nets.sdf import SDFNet
 
 
 class GeometryModel(nn.Module):
@@ -74,19 +74,17 @@ class GeometryModel(nn.Module):
                             ) -> tuple[Tensor, Tensor]:
         """f (B, N, 1) and df/dx_n (B, N, 3) in normalised units, ``cond`` held fixed.
 
-        With ``create_graph`` (training: the eikonal and normal terms) the net's gradient is
-        its explicit reverse pass (:meth:`SDFNet.value_and_gradient`), differentiable in the
-        weights; the body prior adds its distance and that distance's gradient, the unit
-        direction from the closest body point (constant in the weights)."""
-        if not create_graph:
-            return spatial_gradient(lambda p: self.normalized_sdf(p, cond)[0], x_n.detach(),
-                                    create_graph)
+        The net's gradient is its explicit reverse pass (:meth:`SDFNet.value_and_gradient`),
+        differentiable in the weights (the eikonal and normal terms); the body prior adds its
+        distance and that distance's gradient, the unit direction from the closest body point
+        (constant in the weights). Without ``create_graph`` both come back detached."""
         f, _, grad = self.sdf_net.value_and_gradient(x_n.detach(), cond)
         if self.body_distance is not None:
-            d, direction = self.body_distance.value_and_direction(self.centre + self.scale * x_n)
+            d, direction = self.body_distance.value_and_direction(
+                self.centre + self.scale * x_n.detach())
             f = f + d[..., None] / self.scale
             grad = grad + direction
-        return f, grad
+        return (f, grad) if create_graph else (f.detach(), grad.detach())
 
     def condition(self, x: Tensor, features: Tensor, forward_net: nn.Module) -> Tensor:
         """(B, N, 92) pose encoding of canonical points (B, N, 3) for (B, 23, 4) features."""
