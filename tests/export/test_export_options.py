@@ -8,21 +8,13 @@ import pytest
 import torch
 import trimesh
 
-from scanimate.body import JOINT_NAMES, lbs, load_body_model
+from scanimate.body import JOINT_NAMES, lbs
 from scanimate.cli import main
 from scanimate.export import gltf
 from scanimate.export.animation import RigAnimation, axis_transform
 from scanimate.export.atlas import bake_atlas, sample_atlas
 from scanimate.export.glb import read_glb
 from tests.export.test_gltf import _skin_pose
-
-
-@pytest.fixture(scope="module")
-def body():
-    model = load_body_model("anny24-small")
-    rest_joints = model.shape()[1][0].numpy().astype(np.float64)
-    colors = np.random.default_rng(0).random((model.num_vertices, 3))
-    return model, rest_joints, colors
 
 
 def _ours(model, rest_joints, poses, trans):

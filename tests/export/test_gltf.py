@@ -7,17 +7,9 @@ import pytest
 import torch
 import trimesh
 
-from scanimate.body import JOINT_NAMES, lbs, load_body_model
+from scanimate.body import JOINT_NAMES, lbs
 from scanimate.export import gltf
 from scanimate.export.glb import node_matrix, read_glb
-
-
-@pytest.fixture(scope="module")
-def body():
-    model = load_body_model("anny24-small")
-    rest_joints = model.shape()[1][0].numpy().astype(np.float64)
-    colors = np.random.default_rng(0).random((model.num_vertices, 3))
-    return model, rest_joints, colors
 
 
 def _trimesh_colors(path) -> np.ndarray:
