@@ -43,25 +43,24 @@ def canonical_scan_colors(run, frame_ids: list[str]) -> tuple[np.ndarray, np.nda
 
 def color_errors(avatar, subject_dir: Path, split: str, resolution: int = 128,
                  max_frames: int | None = None, posed_meshes: dict | None = None,
-                 scan_colors: dict | None = None) -> dict | None:
+                 baseline_cache: dict | None = None) -> dict | None:
     """{"ours", "field_at_gt", "nearest_scan": mean |dRGB|, "per_frame": {...}} or None
     without GT colours or without a texture field. ``posed_meshes``: the avatar's posed
     meshes by frame id at ``resolution`` (what ``evaluate_split(ours_meshes=...)`` kept), used
-    instead of posing the avatar again where present. ``scan_colors``: a dict that keeps the
-    training scans' canonical points and colours between calls (one per split) of one
-    avatar."""
+    instead of posing the avatar again where present. ``baseline_cache``: a dict that keeps
+    the nearest-scan baseline's colours at the subject's GT canonical vertices (the same for
+    every split) between the calls of one avatar and subject."""
     ds = SubjectDataset(subject_dir, split=split)
     gt = ds.gt_canonical()
     if avatar.texture is None or gt is None or gt[0].colors is None:
         return None
     canon_gt = np.asarray(gt[0].vertices)
-    cache = {} if scan_colors is None else scan_colors
-    if "points" not in cache:
-        cache["points"], cache["colors"] = canonical_scan_colors(avatar.run,
-                                                                 list(avatar.subject.ids))
-    scan_pts, scan_cols = cache["points"], cache["colors"]
-    _, idx = KDTree(scan_pts).query(canon_gt, k=1)
-    baseline_cols = scan_cols[idx.astype(np.int64)]
+    cache = {} if baseline_cache is None else baseline_cache
+    if "colors" not in cache:
+        scan_pts, scan_cols = canonical_scan_colors(avatar.run, list(avatar.subject.ids))
+        _, idx = KDTree(scan_pts).query(canon_gt, k=1)
+        cache["colors"] = scan_cols[idx.astype(np.int64)]
+    baseline_cols = cache["colors"]
     per_frame = {}
     for fid in select_frames(ds.ids, max_frames):
         path = ds.gt_path(fid)

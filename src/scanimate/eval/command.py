@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     if args.baseline_run is not None:
         baseline = Avatar(args.baseline_run, device, subject_dir=subject_dir)
     results = {}
-    scan_colors: dict = {}  # the training scans' canonical colours, read once for all splits
+    baseline_colors: dict = {}  # the nearest-scan colour baseline, found once for all splits
     splits = _splits(subject_dir, args.split)
     for split in splits:
         picture = None if args.picture is None else Path(args.picture) / f"{split}.png"
@@ -99,7 +99,8 @@ def run(args: argparse.Namespace) -> int:
             picture=picture, ours_meshes=meshes)
         results[split]["color"] = color_errors(avatar, subject_dir, split,
                                                resolution=args.res, max_frames=args.frames,
-                                               posed_meshes=meshes, scan_colors=scan_colors)
+                                               posed_meshes=meshes,
+                                               baseline_cache=baseline_colors)
     print(format_report(results))
     colors = format_color_table(results)
     if colors:
