@@ -20,7 +20,7 @@ from pykdtree.kdtree import KDTree
 
 from scanimate.data.dataset import SubjectDataset
 from scanimate.data.meshio import read_mesh
-from scanimate.eval.surface import select_frames
+from scanimate.eval.surface import avatar_mesh, select_frames
 
 
 def canonical_scan_colors(run, frame_ids: list[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -45,9 +45,9 @@ def color_errors(avatar, subject_dir: Path, split: str, resolution: int = 128,
                  max_frames: int | None = None, posed_meshes: dict | None = None,
                  baseline_cache: dict | None = None) -> dict | None:
     """{"ours", "field_at_gt", "nearest_scan": mean |dRGB|, "per_frame": {...}} or None
-    without GT colours or without a texture field. ``posed_meshes``: the avatar's posed
-    meshes by frame id at ``resolution`` (what ``evaluate_split(ours_meshes=...)`` kept), used
-    instead of posing the avatar again where present. ``baseline_cache``: a dict that keeps
+    without GT colours or without a texture field. ``posed_meshes``: the ``cache`` of
+    :func:`scanimate.eval.surface.avatar_mesh` (what ``evaluate_split(ours_meshes=...)``
+    filled), so that a frame already posed is not posed again. ``baseline_cache``: a dict that keeps
     the nearest-scan baseline's colours at the subject's GT canonical vertices (the same for
     every split) between the calls of one avatar and subject."""
     ds = SubjectDataset(subject_dir, split=split)
@@ -70,9 +70,7 @@ def color_errors(avatar, subject_dir: Path, split: str, resolution: int = 128,
         if ref.colors is None or ref.n_vertices != len(canon_gt):
             continue
         frame = ds[fid]
-        posed = (posed_meshes or {}).get(fid)
-        if posed is None or posed.colors is None:
-            posed = avatar.pose_mesh(frame.pose, frame.transl, resolution=resolution)
+        posed = avatar_mesh(avatar, frame, resolution, posed_meshes)
         _, near = KDTree(np.ascontiguousarray(posed.vertices)).query(
             np.ascontiguousarray(ref.vertices), k=1)
         ours = posed.colors[near.astype(np.int64)]

@@ -88,18 +88,19 @@ def run(args: argparse.Namespace) -> int:
     results = {}
     baseline_colors: dict = {}  # the nearest-scan colour baseline, found once for all splits
     splits = _splits(subject_dir, args.split)
+    # "ours" posed once per frame, for the surface figures, the colours and the video
+    meshes: dict[str, dict] = {s: {} for s in splits}
     for split in splits:
         picture = None if args.picture is None else Path(args.picture) / f"{split}.png"
         print(f"evaluating {split} ...", file=sys.stderr, flush=True)
-        meshes: dict = {}  # "ours" posed once per frame, for the surface and the colours
         results[split] = evaluate_split(
             avatar, subject_dir, split, resolution=args.res, num_points=args.points,
             seed=args.seed, baselines=() if args.no_baselines else BASELINES,
             global_avatar=baseline, rig_frame=args.rig_frame, max_frames=args.frames,
-            picture=picture, ours_meshes=meshes)
+            picture=picture, ours_meshes=meshes[split])
         results[split]["color"] = color_errors(avatar, subject_dir, split,
                                                resolution=args.res, max_frames=args.frames,
-                                               posed_meshes=meshes,
+                                               posed_meshes=meshes[split],
                                                baseline_cache=baseline_colors)
     print(format_report(results))
     colors = format_color_table(results)
@@ -120,6 +121,7 @@ def run(args: argparse.Namespace) -> int:
 
         for split in splits:
             path = Path(args.video) / f"{split}.mp4"
-            n = split_video(path, avatar, subject_dir, split, args.res, args.frames)
+            n = split_video(path, avatar, subject_dir, split, args.res, args.frames,
+                            posed_meshes=meshes[split])
             print(f"video: {path} ({n} frames: GT | prediction | error)")
     return 0

@@ -160,10 +160,18 @@ class RiggedScan:
         return TriMesh(world[0].double().numpy(), self.faces, self.colors)
 
 
-def avatar_mesh(avatar, frame, resolution: int = 128) -> TriMesh:
-    """The avatar posed with a frame's fit, world space (marching cubes at ``resolution``)."""
+def avatar_mesh(avatar, frame, resolution: int = 128, cache: dict | None = None) -> TriMesh:
+    """The avatar posed with a frame's fit, world space (marching cubes at ``resolution``),
+    with its colours when it has a texture field. ``cache``: meshes by frame id of this avatar
+    at this resolution, read where present and filled otherwise (one pose per frame for the
+    surface figures, the colours and the video)."""
+    if cache is not None and frame.id in cache:
+        return cache[frame.id]
     posed = avatar.pose_mesh(frame.pose, frame.transl, resolution=resolution)
-    return TriMesh(posed.vertices, posed.faces, posed.colors)
+    mesh = TriMesh(posed.vertices, posed.faces, posed.colors)
+    if cache is not None:
+        cache[frame.id] = mesh
+    return mesh
 
 
 def select_frames(ids: Sequence[str], max_frames: int | None) -> list[str]:
@@ -215,9 +223,8 @@ def evaluate_split(
         rig_frame: id of the scan the rigged-scan baseline uses (default: first train frame).
         max_frames: keep at most this many frames, spread over the split.
         picture: write :func:`error_picture` of ``picture_frames`` frames of "ours" here.
-        ours_meshes: when given, the posed meshes of "ours" (:class:`TriMesh`, world space,
-            with colours) are stored in it by frame id, for :func:`scanimate.eval.color.
-            color_errors` to reuse.
+        ours_meshes: the ``cache`` of :func:`avatar_mesh` for "ours" (read and filled), for
+            :func:`scanimate.eval.color.color_errors` and the split video to reuse.
 
     Returns:
         JSON-able ``{"split", "frames": [ids], "reference": "gt"|"scan"|"mixed",
@@ -235,13 +242,8 @@ def evaluate_split(
     ds = SubjectDataset(subject_dir, split=split)
     ids = select_frames(ds.ids, max_frames)
     body, betas = avatar.subject.body, avatar.subject.betas
-    def ours(frame) -> TriMesh:
-        mesh = avatar_mesh(avatar, frame, resolution)
-        if ours_meshes is not None:
-            ours_meshes[frame.id] = mesh
-        return mesh
-
-    predictors: dict[str, Callable[[object], TriMesh]] = {"ours": ours}
+    predictors: dict[str, Callable[[object], TriMesh]] = {
+        "ours": lambda f: avatar_mesh(avatar, f, resolution, ours_meshes)}
     extra: dict = {}
     if global_avatar is not None:
         encoding = global_avatar.cfg.geometry.pose_encoding

@@ -9,14 +9,15 @@ import numpy as np
 
 from scanimate.data.dataset import SubjectDataset
 from scanimate.eval.metrics import s2m_distance
-from scanimate.eval.surface import reference_mesh, select_frames
+from scanimate.eval.surface import avatar_mesh, reference_mesh, select_frames
 from scanimate.render.colormap import HEAT, colormap
 
 
 def split_video(path: Path, avatar, subject_dir: Path, split: str, resolution: int = 128,
                 max_frames: int | None = None, max_error_mm: float = 20.0,
-                size: tuple[int, int] = (256, 320)) -> int:
-    """Write the MP4 (frame rate of the subject's scans); returns the number of frames."""
+                size: tuple[int, int] = (256, 320), posed_meshes: dict | None = None) -> int:
+    """Write the MP4 (frame rate of the subject's scans); returns the number of frames.
+    ``posed_meshes``: the ``cache`` of :func:`scanimate.eval.surface.avatar_mesh`."""
     from scanimate.render.offscreen import render_mesh
     from scanimate.render.video import side_by_side, write_video
 
@@ -26,7 +27,7 @@ def split_video(path: Path, avatar, subject_dir: Path, split: str, resolution: i
     for fid in select_frames(ds.ids, max_frames):
         frame = ds[fid]
         ref, _ = reference_mesh(frame, units)
-        pred = avatar.pose_mesh(frame.pose, frame.transl, resolution=resolution)
+        pred = avatar_mesh(avatar, frame, resolution, posed_meshes)
         lo = np.minimum(ref.vertices.min(0), pred.vertices.min(0)) - 0.05
         hi = np.maximum(ref.vertices.max(0), pred.vertices.max(0)) + 0.05
         bounds = np.stack([lo, hi])
