@@ -1,7 +1,8 @@
 """Meshes per second when animating a trained run, SDF evaluations per mesh and peak memory.
 
     python scripts/bench_animate.py --run out/demo/run --res 128 [--frames 100] \\
-        [--motion cmu_01_01] [--json out/bench/animate.json] [--device auto]
+        [--motion cmu_01_01] [--json out/bench/animate.json] [--device auto] \\
+        [--precision float32|bf16] [--net-chunk N]
 
 The avatar is loaded (not timed), the motion read and retargeted to the run's body (not timed),
 then ``--warmup`` meshes (default 1, frame 0, not timed) and ``--frames`` meshes, one
@@ -15,7 +16,9 @@ each mesh when on a GPU).
 SDF evaluations per mesh are the extraction's own count (``ExtractStats.evaluations``: the
 points of every grid level); the projection step's and the colours' evaluations are not in it.
 ``--res`` takes 128 or 256 as ``scanimate animate`` documents them, and any R >= 16 (small ones
-for tests). Peak memory: this process's maximum resident set (``getrusage``), and
+for tests). ``--precision`` and ``--net-chunk`` set :class:`Avatar`'s precision of the grid
+evaluation and its points per net call. Peak memory: this process's maximum resident set
+(``getrusage``), and
 ``torch.cuda.max_memory_allocated`` on CUDA. Denormals are flushed to zero on the CPU, as the
 ``scanimate`` command does. Prints a summary and writes JSON::
 
@@ -23,7 +26,11 @@ for tests). Peak memory: this process's maximum resident set (``getrusage``), an
      "meshes_per_second", "seconds_per_mesh", "evaluations_per_mesh",
      "evaluations_per_mesh_min", "evaluations_per_mesh_max", "dense_evaluations",
      "extract_seconds_per_mesh", "vertices_per_mesh", "faces_per_mesh",
+     "precision", "net_chunk", "memo_nodes", "memo_reused_fraction",
      "peak_rss_mb", "peak_cuda_mb"}
+
+``memo_nodes``: grid nodes whose pose-independent terms the avatar holds at the end;
+``memo_reused_fraction``: the share of grid evaluations answered from them.
 """
 
 from __future__ import annotations
@@ -40,7 +47,8 @@ from bench_common import peak_rss_mb, report
 
 
 def bench(run_dir: Path, resolution: int, frames: int, motion_name: str, device_name: str,
-          warmup: int = 1, log=print) -> dict:
+          warmup: int = 1, log=print, precision: str | None = None,
+          net_chunk: int | None = None) -> dict:
     """Animate ``frames`` frames of the motion (see the module docstring); the JSON result."""
     from scanimate.animate.avatar import Avatar
     from scanimate.data.motion import load_motion
@@ -49,7 +57,9 @@ def bench(run_dir: Path, resolution: int, frames: int, motion_name: str, device_
     device = resolve_device(device_name)
     if device.type == "cuda":
         torch.cuda.reset_peak_memory_stats(device)
-    avatar = Avatar(run_dir, device)
+    avatar = Avatar(run_dir, device, precision=precision)
+    if net_chunk is not None:
+        avatar.net_chunk = net_chunk
     motion = load_motion(motion_name, body=avatar.subject.body)
     n_motion = len(motion.poses)
 
@@ -77,6 +87,8 @@ def bench(run_dir: Path, resolution: int, frames: int, motion_name: str, device_
         faces.append(len(mesh.faces))
         dense = mesh.stats.dense_evaluations
     seconds = time.perf_counter() - t0
+    reused = sum(m.reused for m in avatar.node_memos)
+    computed = sum(m.computed for m in avatar.node_memos)
     peak_cuda = (torch.cuda.max_memory_allocated(device) / 2**20 if device.type == "cuda"
                  else None)
     return {"run": str(run_dir), "motion": str(motion_name), "resolution": resolution,
@@ -88,6 +100,10 @@ def bench(run_dir: Path, resolution: int, frames: int, motion_name: str, device_
             "dense_evaluations": int(dense),
             "extract_seconds_per_mesh": float(np.mean(extract_s)),
             "vertices_per_mesh": float(np.mean(verts)), "faces_per_mesh": float(np.mean(faces)),
+            "precision": str(avatar.precision or torch.float32).replace("torch.", ""),
+            "net_chunk": avatar.net_chunk,
+            "memo_nodes": sum(len(m) for m in avatar.node_memos),
+            "memo_reused_fraction": reused / max(1, reused + computed),
             "peak_rss_mb": peak_rss_mb(), "peak_cuda_mb": peak_cuda}
 
 
@@ -95,12 +111,15 @@ def format_summary(r: dict) -> str:
     cuda = r["peak_cuda_mb"]
     return "\n".join([
         f"device {r['device']}, res {r['resolution']}, motion {r['motion']}, "
-        f"{r['frames']} frames (+{r['warmup']} warm-up)",
+        f"{r['frames']} frames (+{r['warmup']} warm-up), grid in {r['precision']}, "
+        f"{r['net_chunk']} points per net call",
         f"meshes per second     {r['meshes_per_second']:.3f} ({1e3 * r['seconds_per_mesh']:.0f}"
         f" ms per mesh, extraction {1e3 * r['extract_seconds_per_mesh']:.0f} ms)",
         f"SDF evaluations/mesh  {r['evaluations_per_mesh']:.0f} (min "
         f"{r['evaluations_per_mesh_min']}, max {r['evaluations_per_mesh_max']}; dense grid "
         f"{r['dense_evaluations']}, {r['evaluations_per_mesh'] / r['dense_evaluations']:.1%})",
+        f"memo                  {r['memo_nodes']} nodes, {r['memo_reused_fraction']:.1%} of "
+        f"the grid evaluations answered from it",
         f"mesh size             {r['vertices_per_mesh']:.0f} vertices, "
         f"{r['faces_per_mesh']:.0f} faces",
         f"peak RSS {r['peak_rss_mb']:.0f} MiB"
@@ -118,6 +137,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--motion", default="cmu_01_01", help="built-in clip or motion file")
     parser.add_argument("--json", type=Path, default=None, help="write the result here")
     parser.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda:N")
+    parser.add_argument("--precision", default=None, choices=("float32", "bf16", "auto"),
+                        help="the SDF net's products while the grid is evaluated (default: "
+                             "the run's precision)")
+    parser.add_argument("--net-chunk", type=int, default=None,
+                        help="points per net call (default: the avatar's)")
     args = parser.parse_args(argv)
     if args.res < 16:
         parser.error("--res must be >= 16 (128 or 256 for figures worth reporting)")
@@ -127,7 +151,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--warmup must be >= 0")
     return report("bench_animate",
                   lambda log: bench(args.run, args.res, args.frames, args.motion, args.device,
-                                    args.warmup, log=log),
+                                    args.warmup, log=log, precision=args.precision,
+                                    net_chunk=args.net_chunk),
                   format_summary, args.json)
 
 

@@ -20,7 +20,8 @@ def test_a_run_written_before_trained_run_poses_the_same_avatar(body_subject, tm
     run_dir = tmp_path / "old"
     shutil.copytree(OLD_RUN, run_dir)
     expected = np.load(run_dir / "expected_pose.npz")
-    avatar = Avatar(run_dir, subject_dir=body_subject)
+    # the expected mesh was extracted in float32 (bf16 on the grid may move a sign change)
+    avatar = Avatar(run_dir, subject_dir=body_subject, precision="float32")
     assert not (run_dir / "canonical.json").exists()  # opening a run writes nothing
     # g^c keeps the box its checkpoint was trained with (the body's box grown by 20 %), not
     # the 15 % canonical box a new run would give it

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from scanimate.animate.node_memo import NodeMemo
 from scanimate.body import lbs
 from scanimate.errors import InputError
 from scanimate.mesh.extract import (
@@ -23,7 +24,14 @@ from scanimate.mesh.extract import (
     project_to_level_set,
 )
 from scanimate.models.trained_run import TrainedRun
+from scanimate.nets.mlp import matmul_precision
 from scanimate.nets.pose_encoding import joint_rotation_features
+from scanimate.utils.device import resolve_precision
+
+NET_CHUNK = 8192
+"""Points per call of the SDF net while a grid is evaluated: on a CPU, a chunk's activations
+then stay in the cache (the default of :attr:`Avatar.net_chunk`;
+``scripts/bench_animate.py --net-chunk`` compares sizes)."""
 
 
 @dataclass
@@ -45,10 +53,19 @@ class Avatar:
             geometry stages.
         device: torch device for the nets.
         subject_dir: the subject to read the body and shape from (default: the run's).
+        precision: the SDF net's matrix products while the grid is evaluated: ``auto``,
+            ``float32`` or ``bf16``, as :func:`scanimate.utils.device.resolve_precision`
+            (default: the run's ``precision``, the one it was trained in). The projection onto
+            the level set, the skinning and the colours are float32 whatever it is, so the
+            vertices lie on the float32 surface; bf16 can still move the grid's sign changes
+            where the surface is thin (``scripts/bench_animate.py --precision`` compares).
+
+    The pose-independent part of f at the extraction grid's nodes (g^c's weights, the body's
+    distance) is computed once per grid and kept (:class:`NodeMemo`) for the avatar's life.
     """
 
     def __init__(self, run: str | Path | TrainedRun, device: str | torch.device = "cpu",
-                 subject_dir: str | Path | None = None):
+                 subject_dir: str | Path | None = None, precision: str | None = None):
         if not isinstance(run, TrainedRun):
             run = TrainedRun.open(run, subject_dir)
         self.run = run
@@ -63,22 +80,63 @@ class Avatar:
         self.texture = run.load_texture(self.geometry, self.device)
         self.rest_joints = self.subject.rest_joints()
         self.canonical_pose = torch.as_tensor(self.space.pose, dtype=torch.float32)
+        self.precision = resolve_precision(precision or self.cfg.precision, self.device)
+        self._memos: dict[tuple[int, int, int], NodeMemo] = {}
+        self.net_chunk = NET_CHUNK
 
     @property
     def box(self) -> np.ndarray:
         return self.geometry.box.cpu().numpy()
 
+    @property
+    def node_memos(self) -> tuple[NodeMemo, ...]:
+        """The memos made so far, one per grid."""
+        return tuple(self._memos.values())
+
+    def node_memo(self, cells: tuple[int, int, int]) -> NodeMemo:
+        """The memo of f's pose-independent terms at the nodes of a grid of ``cells`` per
+        axis over the canonical box (made at first use)."""
+        key = tuple(int(c) for c in cells)
+        if key not in self._memos:
+            self._memos[key] = NodeMemo(self.box, key)
+        return self._memos[key]
+
+    def _pose_independent(self, x: torch.Tensor) -> torch.Tensor:
+        """(M, 3) canonical points -> (M, J) g^c weights, with the body's distance (m) as an
+        extra last column when the geometry has the body prior."""
+        w, d = self.geometry.pose_independent_terms(x[None], self.forward_net)
+        return w[0] if d is None else torch.cat([w[0], d[0, :, None]], dim=1)
+
     @torch.no_grad()
-    def sdf_function(self, pose: np.ndarray):
-        """points (M, 3) canonical -> (M,) signed distance (m) for a (72,) pose."""
+    def sdf_function(self, pose: np.ndarray, memo: NodeMemo | None = None,
+                     precision: torch.dtype | None = None):
+        """points (M, 3) canonical -> (M,) signed distance (m) for a (72,) pose.
+
+        Without ``memo`` and ``precision`` it is differentiable in the points (the
+        projection's Newton step); with a ``memo`` the pose-independent terms come from it
+        (constant), and ``precision`` runs the SDF net's products in that dtype."""
         feats = joint_rotation_features(torch.as_tensor(pose, dtype=torch.float32)[None])
         feats = feats.to(self.device)
         box = torch.as_tensor(self.box, dtype=torch.float32)
         tol = 1e-6 * float((box[1] - box[0]).max())
+        body_prior = self.geometry.body_distance is not None
 
         def fn(points: torch.Tensor) -> torch.Tensor:
-            x = points.to(self.device, torch.float32)[None]
-            values = self.geometry.sdf(x, feats, self.forward_net)[0].cpu()
+            x = points.to(self.device, torch.float32)
+            if memo is None and precision is None:
+                values = self.geometry.sdf(x[None], feats, self.forward_net)[0].cpu()
+            else:
+                terms = (self._pose_independent(x) if memo is None
+                         else memo(x, self._pose_independent))
+                w, d = (terms[:, :-1], terms[:, -1]) if body_prior else (terms, None)
+                parts = []
+                with matmul_precision(precision):
+                    for s in range(0, len(x), self.net_chunk):
+                        part = slice(s, s + self.net_chunk)
+                        parts.append(self.geometry.sdf_from_terms(
+                            x[None, part], feats, w[None, part],
+                            None if d is None else d[None, part])[0])
+                values = torch.cat(parts).cpu() if parts else x.new_zeros(0).cpu()
             # the box's faces count as outside, so a surface that reaches them is capped there
             # and the mesh stays closed
             p = points.float().cpu()
@@ -98,16 +156,18 @@ class Avatar:
         inside it, dropping the small pieces an under-trained SDF leaves in empty space (the
         body is one closed piece; :func:`scanimate.mesh.extract.drop_floating_pieces`).
         ``project_steps`` Newton steps then move the marching-cubes vertices onto the zero level
-        set (at most half a cell each)."""
-        fn = self.sdf_function(pose)
+        set (at most half a cell each), in float32 and differentiating everything, so
+        they lie on f's float32 zero level set whatever :attr:`precision` the grid used."""
         cells, coarse_cells = cubic_cells(self.box, resolution, coarse)
-        verts, faces, stats = extract_mesh(fn, self.box, resolution=cells, coarse=coarse_cells,
-                                           torch_input=True)
+        grid_fn = self.sdf_function(pose, self.node_memo(cells), self.precision)
+        verts, faces, stats = extract_mesh(grid_fn, self.box, resolution=cells,
+                                           coarse=coarse_cells, torch_input=True)
         if drop_floating:
             verts, faces = drop_floating_pieces(verts, faces)
         if project_steps > 0 and len(verts):
             half_cell = 0.5 * float(np.min((self.box[1] - self.box[0]) / np.asarray(cells)))
-            verts = project_to_level_set(verts, fn, project_steps, max_step=half_cell)
+            verts = project_to_level_set(verts, self.sdf_function(pose), project_steps,
+                                         max_step=half_cell)
         return verts, faces, stats
 
     @torch.no_grad()
@@ -133,8 +193,9 @@ class Avatar:
         feats = joint_rotation_features(torch.as_tensor(pose, dtype=torch.float32)[None])
         feats = feats.to(self.device)
         x = torch.as_tensor(canonical_vertices, dtype=torch.float32, device=self.device)[None]
-        out = [self.texture(self.geometry, self.forward_net, x[:, s:s + 65536], feats)
-               for s in range(0, x.shape[1], 65536)]
+        n = self.net_chunk
+        out = [self.texture(self.geometry, self.forward_net, x[:, s:s + n], feats)
+               for s in range(0, x.shape[1], n)]
         return torch.cat(out, dim=1)[0].cpu().numpy().astype(np.float32)
 
     def pose_mesh(self, pose: np.ndarray, transl: np.ndarray, resolution: int = 128,

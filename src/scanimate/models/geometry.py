@@ -93,6 +93,31 @@ class GeometryModel(nn.Module):
         return self.pose_encoding(w, features)
 
     def sdf(self, x: Tensor, features: Tensor, forward_net: nn.Module) -> Tensor:
-        """Signed distance in metres at (B, N, 3) canonical points -> (B, N)."""
+        """Signed distance in metres at (B, N, 3) canonical points -> (B, N), differentiable
+        in ``x`` (the pose encoding's weights held fixed)."""
         cond = self.condition(x, features, forward_net)
         return self.normalized_sdf(self.normalize(x), cond)[0][..., 0] * self.scale
+
+    def pose_independent_terms(self, x: Tensor, forward_net: nn.Module
+                               ) -> tuple[Tensor, Tensor | None]:
+        """What f needs at (B, N, 3) canonical points that no pose changes: g^c's skinning
+        weights (B, N, J), which the pose encoding masks with, and the body's signed distance
+        (B, N) in metres (None without the body prior). A caller that evaluates many poses at
+        the same points (animation) computes them once and passes them to
+        :meth:`sdf_from_terms`. Not differentiable."""
+        with torch.no_grad():
+            w = forward_net(x)
+            d = None if self.body_distance is None else self.body_distance(x)
+        return w, d
+
+    def sdf_from_terms(self, x: Tensor, features: Tensor, weights: Tensor,
+                       body_distance: Tensor | None) -> Tensor:
+        """Signed distance in metres -> (B, N) at (B, N, 3) canonical points for (B, 23, 4)
+        pose features, given the points' :meth:`pose_independent_terms` (the same value as
+        :meth:`sdf`)."""
+        if (body_distance is None) != (self.body_distance is None):
+            raise ValueError("body_distance must be given exactly when the model has the body "
+                             "prior")
+        f, _ = self.sdf_net(self.normalize(x), self.pose_encoding(weights, features))
+        f = f[..., 0] * self.scale
+        return f if body_distance is None else f + body_distance
