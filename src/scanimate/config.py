@@ -269,7 +269,8 @@ class RunConfig:
     """SMPL model file when the subject's body model is "smpl"."""
     checkpoint_every: int = 200
     log_every: int = 10
-    """TensorBoard scalars every this many iterations."""
+    """TensorBoard scalars and the progress bar's losses every this many iterations: the
+    only steps that read the losses back from the device (and the last step of a stage)."""
     preview_every: int = 250
     """A rendered preview of the canonical avatar in TensorBoard every this many iterations."""
     canonical: CanonicalConfig = field(default_factory=CanonicalConfig)

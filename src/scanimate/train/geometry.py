@@ -168,10 +168,11 @@ def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[Can
                    start_iteration: int = 0, optimizer_state: dict | None = None,
                    on_step: Callable[[int, int, dict[str, float]], None] | None = None,
                    checkpoint: Callable[[int, dict], None] | None = None,
-                   checkpoint_every: int = 0, precision: torch.dtype | None = None
-                   ) -> dict[str, float]:
+                   checkpoint_every: int = 0, precision: torch.dtype | None = None,
+                   read_every: int = 1) -> dict[str, float]:
     """Train f with g^c frozen; returns the last iteration's loss terms. ``precision``: the
-    nets' matrix products (:func:`scanimate.nets.mlp.matmul_precision`)."""
+    nets' matrix products (:func:`scanimate.nets.mlp.matmul_precision`); the losses are read
+    back every ``read_every`` steps (:func:`scanimate.train.loop.optimizer_step`)."""
     device = model.box.device
     forward_net.requires_grad_(False)
     total = max(1, cfg.iterations)
@@ -190,6 +191,8 @@ def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[Can
                 terms = geometry_losses(model, forward_net, *batch)
             loss = total_geometry_loss(terms, cfg)
             logged = {**terms, "total": loss}
-        last = optimizer_step(loss, logged, model.sdf_net, opt, sched, it, total, on_step,
-                              checkpoint, checkpoint_every, share=share)
+        values = optimizer_step(loss, logged, model.sdf_net, opt, sched, it, total, on_step,
+                                checkpoint, checkpoint_every, share=share,
+                                read_every=read_every)
+        last = values or last
     return last

@@ -46,12 +46,17 @@ def adam_with_decays(params: Iterable[torch.nn.Parameter], lr: float, total: int
 def optimizer_step(loss: torch.Tensor | None, logged: dict[str, torch.Tensor] | None,
                    module: torch.nn.Module, opt, sched, iteration: int, total: int,
                    on_step=None, checkpoint=None, checkpoint_every: int = 0,
-                   clip_norm: float = 0.0, share: D.Share | None = None) -> dict[str, float]:
+                   clip_norm: float = 0.0, share: D.Share | None = None,
+                   read_every: int = 1) -> dict[str, float]:
     """One optimiser step shared by every stage: backward, gradient averaging across ranks,
     clipping of the total gradient norm to ``clip_norm`` (0 = off), Adam + schedule step, the
     logged values (averaged across ranks, plus the learning rate and, when clipping, the
     gradient norm before it), then the ``on_step(iteration + 1, total, values)`` and periodic
     ``checkpoint`` callbacks.
+
+    The logged values are read back from the device (a host synchronisation, and with
+    several ranks a collective) only every ``read_every`` steps and at the last one; on the
+    other steps ``values`` is ``{}``, so that on a GPU the step queues its work and goes on.
 
     ``loss`` and ``logged`` are means over the frames of this rank's ``share`` of the batch
     (None for both on an empty share: that rank computes nothing but still joins every
@@ -59,7 +64,7 @@ def optimizer_step(loss: torch.Tensor | None, logged: dict[str, torch.Tensor] | 
     n_rank / n_batch and summed across ranks, which gives the means over the whole batch;
     without a ``share`` the weight is 1 (one process).
 
-    Returns the logged values as floats.
+    Returns the logged values as floats ({} on a step that does not read them).
     """
     if (loss is None) != (logged is None):
         raise ValueError("loss and logged go together (both None on an empty share)")
@@ -77,14 +82,16 @@ def optimizer_step(loss: torch.Tensor | None, logged: dict[str, torch.Tensor] | 
             grad_norm = torch.nn.utils.clip_grad_norm_(module.parameters(), clip_norm)
         opt.step()
         sched.step()
-    names = None
-    if share is not None and share.some_empty:  # the empty shares learn rank 0's keys
-        names = D.broadcast_names(None if logged is None else sorted(logged))
-    values = D.average_scalars(logged, weight, names)
-    values["lr"] = float(opt.param_groups[0]["lr"])
-    if grad_norm is not None:
-        values["grad_norm"] = float(grad_norm)
     done = iteration + 1
+    values: dict[str, float] = {}
+    if done % max(1, read_every) == 0 or done == total:
+        names = None
+        if share is not None and share.some_empty:  # the empty shares learn rank 0's keys
+            names = D.broadcast_names(None if logged is None else sorted(logged))
+        values = D.average_scalars(logged, weight, names)
+        values["lr"] = float(opt.param_groups[0]["lr"])
+        if grad_norm is not None:
+            values["grad_norm"] = float(grad_norm)
     if on_step is not None:
         on_step(done, total, values)
     if checkpoint is not None and checkpoint_every and done % checkpoint_every == 0:

@@ -73,11 +73,12 @@ def train_skinning(run: TrainedRun, subject: Subject, resume: bool, progress: bo
         t0 = time.perf_counter()
 
         def on_step(it, total, losses, bar=bar, stage=stage):
-            logger.scalars(f"skinning/{stage}", losses, it, last=it == total)
             bar.total = total
-            bar.set_postfix({k: f"{v:.4f}" for k, v in losses.items()
-                             if k in ("total", "body", "scan_prior", "position_cycle")},
-                            refresh=False)
+            if losses:  # read back every cfg.log_every steps
+                logger.scalars(f"skinning/{stage}", losses, it, last=it == total)
+                bar.set_postfix({k: f"{v:.4f}" for k, v in losses.items()
+                                 if k in ("total", "body", "scan_prior", "position_cycle")},
+                                refresh=False)
             bar.update(it - bar.n)
 
         def checkpoint(it, opt, s_idx=s_idx):
@@ -87,7 +88,8 @@ def train_skinning(run: TrainedRun, subject: Subject, resume: bool, progress: bo
         last = train_stage(model, scans, stage, cfg.skinning, seed=cfg.seed + s_idx,
                            start_iteration=start, optimizer_state=opt_state, on_step=on_step,
                            checkpoint=checkpoint, checkpoint_every=cfg.checkpoint_every,
-                           precision=resolve_precision(cfg.precision, device))
+                           precision=resolve_precision(cfg.precision, device),
+                           read_every=cfg.log_every)
         bar.close()
         summary["times"][stage] = summary["times"].get(stage, 0.0) + time.perf_counter() - t0
         summary["losses"][stage] = last
@@ -190,14 +192,16 @@ def _resumable_stage(run: TrainedRun, name: str, model: torch.nn.Module, train_f
     t0 = time.perf_counter()
 
     def on_step(it, total, losses):
-        logger.scalars(name, losses, it, last=it == total)
+        if losses:  # read back every cfg.log_every steps
+            logger.scalars(name, losses, it, last=it == total)
+            bar.set_postfix({k: f"{v:.4f}" for k, v in losses.items() if k in shown},
+                            refresh=False)
         if preview is not None and logger.enabled and (it % cfg.preview_every == 0 or
                                                        it == total):
             image = preview()
             if image is not None:
                 logger.image(f"{name}/canonical_avatar", image, it)
         bar.total = total
-        bar.set_postfix({k: f"{v:.4f}" for k, v in losses.items() if k in shown}, refresh=False)
         bar.update(it - bar.n)
 
     def state(it, opt, complete=False):
@@ -239,7 +243,8 @@ def train_geometry_stage(run: TrainedRun, subject: Subject, resume: bool, progre
                               seed=cfg.seed + 2, start_iteration=start,
                               optimizer_state=opt_state, on_step=on_step,
                               checkpoint=checkpoint, checkpoint_every=every,
-                              precision=resolve_precision(cfg.precision, device))
+                              precision=resolve_precision(cfg.precision, device),
+                           read_every=cfg.log_every)
 
     def preview():
         return canonical_preview(model, skin.forward_net)
@@ -294,7 +299,8 @@ def train_texture_stage(run: TrainedRun, subject: Subject, resume: bool, progres
                              seed=cfg.seed + 3, start_iteration=start,
                              optimizer_state=opt_state, on_step=on_step,
                              checkpoint=checkpoint, checkpoint_every=every,
-                             precision=resolve_precision(cfg.precision, device))
+                             precision=resolve_precision(cfg.precision, device),
+                           read_every=cfg.log_every)
 
     return _resumable_stage(run, "texture", model, train_fn, cfg.texture.iterations, resume,
                             progress, logger, ("color_l1",))

@@ -163,12 +163,14 @@ def train_stage(
     checkpoint: Callable[[int, dict], None] | None = None,
     checkpoint_every: int = 0,
     precision: torch.dtype | None = None,
+    read_every: int = 1,
 ) -> dict[str, float]:
     """Run one stage; returns the last iteration's loss terms (floats).
 
     ``on_step(iteration, total, losses)`` is called after each step (progress bar, logs);
     ``checkpoint(iteration, state)`` every ``checkpoint_every`` steps with the optimiser state;
-    ``precision``: the nets' matrix products (:func:`scanimate.nets.mlp.matmul_precision`).
+    ``precision``: the nets' matrix products (:func:`scanimate.nets.mlp.matmul_precision`);
+    the losses are read back every ``read_every`` steps (:func:`optimizer_step`).
     """
     stage: SkinningStageConfig = getattr(cfg, stage_name)
     total = stage_iterations(len(scans), stage, cfg.batch_frames)
@@ -198,6 +200,8 @@ def train_stage(
                 terms = share_smoothness(terms, batch.keep, share.weight, kept_total)
             loss = L.total_loss(terms, stage.loss_weights(it / total))
             logged = {**terms, "total": loss}
-        last = optimizer_step(loss, logged, model, opt, sched, it, total, on_step, checkpoint,
-                              checkpoint_every, cfg.clip_norm, share=share)
+        values = optimizer_step(loss, logged, model, opt, sched, it, total, on_step, checkpoint,
+                                checkpoint_every, cfg.clip_norm, share=share,
+                                read_every=read_every)
+        last = values or last
     return last

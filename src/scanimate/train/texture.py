@@ -27,10 +27,11 @@ def train_texture(model: TextureModel, geometry: GeometryModel, forward_net: nn.
                   start_iteration: int = 0, optimizer_state: dict | None = None,
                   on_step: Callable[[int, int, dict[str, float]], None] | None = None,
                   checkpoint: Callable[[int, dict], None] | None = None,
-                  checkpoint_every: int = 0, precision: torch.dtype | None = None
-                  ) -> dict[str, float]:
+                  checkpoint_every: int = 0, precision: torch.dtype | None = None,
+                  read_every: int = 1) -> dict[str, float]:
     """Fit f^c; returns the last iteration's losses. ``precision``: the nets' matrix products
-    (:func:`scanimate.nets.mlp.matmul_precision`)."""
+    (:func:`scanimate.nets.mlp.matmul_precision`); the losses are read back every
+    ``read_every`` steps (:func:`scanimate.train.loop.optimizer_step`)."""
     scans = [s for s in scans if s.corner_colors is not None]
     if not scans:
         raise ValueError("no scan has colours")
@@ -57,6 +58,8 @@ def train_texture(model: TextureModel, geometry: GeometryModel, forward_net: nn.
                 pred = model(geometry, forward_net, x, f)
             loss = (pred - target).abs().sum(-1).mean()
             logged = {"color_l1": loss}
-        last = optimizer_step(loss, logged, model.color_net, opt, sched, it, total, on_step,
-                              checkpoint, checkpoint_every, share=share)
+        values = optimizer_step(loss, logged, model.color_net, opt, sched, it, total, on_step,
+                                checkpoint, checkpoint_every, share=share,
+                                read_every=read_every)
+        last = values or last
     return last
