@@ -148,3 +148,36 @@ def test_train_cli_writes_run_dir_and_refuses_overwrite(body_subject, tmp_path, 
     assert main(args + ["--resume"]) == 0
     assert "already complete" in capsys.readouterr().out
     assert main(args + ["skinning.nope=3", "--force"]) == 2
+
+
+def test_a_batch_is_its_cpu_draws_gathered_from_the_scans(tiny):
+    """make_batch = draw_samples (CPU, seeded) + gathers: the points lie at the drawn
+    barycentric weights of the drawn faces, their weights are the nearest body vertex's, and
+    the batch does not depend on whether the caller passes the scans' device copies."""
+    from pykdtree.kdtree import KDTree
+
+    from scanimate.mesh.nearest import nearest_vertex_brute_force
+    from scanimate.train.skinning import draw_samples, make_batch
+
+    cfg, subject, scans = tiny
+    model = subject[0].build_skinning(subject[1], subject[2], len(scans))
+    frames = scans[1:3]
+    batch = make_batch(frames, model, cfg.skinning, seed=4, iteration=9)
+    again = make_batch(frames, model, cfg.skinning, seed=4, iteration=9,
+                       on_device=[s.to("cpu") for s in frames])
+    assert torch.equal(batch.points, again.points) and torch.equal(batch.keep, again.keep)
+    draws = draw_samples(frames, model.body_weights.shape[0], cfg.skinning, 4, 9)
+    weights = model.body_weights
+    for k, s in enumerate(frames):
+        corners = s.vertices[s.faces[draws.faces[k]]]
+        expected = (draws.bary[k][:, :, None] * corners).sum(1)
+        assert torch.allclose(batch.points[k], expected, atol=1e-6)
+        _, idx = KDTree(s.body_vertices.double().numpy()).query(
+            batch.points[k].double().numpy(), k=1)
+        assert torch.equal(batch.nearest_weights[k], weights[torch.as_tensor(idx.astype(int))])
+        # the search a GPU runs picks the same vertices
+        brute = nearest_vertex_brute_force(batch.points[k], s.body_vertices)
+        assert (brute.numpy() == idx).mean() > 0.999
+        assert torch.equal(batch.corners[k], s.vertices[s.faces[draws.triangles[k]]])
+    other = make_batch(frames, model, cfg.skinning, seed=4, iteration=10)
+    assert not torch.equal(batch.points, other.points)

@@ -102,8 +102,14 @@ def sample_surface_torch(
         points (n, 3) in the vertices' dtype, and face (n,) int64.
     """
     face, bary = sample_faces_torch(areas, n, generator)
+    return barycentric_points(vertices, faces, face, bary), face
+
+
+def barycentric_points(vertices: Tensor, faces: Tensor, face: Tensor, bary: Tensor) -> Tensor:
+    """Points ``x0 + u (x1 - x0) + w (x2 - x0)`` of (n,) faces of a mesh ((V, 3) vertices,
+    (F, 3) faces) at (n, 3) barycentric weights ``(1 - u - w, u, w)`` -> (n, 3), on the
+    vertices' device (the draws of :func:`sample_faces_torch` give such faces and weights)."""
     corners = vertices[faces[face]]  # (n, 3, 3)
-    points = corners[:, 0] + bary[:, 1:2] * (corners[:, 1] - corners[:, 0]) + bary[:, 2:] * (
+    return corners[:, 0] + bary[:, 1:2] * (corners[:, 1] - corners[:, 0]) + bary[:, 2:] * (
         corners[:, 2] - corners[:, 0]
     )
-    return points, face

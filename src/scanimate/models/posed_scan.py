@@ -7,7 +7,7 @@ the posed body of each frame.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
@@ -17,6 +17,7 @@ from torch import Tensor
 from scanimate.body import BodyModel, lbs
 from scanimate.mesh.boundary import boundary_vertex_mask_torch
 from scanimate.mesh.curvature import concave_vertices
+from scanimate.mesh.nearest import nearest_vertex
 from scanimate.mesh.normals import face_areas_torch, vertex_normals_torch
 from scanimate.mesh.topology import unique_edges_torch
 
@@ -57,24 +58,39 @@ class PosedScan:
     _tree: KDTree | None = None
     _vertex_nearest: Tensor | None = None
 
-    def nearest_body(self, points: np.ndarray) -> np.ndarray:
-        """Index (M,) of the nearest posed body vertex of (M, 3) points."""
-        if self._tree is None:
-            self._tree = KDTree(self.body_vertices.numpy().astype(np.float64))
-        _, idx = self._tree.query(np.asarray(points, dtype=np.float64), k=1)
-        return idx.astype(np.int64)
+    def nearest_body(self, points: Tensor) -> Tensor:
+        """Index (M,) int64 of the nearest posed body vertex of (M, 3) points, on the points'
+        device (a KD-tree built once on the CPU, a brute-force search on a GPU:
+        :func:`scanimate.mesh.nearest.nearest_vertex`)."""
+        points = torch.as_tensor(points)
+        if points.device.type == "cpu" and self._tree is None:
+            self._tree = KDTree(self.body_vertices.detach().cpu().numpy().astype(np.float64))
+        return nearest_vertex(points, self.body_vertices, self._tree)
 
     def nearest_body_weights(self, body_weights: Tensor, points: Tensor) -> Tensor:
         """(M, J) rows of ``body_weights`` (V, J) at the nearest posed body vertex of (M, 3)
-        points, on ``body_weights``' device: E_S's target, g^s's prior, the baseline."""
-        idx = torch.as_tensor(self.nearest_body(points.detach().cpu().numpy()))
-        return body_weights[idx.to(body_weights.device)]
+        points, on ``body_weights``' device: E_S's target, g^s's prior, the baseline. The
+        search runs on the points' device."""
+        return body_weights[self.nearest_body(points).to(body_weights.device)]
 
     def vertex_nearest_body(self) -> Tensor:
-        """(N,) int64 nearest posed body vertex of each scan vertex (computed once)."""
+        """(N,) int64 nearest posed body vertex of each scan vertex (computed once), on the
+        scan's device."""
         if self._vertex_nearest is None:
-            self._vertex_nearest = torch.as_tensor(self.nearest_body(self.vertices.numpy()))
+            self._vertex_nearest = self.nearest_body(self.vertices)
         return self._vertex_nearest
+
+    def to(self, device: torch.device | str) -> PosedScan:
+        """A copy with every tensor on ``device`` (this scan itself when it is there)."""
+        device = torch.device(device)
+        if self.vertices.device == device:
+            return self
+        moved = {f.name: getattr(self, f.name) for f in fields(self)}
+        for name, value in moved.items():
+            if isinstance(value, Tensor):
+                moved[name] = value.to(device)
+        moved["_tree"] = None
+        return PosedScan(**moved)
 
 
 def posed_body(

@@ -18,7 +18,7 @@ from torch import Tensor
 
 from scanimate.body import lbs
 from scanimate.config import SkinningConfig, SkinningStageConfig
-from scanimate.mesh.sampling import sample_surface_torch
+from scanimate.mesh.sampling import barycentric_points, sample_faces_torch
 from scanimate.models.posed_scan import PosedScan
 from scanimate.models.skinning import SkinningModel
 from scanimate.nets.mlp import matmul_precision
@@ -54,37 +54,82 @@ class Batch:
         return Batch(**{k: None if v is None else v.to(device) for k, v in self.__dict__.items()})
 
 
-def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig,
-               seed: int, iteration: int) -> Batch:
-    """Samples of one iteration. Each frame's samples depend only on (seed, iteration, frame),
-    so a resumed or multi-process run draws exactly the same points."""
-    weights = model.body_weights.cpu()
-    num_v = weights.shape[0]
-    if cfg.body_points and cfg.body_points < num_v:
-        perm = torch.randperm(num_v, generator=seeded_generator(seed, iteration))
+@dataclass
+class Draws:
+    """The random part of one iteration's samples, drawn on the CPU from the seeded generators
+    (so that every device draws the same points): per frame, the sampled faces (N,) and
+    barycentric weights (N, 3) of the scan points and the smoothness triangles (T,); the body
+    vertices used (Vb,)."""
+
+    faces: list[Tensor]
+    bary: list[Tensor]
+    triangles: list[Tensor]
+    body_idx: Tensor
+
+    def to(self, device: torch.device) -> Draws:
+        """The draws on ``device``, staged through pinned memory when it is a GPU."""
+        if device.type == "cpu":
+            return self
+
+        def move(t: Tensor) -> Tensor:
+            return t.pin_memory().to(device, non_blocking=True)
+
+        return Draws([move(t) for t in self.faces], [move(t) for t in self.bary],
+                     [move(t) for t in self.triangles], move(self.body_idx))
+
+
+def draw_samples(scans: list[PosedScan], num_body: int, cfg: SkinningConfig, seed: int,
+                 iteration: int) -> Draws:
+    """The random draws of :func:`make_batch` (CPU): each frame's depend only on
+    (seed, iteration, frame), so a resumed or multi-process run draws exactly the same."""
+    if cfg.body_points and cfg.body_points < num_body:
+        perm = torch.randperm(num_body, generator=seeded_generator(seed, iteration))
         body_idx = perm[: cfg.body_points]
     else:
-        body_idx = torch.arange(num_v)
-    pts, near, corners, corner_w, keep = [], [], [], [], []
+        body_idx = torch.arange(num_body)
+    faces, bary, triangles = [], [], []
     for s in scans:
         generator = seeded_generator(seed, iteration, s.index, 1)
-        p, _ = sample_surface_torch(s.vertices, s.faces, s.face_areas, cfg.scan_points,
-                                    generator)
+        face, b = sample_faces_torch(s.face_areas.cpu(), cfg.scan_points, generator)
+        faces.append(face)
+        bary.append(b)
+        triangles.append(torch.randint(0, s.faces.shape[0], (cfg.smooth_triangles,),
+                                       generator=generator))
+    return Draws(faces, bary, triangles, body_idx)
+
+
+def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig,
+               seed: int, iteration: int, on_device: list[PosedScan] | None = None) -> Batch:
+    """Samples of one iteration, on the model's device.
+
+    The draws (:func:`draw_samples`) are made on the CPU from ``scans``; the points, their
+    nearest body weights (a device-side search on a GPU) and the triangles are gathered from
+    ``on_device``, the same scans on the model's device (:meth:`PosedScan.to`, made once by
+    the caller; default: ``scans`` moved here)."""
+    device = model.canonical_body.device
+    weights = model.body_weights
+    if on_device is None:
+        on_device = [s.to(device) for s in scans]
+    draws = draw_samples(scans, weights.shape[0], cfg, seed, iteration).to(device)
+    pts, near, corners, corner_w, keep = [], [], [], [], []
+    for s, face, bary, tri in zip(on_device, draws.faces, draws.bary, draws.triangles,
+                                  strict=True):
+        p = barycentric_points(s.vertices, s.faces, face, bary)
         pts.append(p)
         near.append(s.nearest_body_weights(weights, p))
-        tri = torch.randint(0, s.faces.shape[0], (cfg.smooth_triangles,), generator=generator)
         corners.append(s.vertices[s.faces[tri]])
         if model.inverse_net.uses_prior:
             corner_w.append(weights[s.vertex_nearest_body()[s.faces[tri]]])
         keep.append(~s.concave_faces[tri] if cfg.concave_exclusion else
-                    torch.ones(cfg.smooth_triangles, dtype=torch.bool))
+                    torch.ones(cfg.smooth_triangles, dtype=torch.bool, device=device))
+    body_idx = draws.body_idx
     return Batch(
-        index=torch.tensor([s.index for s in scans]),
-        pose=torch.stack([s.pose for s in scans]),
-        box=torch.stack([s.box for s in scans]),
-        transforms=torch.stack([s.transforms for s in scans]),
+        index=torch.tensor([s.index for s in scans], device=device),
+        pose=torch.stack([s.pose for s in on_device]),
+        box=torch.stack([s.box for s in on_device]),
+        transforms=torch.stack([s.transforms for s in on_device]),
         points=torch.stack(pts), nearest_weights=torch.stack(near), body_idx=body_idx,
-        body_posed=torch.stack([s.body_vertices[body_idx] for s in scans]),
+        body_posed=torch.stack([s.body_vertices[body_idx] for s in on_device]),
         corners=torch.stack(corners),
         corner_weights=torch.stack(corner_w) if corner_w else None,
         keep=torch.stack(keep),
@@ -177,6 +222,7 @@ def train_stage(
     opt, sched = adam_with_decays(model.parameters(), stage.lr, total, stage.lr_milestones,
                                   stage.lr_gamma, optimizer_state)
     device = model.canonical_body.device
+    on_device = [s.to(device) for s in scans]  # the scans themselves on the CPU
     # E_Sm with concave exclusion is a mean over the batch's kept triangles: with several
     # ranks, each needs the batch's count of them (see share_smoothness)
     count_kept = D.world()[1] > 1 and cfg.concave_exclusion and stage.smoothness > 0
@@ -185,8 +231,9 @@ def train_stage(
     for it in range(start_iteration, total):
         share = iteration_share(seed, it, len(scans), cfg.batch_frames)
         with torch.profiler.record_function("make_batch"):
-            batch = None if share.empty else make_batch([scans[r] for r in share.rows], model,
-                                                        cfg, seed, it).to(device)
+            batch = None if share.empty else make_batch(
+                [scans[r] for r in share.rows], model, cfg, seed, it,
+                [on_device[r] for r in share.rows])
         kept_total = None
         if count_kept:  # a collective: an empty share joins with 0
             kept = (torch.zeros((), dtype=torch.float64) if batch is None else
