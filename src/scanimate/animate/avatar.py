@@ -173,17 +173,20 @@ class Avatar:
     @torch.no_grad()
     def skin(self, canonical_vertices: np.ndarray, pose: np.ndarray, transl: np.ndarray
              ) -> np.ndarray:
-        """Forward-skin canonical vertices with g^c to the pose, then place them in the world."""
+        """Forward-skin canonical vertices with g^c to the pose, then place them in the world
+        (on the avatar's device)."""
         x = torch.as_tensor(canonical_vertices, dtype=torch.float32, device=self.device)[None]
         w = torch.cat([self.forward_net(x[:, s:s + 65536]) for s in range(0, x.shape[1], 65536)],
-                      dim=1).cpu()
-        pose_t = torch.as_tensor(pose, dtype=torch.float32)[None]
-        t = lbs.posed_space_transforms(pose_t, self.rest_joints, self.subject.body.parents,
-                                       self.canonical_pose)
-        posed = lbs.lbs(x.cpu(), w, t)
-        world = lbs.apply_global(posed, pose_t[:, :3], self.rest_joints[None, 0],
-                                 torch.as_tensor(transl, dtype=torch.float32)[None])
-        return world[0].numpy().astype(np.float64)
+                      dim=1)
+        pose_t = torch.as_tensor(pose, dtype=torch.float32, device=self.device)[None]
+        rest = self.rest_joints.to(self.device)
+        t = lbs.posed_space_transforms(pose_t, rest, self.subject.body.parents,
+                                       self.canonical_pose.to(self.device))
+        posed = lbs.lbs(x, w, t)
+        world = lbs.apply_global(posed, pose_t[:, :3], rest[None, 0],
+                                 torch.as_tensor(transl, dtype=torch.float32,
+                                                 device=self.device)[None])
+        return world[0].cpu().numpy().astype(np.float64)
 
     @torch.no_grad()
     def colors(self, canonical_vertices: np.ndarray, pose: np.ndarray) -> np.ndarray | None:

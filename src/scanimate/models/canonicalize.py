@@ -103,7 +103,7 @@ def canonicalize_scan(
 def learned_weights_fn(model, scan: PosedScan, refine_iterations: int = 0):
     """g^s of a trained :class:`~scanimate.models.skinning.SkinningModel` for one scan, refined
     by ``refine_iterations`` steps of :func:`refine_weights` with its g^c."""
-    index = torch.tensor([scan.index])
+    index = torch.tensor([scan.index], device=scan.vertices.device)
     code = model.codes(index, scan.pose[None])
 
     def fn(x: Tensor) -> Tensor:

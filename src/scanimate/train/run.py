@@ -100,7 +100,7 @@ def train_skinning(run: TrainedRun, subject: Subject, resume: bool, progress: bo
         return summary
     t0 = time.perf_counter()
     model.eval()
-    canon = write_canonical_scans(run, model.cpu(), scans)
+    canon = write_canonical_scans(run, model, scans)
     summary["times"]["canonicalize"] = time.perf_counter() - t0
     summary["kept_area_fraction"] = float(np.mean([c.kept_area_fraction for c in canon]))
     atomic_write_json(run.summary_path("skinning"), summary)
@@ -121,14 +121,15 @@ def write_canonical_scans(run: TrainedRun, model: SkinningModel, scans: list[Pos
     from scanimate.data.meshio import Mesh, write_mesh
 
     run.canonical_dir.mkdir(parents=True, exist_ok=True)
-    canon = canonicalize_all(model, scans, run.cfg.skinning)
+    device = model.canonical_body.device  # canonicalised where the model is
+    canon = canonicalize_all(model, [s.to(device) for s in scans], run.cfg.skinning)
     for c in canon:
         mesh_path, keep_path = run.canonical_scan_paths(c.id)
-        colors = None if c.colors is None else c.colors.numpy()
+        colors = None if c.colors is None else c.colors.cpu().numpy()
         # the canonical vertices are float32 tensors: float32 positions lose nothing
-        write_mesh(mesh_path, Mesh(c.vertices.numpy().astype(np.float64), c.faces.numpy(),
-                                   colors), positions="float")
-        atomic_save_npz(keep_path, keep=c.keep.numpy())
+        write_mesh(mesh_path, Mesh(c.vertices.cpu().numpy().astype(np.float64),
+                                   c.faces.cpu().numpy(), colors), positions="float")
+        atomic_save_npz(keep_path, keep=c.keep.cpu().numpy())
     return canon
 
 
