@@ -34,8 +34,8 @@ def test_demo_fit_step(tiny_subject, tmp_path):
     # --extrap and --every rebuild the synthetic split (frames in name order)
     assert {k: sorted(v) for k, v in meta["split"].items()} == {
         k: sorted(v) for k, v in truth["split"].items()}
-    assert sorted(p.name for p in (fitted / "gt").glob("*.ply")) == sorted(
-        p.name for p in (tiny_subject / "frames").glob("*.ply"))
+    assert sorted(p.stem for p in (fitted / "gt").glob("*.npz")) == sorted(
+        p.stem for p in (tiny_subject / "frames").glob("*.ply"))
     fit = json.loads((tmp_path / "fit.json").read_text())
     assert fit["frames"] == 13 and fit["rejected"] == []
     assert fit["rest_vertex_mm"] < 40 and np.median(fit["per_frame_mpjpe_mm"]) < 40
@@ -72,7 +72,7 @@ def test_tiny_demo(tmp_path, capsys):
     assert mesh.colors is not None and mesh.colors.min() >= 0 and mesh.colors.max() <= 1
     metrics = json.loads((out / "metrics.json").read_text())
     splits = metrics.get("splits", metrics)
-    gt = read_mesh(next((out / "subject" / "gt").glob("walk_*.ply")))
+    gt = read_mesh(next((out / "subject" / "gt").glob("walk_*.npz")))
     constant_color = np.abs(gt.colors - np.median(gt.colors, axis=0)).mean()
     assert constant_color > 0.15
     for split in ("interp", "extrap"):

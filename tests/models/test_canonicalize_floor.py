@@ -59,7 +59,7 @@ def test_gt_weights_put_the_scans_on_the_gt_canonical_surface(setup, tiny_subjec
     floor_means, baseline_means = [], []
     for fid in FRAMES:
         scan = scans[fid]
-        world = read_mesh(tiny_subject / "gt" / f"{fid}.ply")
+        world = read_mesh(tiny_subject / "gt" / f"{fid}.npz")
         posed_gt = lbs.remove_global(torch.as_tensor(world.vertices)[None],
                                      scan.pose[None, :3].double(), rest_joints[None, 0].double(),
                                      scan.transl[None].double())[0].numpy()

@@ -41,7 +41,7 @@ def test_gt_posed_is_lbs_of_canonical_plus_displacement(tiny_subject, small_body
                                    torch.as_tensor(vitruvian_pose()))
         x = torch.as_tensor(canonical.vertices + delta)[None]
         posed = lbs.lbs(x, weights, full)[0].numpy() + transl[i]
-        gt = read_mesh(tiny_subject / "gt" / f"{frame}.ply")
+        gt = read_mesh(tiny_subject / "gt" / f"{frame}.npz")
         assert np.abs(gt.vertices - posed).max() < 2e-5  # weights stored as float32
 
 

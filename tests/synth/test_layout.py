@@ -43,7 +43,7 @@ def test_layout_complete(tiny_subject):
     for frame_id in ids:
         scan = read_mesh(tiny_subject / "frames" / f"{frame_id}.ply")
         assert scan.colors is not None and scan.n_faces > 1000
-        gt = read_mesh(tiny_subject / "gt" / f"{frame_id}.ply")
+        gt = read_mesh(tiny_subject / "gt" / f"{frame_id}.npz")
         assert np.array_equal(gt.faces, canonical.faces)
         with np.load(tiny_subject / "frames" / f"{frame_id}.npz") as fit:
             assert fit["pose"].shape == (72,) and fit["transl"].shape == (3,)
@@ -86,7 +86,7 @@ def test_millimetres_and_pose_noise(tiny_subject, tmp_path):
     mm = synthesize_subject(tmp_path / "mm", preset="tiny", seed=0, motions="walk:5",
                             extrap_motions="", units="mm", pose_noise=0.05)
     assert json.loads((mm / "subject.json").read_text())["units"] == "mm"
-    for rel in ("frames/walk_0000.ply", "gt/walk_0000.ply", "gt/canonical.ply",
+    for rel in ("frames/walk_0000.ply", "gt/walk_0000.npz", "gt/canonical.ply",
                 "minimal_body.ply"):
         metres = read_mesh(tiny_subject / rel)
         millis = read_mesh(mm / rel)

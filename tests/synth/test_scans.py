@@ -17,7 +17,7 @@ def test_scans_have_holes_and_new_topology(tiny_subject):
         assert len(boundary_edges(scan.faces)) > 0
         assert boundary_loop_count(scan.faces) >= 3  # soles, crotch, ...
     assert a.n_vertices != b.n_vertices or not np.array_equal(a.faces, b.faces)
-    gt = read_mesh(tiny_subject / "gt" / "walk_0000.ply")
+    gt = read_mesh(tiny_subject / "gt" / "walk_0000.npz")
     assert a.n_vertices != gt.n_vertices
 
 
@@ -33,7 +33,7 @@ def _sole_area(mesh, floor: float) -> float:
 def test_soles_are_holes(tiny_subject):
     for frame in ("arms_0000", "walk_0001"):
         scan = read_mesh(tiny_subject / "frames" / f"{frame}.ply")
-        gt = read_mesh(tiny_subject / "gt" / f"{frame}.ply")
+        gt = read_mesh(tiny_subject / "gt" / f"{frame}.npz")
         floor = gt.vertices[:, 1].min()
         assert _sole_area(gt, floor) > 0.005
         assert _sole_area(scan, floor) < 0.1 * _sole_area(gt, floor)
@@ -42,7 +42,7 @@ def test_soles_are_holes(tiny_subject):
 def test_scan_within_noise_of_gt(tiny_subject):
     for frame in ("walk_0002", "arms_0001", "kick_0001"):
         scan = read_mesh(tiny_subject / "frames" / f"{frame}.ply")
-        gt = read_mesh(tiny_subject / "gt" / f"{frame}.ply")
+        gt = read_mesh(tiny_subject / "gt" / f"{frame}.npz")
         sq, _, _ = igl.point_mesh_squared_distance(scan.vertices, gt.vertices, gt.faces)
         dist = np.sqrt(sq)
         assert 0.0004 < np.median(dist) < 0.0012  # |N(0, 1 mm)|: median 0.67 mm

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from scanimate.data.meshio import MESH_SUFFIXES, READ_SUFFIXES, Mesh, read_mesh
+from scanimate.data.meshio import ARRAYS_SUFFIX, MESH_SUFFIXES, READ_SUFFIXES, Mesh, read_mesh
 from scanimate.data.units import UNITS, detect_units, detect_up_axis, up_axis_is_clear
 from scanimate.errors import InputError
 
@@ -44,7 +44,8 @@ SPLITS = ("train", "interp", "extrap")
 # Keep in sync with scanimate.body.loaders.BODY_NAMES (not imported: that pulls in torch).
 BODY_MODELS = ("anny24", "anny24-small", "smpl")
 POSE_SUFFIXES = (".npz", ".pkl")
-SCAN_SUFFIXES = READ_SUFFIXES  # frames/; gt/ and the minimal body stay .ply / .obj
+SCAN_SUFFIXES = READ_SUFFIXES  # frames/; the minimal body stays .ply / .obj
+GT_SUFFIXES = (ARRAYS_SUFFIX, *MESH_SUFFIXES)  # gt/<id>: compressed arrays, or .ply / .obj
 MM_DIAGONAL = 20.0  # a bounding-box diagonal above this many "metres" is a person in mm
 UNIT_NAMES = {"m": "metres", "cm": "centimetres", "mm": "millimetres"}
 DECLARED_UNITS = (*UNITS, "auto")  # values of subject.json "units"
@@ -320,8 +321,9 @@ class SubjectDataset:
             yield self[i]
 
     def gt_path(self, frame_id: str) -> Path | None:
-        """The clean posed mesh of ``frame_id``, or None."""
-        paths = (self.root / "gt" / f"{frame_id}{suffix}" for suffix in MESH_SUFFIXES)
+        """The clean posed mesh of ``frame_id`` (``gt/<id>.npz``, ``.ply`` or ``.obj``), or
+        None."""
+        paths = (self.root / "gt" / f"{frame_id}{suffix}" for suffix in GT_SUFFIXES)
         return next((path for path in paths if path.is_file()), None)
 
     @property

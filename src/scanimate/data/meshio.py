@@ -27,7 +27,12 @@ from scanimate.utils.io import atomic_write
 MESH_SUFFIXES = (".ply", ".obj")
 """Formats the project writes (and lists in mesh folders)."""
 READ_SUFFIXES = (".ply", ".obj", ".glb", ".gltf", ".stl")
-"""Formats :func:`read_mesh` reads."""
+"""Formats :func:`read_mesh` reads as scans."""
+ARRAYS_SUFFIX = ".npz"
+"""The project's compact mesh: ``vertices`` (V, 3) float32, ``faces`` (F, 3) int32 and,
+optionally, ``colors`` (V, 3) uint8 in one compressed ``.npz`` (the synthetic subjects' ground
+truth, ``gt/<id>.npz``). :func:`read_mesh` and :func:`write_mesh` take it; scan folders do not
+list it (a ``frames/<id>.npz`` is a body fit)."""
 _KINDS = {".ply": "PLY", ".obj": "OBJ", ".glb": "GLB", ".gltf": "glTF", ".stl": "STL"}
 
 
@@ -152,7 +157,8 @@ def _colors_to_float(colors: np.ndarray) -> np.ndarray:
 
 
 def read_mesh(path: str | Path) -> Mesh:
-    """Read a ``.ply`` (ascii or binary), ``.obj``, ``.glb`` / ``.gltf`` or ``.stl`` triangle mesh.
+    """Read a ``.ply`` (ascii or binary), ``.obj``, ``.glb`` / ``.gltf`` or ``.stl`` triangle mesh
+    (or the project's compact ``.npz``, :data:`ARRAYS_SUFFIX`).
 
     Polygons are fan-triangulated; vertices are in the file's own unit (no conversion; see
     :mod:`scanimate.data.units` to detect it). Colours become float RGB in [0, 1] (sRGB):
@@ -176,6 +182,8 @@ def read_mesh(path: str | Path) -> Mesh:
     """
     path = Path(path)
     suffix = path.suffix.lower()
+    if suffix == ARRAYS_SUFFIX and path.is_file():
+        return _read_arrays(path)
     if suffix not in READ_SUFFIXES:
         known = ", ".join(READ_SUFFIXES)
         raise InputError(f"unsupported mesh format {suffix or '(none)'!r}; use {known}", path)
@@ -213,6 +221,28 @@ def read_mesh(path: str | Path) -> Mesh:
     for note in notes:
         warnings.warn(f"{path}: {note}", MeshWarning, stacklevel=2)
     return mesh
+
+
+def _read_arrays(path: Path) -> Mesh:
+    """A mesh written by :func:`write_mesh` as compressed arrays (:data:`ARRAYS_SUFFIX`)."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in ("vertices", "faces", "colors") if k in data.files}
+    except Exception as exc:
+        raise InputError(f"corrupt or unreadable mesh arrays ({type(exc).__name__})",
+                         path) from exc
+    if "vertices" not in arrays or "faces" not in arrays:
+        raise InputError("mesh arrays need 'vertices' and 'faces'", path)
+    v, f = arrays["vertices"], arrays["faces"]
+    if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or (
+            f.size and (f.min() < 0 or f.max() >= len(v))):
+        raise InputError(f"malformed mesh arrays: vertices {v.shape}, faces {f.shape}", path)
+    if not np.isfinite(v).all():
+        raise InputError("mesh arrays hold non-finite vertices", path)
+    try:
+        return Mesh(v, f, arrays.get("colors"))
+    except ValueError as exc:
+        raise InputError(f"malformed mesh arrays ({exc})", path) from exc
 
 
 def _load_ply(data: bytes) -> dict:
@@ -686,7 +716,9 @@ def _merge_duplicates(mesh: Mesh) -> Mesh:
 
 def write_mesh(path: str | Path, mesh: Mesh, binary: bool = True,
                positions: str = "double") -> None:
-    """Write ``mesh`` to a ``.ply`` (binary little-endian by default, or ascii) or ``.obj`` file.
+    """Write ``mesh`` to a ``.ply`` (binary little-endian by default, or ascii) or ``.obj``
+    file, or to the project's compact ``.npz`` (float32 positions, uint8 colours, no normals,
+    compressed: :data:`ARRAYS_SUFFIX`).
 
     Positions are written as doubles in PLY (exact round trip) unless ``positions="float"``
     (float32: half the bytes, rounding below a micrometre on a body), colours as uint8 RGB,
@@ -711,8 +743,16 @@ def write_mesh(path: str | Path, mesh: Mesh, binary: bool = True,
     elif suffix == ".obj":
         with atomic_write(path, "w", newline="\n") as handle:
             _write_obj(handle, mesh)
+    elif suffix == ARRAYS_SUFFIX:
+        arrays = {"vertices": mesh.vertices.astype(np.float32),
+                  "faces": mesh.faces.astype(np.int32)}
+        if mesh.colors is not None:
+            arrays["colors"] = np.round(np.clip(mesh.colors, 0, 1) * 255).astype(np.uint8)
+        with atomic_write(path, "wb") as handle:
+            np.savez_compressed(handle, **arrays)
     else:
-        raise InputError(f"cannot write mesh format {suffix or '(none)'!r}; use .ply or .obj", path)
+        raise InputError(f"cannot write mesh format {suffix or '(none)'!r}; use .ply, .obj or "
+                         f".npz", path)
 
 
 def _write_ply(handle, mesh: Mesh, binary: bool, positions: str = "double") -> None:

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from scanimate.body.model import BodyModel
+from scanimate.data.dataset import SubjectDataset
 from scanimate.errors import InputError
 
 
@@ -62,8 +63,8 @@ def fit_figures(body: BodyModel, fitted: Path, synthetic: Path,
 
 
 def attach_ground_truth(synthetic: Path, fitted: Path) -> int:
-    """Copy ``gt/<id>.ply`` of every fitted frame from the synthetic subject (fitted as
-    written: same world) into ``fitted/gt/``; returns the count.
+    """Copy the clean mesh ``gt/<id>.*`` of every fitted frame from the synthetic subject
+    (fitted as written: same world) into ``fitted/gt/``; returns the count.
 
     Raises:
         InputError: the fitted subject's scans were converted (units or axes).
@@ -74,9 +75,10 @@ def attach_ground_truth(synthetic: Path, fitted: Path) -> int:
                          "can be attached only to a subject fitted as written", fitted)
     (fitted / "gt").mkdir(exist_ok=True)
     count = 0
+    truth = SubjectDataset(synthetic)
     for npz in sorted((fitted / "frames").glob("*.npz")):
-        src = synthetic / "gt" / f"{npz.stem}.ply"
-        if src.is_file():
+        src = truth.gt_path(npz.stem)
+        if src is not None:
             shutil.copyfile(src, fitted / "gt" / src.name)
             count += 1
     return count

@@ -5,7 +5,8 @@
     <subject>/minimal_body.ply        rest-pose unclothed body of this shape
     <subject>/frames/<id>.ply         raw scan, world space, vertex colours
     <subject>/frames/<id>.npz         body fit: pose (72,), transl (3,), betas (10,)
-    <subject>/gt/<id>.ply             clean posed clothed mesh, world space, fixed topology
+    <subject>/gt/<id>.npz             clean posed clothed mesh, world space, fixed topology,
+                                      as compressed arrays (read_mesh reads it)
     <subject>/gt/canonical.ply        clean clothed mesh in the canonical (Vitruvian) pose
     <subject>/gt/rest.ply             the same in the rest T-pose
     <subject>/gt/weights.npy          (V, 24) float32 ground-truth skinning weights
@@ -68,7 +69,8 @@ def write_mesh_scaled(path: Path, vertices: np.ndarray, faces: np.ndarray,
                       colors: np.ndarray | None, scale: float, positions: str = "double"
                       ) -> None:
     """Write a mesh whose (V, 3) metre vertices are multiplied by ``scale`` (1 or 1000);
-    ``positions``: "double" or "float" (float32 PLY, as :func:`write_mesh`)."""
+    ``positions``: "double" or "float" (float32 PLY, as :func:`write_mesh`; a ``.npz`` path
+    is always float32)."""
     write_mesh(path, Mesh(np.asarray(vertices, dtype=np.float64) * scale, faces, colors),
                positions=positions)
 

@@ -232,7 +232,7 @@ def subject_metadata(cfg: SynthConfig, out_dir: Path, betas, clothed, clips, spl
                 len(clothed.faces) + len(garment.faces)),
             "canonical": None, "weights": None, "skinning_weights": False,
             "note": "the simulated garment moves on its own: there are no ground-truth skinning "
-                    "weights and no canonical mesh; each gt/<id>.ply is the clothed body "
+                    "weights and no canonical mesh; each gt/<id>.npz is the clothed body "
                     f"({clothed.num_vertices} vertices) followed by the garment"}
         out["cloth"] = garment.stats
     return out
