@@ -106,6 +106,7 @@ def fit_row(work: Path, row: str, log) -> dict:
             "units": rep["world"]["units"], "up": rep["world"]["up"],
             "worst_frames": sorted(zip(per_frame, fig["ids"], strict=True))[-3:],
             "per_joint_rotation_deg": fig["per_joint_rotation_deg"],
+            "per_joint_twist_deg": fig["per_joint_twist_deg"],
             "per_joint_mpjpe_mm": fig["per_joint_mpjpe_mm"]}
 
 
@@ -160,10 +161,11 @@ def main() -> int:
         return result
 
     def table(result: dict) -> str:
-        lines = ["| row | MPJPE mm | rotation deg | rest vertex mm | s first | s/later frame "
-                 "| refitted | rejected |", "|---|---|---|---|---|---|---|---|"]
+        lines = ["| row | MPJPE mm | rotation deg (twist / swing) | rest vertex mm | s first "
+                 "| s/later frame | refitted | rejected |", "|---|---|---|---|---|---|---|---|"]
         for name, r in result["rows"].items():
-            lines.append(f"| {name} | {r['mpjpe_mm']:.1f} | {r['rotation_deg']:.1f} | "
+            lines.append(f"| {name} | {r['mpjpe_mm']:.1f} | {r['rotation_deg']:.1f} "
+                         f"({r['rotation_twist_deg']:.1f} / {r['rotation_swing_deg']:.1f}) | "
                          f"{r['rest_vertex_mm']:.1f} | {r['seconds_first_frame']:.1f} | "
                          f"{r['seconds_per_frame']:.2f} | {r['refitted']} | {r['rejected']} |")
         if "variant_spread_mm" in result:

@@ -175,7 +175,9 @@ def _fit_summary(out: Path) -> str:
     return (f"Body fits: found by `scanimate fit` in the raw scans (the true fits were not "
             f"read; `fitted/fit_report.html`), against the truth over {fit['frames']} frames: "
             f"MPJPE {fit['mpjpe_mm']:.1f} mm, global joint rotation error "
-            f"{fit['rotation_deg']:.1f} degrees, rest-body vertex error "
+            f"{fit['rotation_deg']:.1f} degrees (twist about the bones "
+            f"{fit.get('rotation_twist_deg', float('nan')):.1f}, swing "
+            f"{fit.get('rotation_swing_deg', float('nan')):.1f}), rest-body vertex error "
             f"{fit['rest_vertex_mm']:.1f} mm; {len(fit['rejected'])} scans rejected, "
             f"{fit['refitted']} re-fitted after tracking lost them; {sec['total']:.0f} s "
             f"({sec['per_frame']:.2f} s per frame). The avatar was trained on these fits.")

@@ -6,6 +6,10 @@
   (degrees, root included);
 * rest-body vertex error: mean distance between the fitted and the true rest-pose body of the
   shape (mm).
+
+The rotation error is also split (:func:`twist_and_swing_deg`) into its twist about each
+joint's bone (the rest-pose direction to its first child, or from its parent for a leaf) and
+the swing that is left: a clothed surface shows a limb's swing well and its twist hardly.
 """
 
 from __future__ import annotations
@@ -38,12 +42,41 @@ def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
+def bone_axes(rest_joints: np.ndarray, parents: np.ndarray) -> np.ndarray:
+    """(J, 3) unit rest-pose bone direction of each joint: towards its first child, or from
+    its parent for a joint without children."""
+    axes = np.zeros_like(rest_joints, dtype=np.float64)
+    for j in range(len(parents)):
+        kids = np.flatnonzero(parents == j)
+        d = (rest_joints[kids[0]] - rest_joints[j]) if len(kids) else (
+            rest_joints[j] - rest_joints[parents[j]])
+        axes[j] = d / max(np.linalg.norm(d), 1e-12)
+    return axes
+
+
+def twist_and_swing_deg(a: np.ndarray, b: np.ndarray, axes: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """The rotation from (..., J, 3, 3) global rotations ``a`` to ``b``, ``a^T b`` (in the
+    joint's rest frame), split as swing * twist with the twist about the (J, 3) rest bone
+    ``axes``: (..., J) twist and swing angles in degrees."""
+    rel = np.einsum("...ji,...jk->...ik", a, b)
+    w = 0.5 * np.sqrt(np.clip(1.0 + np.trace(rel, axis1=-2, axis2=-1), 0.0, None))
+    v = np.stack([rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0],
+                  rel[..., 1, 0] - rel[..., 0, 1]], axis=-1) / np.maximum(4.0 * w, 1e-12)[..., None]
+    # (w, v) is the unit quaternion of rel (w >= 0, so angles up to 180 degrees); the twist is
+    # the part of it about the axis, (w, (v . axis) axis) normalised
+    along = (v * axes).sum(-1)
+    twist = np.degrees(2.0 * np.arctan2(np.abs(along), w))
+    swing = np.degrees(2.0 * np.arccos(np.clip(np.sqrt(w ** 2 + along ** 2), 0.0, 1.0)))
+    return twist, swing
+
+
 def fit_errors(body: BodyModel, fit_pose: np.ndarray, fit_transl: np.ndarray,
                fit_betas: np.ndarray, true_pose: np.ndarray, true_transl: np.ndarray,
                true_betas: np.ndarray, world: tuple[float, np.ndarray] | None = None
                ) -> dict[str, float]:
-    """MPJPE (mm), rotation error (deg) and rest-body vertex error (mm) of N fitted frames
-    against the truth (metres).
+    """MPJPE (mm), rotation error (deg; also as twist about the bone and swing) and rest-body
+    vertex error (mm) of N fitted frames against the truth (metres).
 
     Args:
         world: (k, M) when the fit lives in another world than the truth, x_fit = k M x_true
@@ -58,16 +91,24 @@ def fit_errors(body: BodyModel, fit_pose: np.ndarray, fit_transl: np.ndarray,
     per_joint = np.linalg.norm(jf - jt, axis=-1)
     angles = rotation_angle_deg(rf, rt)
     with torch.no_grad():
+        rest_joints = body.shape(torch.as_tensor(true_betas, dtype=torch.float64),
+                                 torch.float64)[1][0].numpy()
+    twist, swing = twist_and_swing_deg(rf, rt, bone_axes(rest_joints, np.asarray(body.parents)))
+    with torch.no_grad():
         vf = body.shape(torch.as_tensor(fit_betas, dtype=torch.float64), torch.float64)[0][0]
         vt = body.shape(torch.as_tensor(true_betas, dtype=torch.float64), torch.float64)[0][0]
     rest = np.linalg.norm((vf - vt).numpy(), axis=-1)
     return {
         "mpjpe_mm": float(1000 * per_joint.mean()),
         "rotation_deg": float(angles.mean()),
+        "rotation_twist_deg": float(twist.mean()),
+        "rotation_swing_deg": float(swing.mean()),
         "rest_vertex_mm": float(1000 * rest.mean()),
         "per_frame_mpjpe_mm": (1000 * per_joint.mean(axis=1)).round(2).tolist(),
         "per_joint_rotation_deg": dict(zip(JOINT_NAMES, angles.mean(axis=0).round(2).tolist(),
                                            strict=True)),
+        "per_joint_twist_deg": dict(zip(JOINT_NAMES, twist.mean(axis=0).round(2).tolist(),
+                                        strict=True)),
         "per_joint_mpjpe_mm": dict(zip(JOINT_NAMES, (1000 * per_joint.mean(axis=0)).round(2)
                                        .tolist(), strict=True)),
     }
