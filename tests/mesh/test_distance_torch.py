@@ -189,24 +189,43 @@ def segment_reference(p: np.ndarray, s0: np.ndarray, s1: np.ndarray) -> np.ndarr
     return (((s0 + t[:, None] * e) - p) ** 2).sum(1)
 
 
-def test_degenerate_triangles_are_searched_as_their_edges():
+def degenerate_triangles() -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     a, b = np.array([0.1, 0.2, 0.0]), np.array([0.5, -0.1, 0.3])
-    tris = [(a, b, a + 2.5 * (b - a)),  # collinear, c beyond b
+    up = np.cross(b - a, [0.0, 0.0, 1.0])
+    up /= np.linalg.norm(up)
+    return [(a, b, a + 2.5 * (b - a)),  # collinear, c beyond b
             (a, a + 0.4 * (b - a), b),  # collinear, c between
             (a, a, b),  # an edge collapsed
             (b, b, b),  # a point
-            (a, b, (a + b) / 2 + [0.0, 0.0, 1e-12])]  # a needle
+            ((a + b) / 2 + 1e-9 * up, a, b)]  # a needle 1e-9 m high, its apex first
+
+
+def test_degenerate_triangles_are_searched_as_their_edges():
+    tris = degenerate_triangles()
     rng = np.random.default_rng(6)
-    p = rng.uniform(-1, 1, (300, 3))
+    p = np.concatenate([rng.uniform(-1, 1, (300, 3)),
+                        (tris[0][0] + tris[0][1]) / 2 + 0.01 * rng.standard_normal((100, 3))])
+    expected = np.stack([np.minimum.reduce([segment_reference(p, ta, tb),
+                                            segment_reference(p, tb, tc),
+                                            segment_reference(p, ta, tc)])
+                         for ta, tb, tc in tris], 1)
     corners = [torch.as_tensor(np.stack([t[k] for t in tris])) for k in range(3)]
     closest, sq = closest_points_on_triangles(torch.as_tensor(p), *corners)
     assert torch.isfinite(closest).all() and torch.isfinite(sq).all()
-    for i, (ta, tb, tc) in enumerate(tris):
-        expected = np.minimum.reduce([segment_reference(p, ta, tb), segment_reference(p, tb, tc),
-                                      segment_reference(p, ta, tc)])
-        np.testing.assert_allclose(sq[:, i].numpy(), expected, atol=1e-12)
-        np.testing.assert_allclose(((closest[:, i].numpy() - p) ** 2).sum(1), expected,
-                                   atol=1e-12)
+    np.testing.assert_allclose(sq.numpy(), expected, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(((closest.numpy() - p[:, None]) ** 2).sum(-1), expected,
+                               rtol=0, atol=1e-15)
+    # in a mesh, with regular faces around (a tetrahedron), in chunks of two faces
+    tet = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]) - 0.3
+    tet_f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    v = np.concatenate([tet] + [np.stack(t) for t in tris])
+    f = np.concatenate([tet_f, 4 + np.arange(3 * len(tris)).reshape(-1, 3)])
+    found, face = closest_point_search(torch.as_tensor(p), torch.as_tensor(v),
+                                       torch.as_tensor(f), point_chunk=64, face_chunk=2)
+    regular, *_ = igl.point_mesh_squared_distance(p, tet, tet_f)
+    best = np.minimum(expected.min(1), regular)
+    np.testing.assert_allclose(((found.numpy() - p) ** 2).sum(1), best, rtol=0, atol=1e-15)
+    assert (face.numpy()[expected.min(1) < regular - 1e-9] >= 4).all()
 
 
 def test_degenerate_faces_in_a_mesh_give_no_nan():

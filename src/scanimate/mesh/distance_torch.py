@@ -224,7 +224,7 @@ def _search(points: Tensor, mesh: _Passes, point_chunk: int,
                 for f0 in range(0, len(subset), face_chunk):
                     v, w, sq = weights(p, subset, slice(f0, f0 + face_chunk))
                     chunk_sq, arg = sq.min(dim=1)
-                    nearer = chunk_sq <= best_sq
+                    nearer = chunk_sq < best_sq
                     face = arg + f0 if index is None else index[arg + f0]
                     best_sq = torch.where(nearer, chunk_sq, best_sq)
                     best_face = torch.where(nearer, face, best_face)
