@@ -14,8 +14,9 @@ Rows (each fits the scans only; the true fits in the subject are never read by t
 
 Figures per row: MPJPE (mm, absolute, 24 joints), mean global joint rotation error (degrees;
 also split into the twist about each joint's bone and the swing left,
-:func:`scanimate.eval.fit_metrics.twist_and_swing_deg`), rest-body vertex error (mm), seconds for the first frame and per later frame (the fitter's own
-timings), and the rows' largest MPJPE difference from ``default`` (the input-variant figure).
+:func:`scanimate.eval.fit_metrics.twist_and_swing_deg`), rest-body vertex error (mm),
+seconds for the first frame and per later frame (the fitter's own timings), and the rows'
+largest MPJPE difference from ``default`` (the input-variant figure).
 ``--downstream`` also trains the fast preset on the fitted default subject and on the true
 fits, and scores both with ``scanimate eval`` (D_s2m, mm, interp and extrap). Synthetic
 subjects and fits are cached under ``--work``. Prints a table and writes JSON.

@@ -10,7 +10,8 @@ own training loop runs N + 1 iterations with the configuration's schedule, and t
 from the end of iteration 1 to the end of iteration N + 1 (iterations 2..N+1, measured in the
 loops' ``on_step`` callback with ``time.perf_counter``, CUDA synchronised first when on a GPU)
 is divided by N. Everything a loop does per iteration counts: sampling the batch, forward,
-backward, clipping, the optimiser and the logged values. When a stage's schedule is shorter
+backward, clipping, the optimiser and the logged values (read back from the device every
+``log_every`` steps, as ``scanimate train`` reads them). When a stage's schedule is shorter
 than N + 1 iterations, its epochs (skinning) or iterations (geometry, texture) are raised just
 enough for the timing; the learning-rate and loss-weight schedules then stretch with them.
 
@@ -179,13 +180,12 @@ def bench(subject_dir: Path, preset: str, overrides: list[str], iters: int,
             timing = StepTimer(iters, device, profile, name).run(
                 lambda on_step, name=name, c=timed_cfg, s=s_idx: train_stage(
                     skin, posed, name, c, seed=cfg.seed + s, on_step=on_step,
-                    precision=precision))
+                    precision=precision, read_every=cfg.log_every))
             stages[name] = _stage_entry(timing, total)
 
         log("canonicalising the scans (not timed) ...")
         skin.eval()
-        write_canonical_scans(run, skin.cpu(), posed)
-        skin.to(device)
+        write_canonical_scans(run, skin, posed)
         scans = read_canonical_scans(run, subject)
         geo_scans = swap_hands_feet(scans, subject, space) if cfg.geometry.replace_hands_feet \
             else scans
@@ -199,7 +199,7 @@ def bench(subject_dir: Path, preset: str, overrides: list[str], iters: int,
         timing = StepTimer(iters, device, profile, "geometry").run(
             lambda on_step: train_geometry(geometry, skin.forward_net, geo_scans, body, geo_cfg,
                                            seed=cfg.seed + 2, on_step=on_step,
-                                           precision=precision))
+                                           precision=precision, read_every=cfg.log_every))
         stages["geometry"] = _stage_entry(timing, geo_total)
 
         if all(s.corner_colors is None for s in scans):
@@ -215,7 +215,8 @@ def bench(subject_dir: Path, preset: str, overrides: list[str], iters: int,
             timing = StepTimer(iters, device, profile, "texture").run(
                 lambda on_step: train_texture(texture, geometry, skin.forward_net, scans,
                                               tex_cfg, seed=cfg.seed + 3, on_step=on_step,
-                                              precision=precision))
+                                              precision=precision,
+                                              read_every=cfg.log_every))
             stages["texture"] = _stage_entry(timing, tex_total)
         frames = len(posed)
     peak_cuda = (torch.cuda.max_memory_allocated(device) / 2**20 if device.type == "cuda"
