@@ -197,14 +197,15 @@ def degenerate_triangles() -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
             (a, a + 0.4 * (b - a), b),  # collinear, c between
             (a, a, b),  # an edge collapsed
             (b, b, b),  # a point
-            ((a + b) / 2 + 1e-9 * up, a, b)]  # a needle 1e-9 m high, its apex first
+            ((a + b) / 2 + 1e-9 * up + 0.2, a + 0.2, b + 0.2)]  # a needle 1e-9 m high,
+    # apex first (its long edge is bc), away from the others
 
 
 def test_degenerate_triangles_are_searched_as_their_edges():
     tris = degenerate_triangles()
     rng = np.random.default_rng(6)
     p = np.concatenate([rng.uniform(-1, 1, (300, 3)),
-                        (tris[0][0] + tris[0][1]) / 2 + 0.01 * rng.standard_normal((100, 3))])
+                        tris[-1][0] + 0.01 * rng.standard_normal((100, 3))])
     expected = np.stack([np.minimum.reduce([segment_reference(p, ta, tb),
                                             segment_reference(p, tb, tc),
                                             segment_reference(p, ta, tc)])

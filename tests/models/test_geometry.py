@@ -51,3 +51,40 @@ def test_normalized_gradient_is_the_autograd_gradient_of_normalized_sdf():
     assert got_g.requires_grad
     _, detached = model.normalized_gradient(x_n, cond, create_graph=False)
     assert not detached.requires_grad and torch.allclose(detached, got_g)
+
+
+def test_the_body_prior_on_the_host_is_libigls_and_terms_give_the_sdf():
+    from scanimate.mesh.distance import MeshDistance
+    from scanimate.models.geometry import GeometryModel
+
+    torch.manual_seed(0)
+    v, f = sphere_body()
+    model = GeometryModel(canonical_box(v), small_geometry_config("body"), v, f)
+    assert isinstance(model.body_distance_on(torch.device("cpu")), MeshDistance)
+    x = torch.rand(1, 200, 3) * 1.2 - 0.6
+    feats = torch.randn(1, 23, 4)
+    w, d = model.pose_independent_terms(x, UniformWeights())
+    assert torch.allclose(model.sdf_from_terms(x, feats, w, d),
+                          model.sdf(x, feats, UniformWeights()), atol=1e-6)
+    with pytest.raises(ValueError, match="body_distance"):
+        model.sdf_from_terms(x, feats, w, None)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+def test_on_a_gpu_the_body_prior_is_searched_there_and_gives_the_hosts_values():
+    from scanimate.mesh.distance_torch import TorchMeshDistance
+    from scanimate.models.geometry import GeometryModel
+
+    torch.manual_seed(0)
+    v, f = sphere_body()
+    model = GeometryModel(canonical_box(v), small_geometry_config("body"), v, f)
+    x = torch.rand(1, 500, 3) * 1.2 - 0.6
+    feats = torch.zeros(1, 23, 4)
+    on_host = model.sdf(x, feats, UniformWeights())
+    gpu = model.to("cuda")
+    assert isinstance(gpu.body_distance_on(torch.device("cuda", 0)), TorchMeshDistance)
+    def uniform(p):
+        return torch.full((*p.shape[:-1], 24), 1.0 / 24, device=p.device)
+
+    on_gpu = gpu.sdf(x.cuda(), feats.cuda(), uniform).cpu()
+    assert torch.allclose(on_gpu, on_host, atol=1e-5)

@@ -10,7 +10,10 @@ Modules:
   * :mod:`~scanimate.mesh.subdivide`, :mod:`~scanimate.mesh.smooth`: midpoint subdivision and
     umbrella smoothing;
   * :mod:`~scanimate.mesh.extract`, :mod:`~scanimate.mesh.distance`: surface extraction from an
-    SDF and the signed distance to a mesh.
+    SDF and the signed distance to a mesh (libigl, on the host), with
+    :mod:`~scanimate.mesh.distance_torch` its twin on the tensors' device (a GPU);
+  * :mod:`~scanimate.mesh.nearest`: the nearest vertex of points (KD-tree on the host, brute
+    force on a GPU).
 
 Conventions: ``V`` vertices, ``F`` faces, ``E`` edges, ``N`` sample points; faces are (F, 3)
 integer vertex indices, counter-clockwise seen from outside; positions in metres unless the

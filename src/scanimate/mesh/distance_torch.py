@@ -7,13 +7,14 @@ torch operations only, on whatever device its tensors live (CPU or CUDA, unchang
 the geometry stage's body prior can run on a GPU without a host round trip.
 
 Search: brute force over all triangles, cost O(points x faces), in chunks of
-``point_chunk x face_chunk`` (point, triangle) pairs; for each point the chunk's smallest
-squared distance is kept, so peak memory is bounded by the chunk (about 16 values of the
-search dtype per pair, e.g. 1024 x 2048 pairs in float32 is about 128 MiB), not by the mesh.
-The closest point on one triangle is the standard region test (Ericson, *Real-Time Collision
-Detection*, 5.1.5): vertex, edge or face Voronoi region from signs of dot and triple products,
-vectorised with ``torch.where``. A degenerate (zero-area or needle) triangle is also searched
-as its three edges, whose closest point is kept when nearer, so no NaN appears.
+``point_chunk x face_chunk`` (point, triangle) pairs; for each point the smallest squared
+distance over the chunks is kept, so peak memory is bounded by the chunk (about 18 values of
+the search dtype per pair: 2048 x 4096 pairs in float32, the default off the CPU, take about
+600 MiB), not by the mesh. The closest point on one triangle is the standard region test
+(Ericson, *Real-Time Collision Detection*, 5.1.5): vertex, edge or face Voronoi region from
+signs of dot products and of the projection's barycentric weights, vectorised with
+``torch.where``. A degenerate triangle (zero area, or a needle whose height is below
+sqrt(eps) of its longest edge) is searched as its three edges instead, so no NaN appears.
 
 Semantics, as :class:`MeshDistance`: the closest point ``c``; the sign from the angle-weighted
 vertex normals interpolated at ``c`` with its barycentric coordinates (negative inside); the
@@ -142,16 +143,18 @@ def _triangle_weights(points: Tensor, tri: _Triangles,
     in_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
     in_bc = (va <= 0) & (d4 >= d3) & (d5 >= d6)
     w_bc = _ratio(d4 - d3, tri.inv_bc2[sl])  # (p - b) . (c - b) / |c - b|^2
-    zero, one = torch.zeros_like(d1), torch.ones_like(d1)
+    del d3, d4, d5, d6, va
     v = torch.where(in_bc, 1 - w_bc, vb.clamp_(0, 1))
-    v = torch.where(in_c | in_ac, zero, v)
+    v = torch.where(in_c | in_ac, 0.0, v)
     v = torch.where(in_ab, _ratio(d1, tri.inv_ab2[sl]), v)
-    v = torch.where(in_b, one, v)
-    v = torch.where(in_a, zero, v)
+    v = torch.where(in_b, 1.0, v)
+    v = torch.where(in_a, 0.0, v)
     w = torch.where(in_bc, w_bc, vc.clamp_(0, 1))
+    del vb, vc, w_bc, in_bc
     w = torch.where(in_ac, _ratio(d2, tri.inv_ac2[sl]), w)
-    w = torch.where(in_c, one, w)
-    w = torch.where(in_a | in_b | in_ab, zero, w)
+    w = torch.where(in_c, 1.0, w)
+    w = torch.where(in_a | in_b | in_ab, 0.0, w)
+    del d1, d2, in_a, in_b, in_ab, in_c, in_ac
     return v, w, _squared(ap, tri, sl, v, w)
 
 
@@ -191,7 +194,6 @@ class _Passes:
     ones (three edges), each with its original face indices (None for all faces, in order)."""
 
     def __init__(self, tri: _Triangles):
-        self.num_faces = len(tri)
         degenerate = torch.nonzero(tri.degenerate).reshape(-1)
         if not len(degenerate):
             self.passes = [(tri, _triangle_weights, None)]
@@ -273,7 +275,7 @@ def closest_point_search(points: Tensor, vertices: Tensor, faces: Tensor,
     """Nearest point of a triangle mesh to each of (M, 3) points (metres), by brute force over
     all (F, 3) faces of (V, 3) ``vertices`` in chunks of ``point_chunk x face_chunk`` pairs
     (defaults: :func:`default_chunks` of the points' device). Peak memory is about
-    16 x point_chunk x face_chunk values of the points' dtype, on the points' device, whatever
+    18 x point_chunk x face_chunk values of the points' dtype, on the points' device, whatever
     M and F. Returns (M, 3) closest points (the points' dtype) and (M,) int64 indices of their
     faces; ties go to the lowest face index, so the result does not depend on the chunk
     sizes."""

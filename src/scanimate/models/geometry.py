@@ -15,6 +15,7 @@ from torch import Tensor, nn
 
 from scanimate.config import GeometryConfig
 from scanimate.mesh.distance import MeshDistance
+from scanimate.mesh.distance_torch import TorchMeshDistance
 from scanimate.nets.pose_encoding import GlobalPoseEncoding, LocalPoseEncoding, ancestor_map
 from scanimate.nets.sdf import SDFNet
 
@@ -37,6 +38,7 @@ class GeometryModel(nn.Module):
         if cfg.prior not in ("none", "body"):
             raise ValueError(f"geometry.prior must be 'none' or 'body', got {cfg.prior!r}")
         self.body_distance = None
+        self._device_distance: TorchMeshDistance | None = None
         net_cfg = cfg.net
         if cfg.prior == "body":
             if body_faces is None or canonical_body is None:
@@ -67,8 +69,22 @@ class GeometryModel(nn.Module):
         feature; the body's distance is added when the model has the body prior."""
         f, h = self.sdf_net(x_n, cond)
         if self.body_distance is not None:
-            f = f + self.body_distance(self.centre + self.scale * x_n)[..., None] / self.scale
+            distance = self.body_distance_on(x_n.device)
+            f = f + distance(self.centre + self.scale * x_n)[..., None] / self.scale
         return f, h
+
+    def body_distance_on(self, device: torch.device) -> MeshDistance | TorchMeshDistance:
+        """The body prior's signed distance for queries on ``device``: libigl's search on the
+        host for CPU tensors, :class:`TorchMeshDistance` (made at first use) on any other
+        device, so that a step on a GPU needs no round trip through the host."""
+        if self.body_distance is None:
+            raise ValueError("this geometry model has no body prior")
+        if device.type == "cpu":
+            return self.body_distance
+        if self._device_distance is None or self._device_distance.device != device:
+            self._device_distance = TorchMeshDistance(self.body_distance.vertices,
+                                                      self.body_distance.faces, device=device)
+        return self._device_distance
 
     def normalized_gradient(self, x_n: Tensor, cond: Tensor, create_graph: bool = True
                             ) -> tuple[Tensor, Tensor]:
@@ -80,7 +96,7 @@ class GeometryModel(nn.Module):
         (constant in the weights). Without ``create_graph`` both come back detached."""
         f, _, grad = self.sdf_net.value_and_gradient(x_n.detach(), cond)
         if self.body_distance is not None:
-            d, direction = self.body_distance.value_and_direction(
+            d, direction = self.body_distance_on(x_n.device).value_and_direction(
                 self.centre + self.scale * x_n.detach())
             f = f + d[..., None] / self.scale
             grad = grad + direction
@@ -107,7 +123,7 @@ class GeometryModel(nn.Module):
         :meth:`sdf_from_terms`. Not differentiable."""
         with torch.no_grad():
             w = forward_net(x)
-            d = None if self.body_distance is None else self.body_distance(x)
+            d = None if self.body_distance is None else self.body_distance_on(x.device)(x)
         return w, d
 
     def sdf_from_terms(self, x: Tensor, features: Tensor, weights: Tensor,
