@@ -1,9 +1,10 @@
 """optimizer_step: the logged values are read back every read_every steps and at the last one,
-and how often they are read does not change the training."""
+and how often they are read does not change the training; staging to the device."""
 
+import pytest
 import torch
 
-from scanimate.train.loop import adam_with_decays, optimizer_step
+from scanimate.train.loop import adam_with_decays, optimizer_step, staged
 
 
 def train(read_every: int, total: int = 7):
@@ -35,3 +36,15 @@ def test_reading_less_often_trains_the_same_weights_and_reads_the_same_losses():
     rarely, _, rare_values = train(read_every=4)
     assert torch.equal(every.weight, rarely.weight) and torch.equal(every.bias, rarely.bias)
     assert rare_values[3] == every_values[3] and rare_values[-1] == every_values[-1]
+
+
+def test_staging_keeps_a_cpu_tensor_as_it_is():
+    t = torch.arange(6.0).reshape(2, 3)
+    assert staged(t, torch.device("cpu")) is t
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+def test_staging_copies_the_values_to_a_gpu_through_pinned_memory():
+    t = torch.arange(6.0).reshape(2, 3)
+    on_gpu = staged(t, torch.device("cuda"))
+    assert on_gpu.is_cuda and torch.equal(on_gpu.cpu(), t)

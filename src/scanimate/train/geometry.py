@@ -25,6 +25,7 @@ from scanimate.train.loop import (
     iteration_share,
     optimizer_step,
     seeded_generator,
+    staged,
 )
 
 
@@ -185,7 +186,7 @@ def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[Can
         loss = logged = None  # an empty share computes nothing but joins the step
         if not share.empty:
             with torch.profiler.record_function("make_batch"):
-                batch = [t.to(device) for t in
+                batch = [staged(t, device) for t in
                          make_geometry_batch(scans, body, box, cfg, seed, it, share.rows)]
             with torch.profiler.record_function("loss_terms"), matmul_precision(precision):
                 terms = geometry_losses(model, forward_net, *batch)

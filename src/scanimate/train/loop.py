@@ -30,6 +30,14 @@ def iteration_share(seed: int, iteration: int, num_items: int, batch: int) -> D.
     return D.share_of(order[step * batch:(step + 1) * batch])
 
 
+def staged(t: torch.Tensor, device: torch.device) -> torch.Tensor:
+    """A CPU tensor on ``device``: through pinned memory without waiting when that is a GPU
+    (the copy overlaps the work queued before it), the tensor itself on the CPU."""
+    if device.type == "cpu":
+        return t
+    return t.pin_memory().to(device, non_blocking=True)
+
+
 def adam_with_decays(params: Iterable[torch.nn.Parameter], lr: float, total: int,
                      milestones: Sequence[float], gamma: float, state: dict | None = None):
     """Adam and a step decay by ``gamma`` at the given fractions of ``total`` iterations,

@@ -29,6 +29,7 @@ from scanimate.train.loop import (
     iteration_share,
     optimizer_step,
     seeded_generator,
+    staged,
 )
 
 log = logging.getLogger(__name__)
@@ -70,12 +71,9 @@ class Draws:
         """The draws on ``device``, staged through pinned memory when it is a GPU."""
         if device.type == "cpu":
             return self
-
-        def move(t: Tensor) -> Tensor:
-            return t.pin_memory().to(device, non_blocking=True)
-
-        return Draws([move(t) for t in self.faces], [move(t) for t in self.bary],
-                     [move(t) for t in self.triangles], move(self.body_idx))
+        return Draws([staged(t, device) for t in self.faces],
+                     [staged(t, device) for t in self.bary],
+                     [staged(t, device) for t in self.triangles], staged(self.body_idx, device))
 
 
 def draw_samples(scans: list[PosedScan], num_body: int, cfg: SkinningConfig, seed: int,

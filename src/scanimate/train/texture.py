@@ -19,6 +19,7 @@ from scanimate.train.loop import (
     iteration_share,
     optimizer_step,
     seeded_generator,
+    staged,
 )
 
 
@@ -53,7 +54,7 @@ def train_texture(model: TextureModel, geometry: GeometryModel, forward_net: nn.
                 pts.append(p)
                 cols.append(c)
                 feats.append(scans[int(r)].features)
-            x, target, f = (torch.stack(t).to(device) for t in (pts, cols, feats))
+            x, target, f = (staged(torch.stack(t), device) for t in (pts, cols, feats))
             with matmul_precision(precision):
                 pred = model(geometry, forward_net, x, f)
             loss = (pred - target).abs().sum(-1).mean()
