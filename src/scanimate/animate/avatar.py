@@ -24,14 +24,12 @@ from scanimate.mesh.extract import (
     project_to_level_set,
 )
 from scanimate.models.trained_run import TrainedRun
-from scanimate.nets.mlp import matmul_precision
+from scanimate.nets.mlp import POINT_CHUNK, matmul_precision
 from scanimate.nets.pose_encoding import joint_rotation_features
 from scanimate.utils.device import resolve_precision
 
-NET_CHUNK = 8192
-"""Points per call of the SDF net while a grid is evaluated: on a CPU, a chunk's activations
-then stay in the cache (the default of :attr:`Avatar.net_chunk`;
-``scripts/bench_animate.py --net-chunk`` compares sizes)."""
+NET_CHUNK = POINT_CHUNK
+"""Points per call of the nets (the default of :attr:`Avatar.net_chunk`)."""
 
 
 @dataclass
@@ -176,8 +174,8 @@ class Avatar:
         """Forward-skin canonical vertices with g^c to the pose, then place them in the world
         (on the avatar's device)."""
         x = torch.as_tensor(canonical_vertices, dtype=torch.float32, device=self.device)[None]
-        w = torch.cat([self.forward_net(x[:, s:s + 65536]) for s in range(0, x.shape[1], 65536)],
-                      dim=1)
+        n = self.net_chunk
+        w = torch.cat([self.forward_net(x[:, s:s + n]) for s in range(0, x.shape[1], n)], dim=1)
         pose_t = torch.as_tensor(pose, dtype=torch.float32, device=self.device)[None]
         rest = self.rest_joints.to(self.device)
         t = lbs.posed_space_transforms(pose_t, rest, self.subject.body.parents,

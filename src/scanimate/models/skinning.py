@@ -7,6 +7,7 @@ import torch
 from torch import Tensor, nn
 
 from scanimate.config import SkinningNetConfig
+from scanimate.nets.mlp import POINT_CHUNK
 from scanimate.nets.skinning import ForwardSkinningNet, InverseSkinningNet
 
 
@@ -35,7 +36,7 @@ class SkinningModel(nn.Module):
         return self.inverse_net.codes(scan_index=index, pose=pose)
 
     def inverse_weights(self, x: Tensor, box: Tensor, code: Tensor, prior: Tensor | None = None,
-                        chunk: int = 65536) -> Tensor:
+                        chunk: int = POINT_CHUNK) -> Tensor:
         """g^s at (B, N, 3) posed points, evaluated in chunks of points; ``prior`` (B, N, 24)
         as :meth:`InverseSkinningNet.forward` takes it."""
         parts = [self.inverse_net(x[:, s:s + chunk], box, code,
@@ -50,7 +51,7 @@ class SkinningModel(nn.Module):
             return None
         return scan.nearest_body_weights(self.body_weights, x[0])[None]
 
-    def forward_weights(self, x: Tensor, chunk: int = 65536) -> Tensor:
+    def forward_weights(self, x: Tensor, chunk: int = POINT_CHUNK) -> Tensor:
         """g^c at (B, N, 3) canonical points, evaluated in chunks."""
         return torch.cat([self.forward_net(x[:, s:s + chunk]) for s in
                           range(0, x.shape[1], chunk)], dim=1)

@@ -13,6 +13,12 @@ _MATMUL_DTYPE: contextvars.ContextVar[torch.dtype | None] = contextvars.ContextV
     "scanimate_matmul_dtype", default=None)
 
 
+POINT_CHUNK = 8192
+"""Points per call when a net is evaluated at many points outside training (canonicalisation,
+animation): on a CPU the activations of such a chunk stay in the cache, which 65536-point
+chunks do not (``scripts/bench_animate.py --net-chunk`` compares sizes)."""
+
+
 @contextlib.contextmanager
 def matmul_precision(dtype: torch.dtype | None) -> Iterator[None]:
     """Within this context the MLP blocks (:class:`SkipMLP`, the SDF net) run their layers
