@@ -56,13 +56,19 @@ def queries(v: np.ndarray, f: np.ndarray, seed: int) -> tuple[np.ndarray, np.nda
     return points.astype(np.float32).astype(np.float64), close
 
 
-@pytest.mark.parametrize("name", ["sphere", "box", "torus"])
-def test_float64_search_has_the_semantics_of_mesh_distance(name):
+def libigl_reference(name: str, seed: int):
+    """A test mesh, query points (and which lie near the surface), MeshDistance on it and its
+    answers (closest points, directions, signed distances)."""
     v, f = meshes()[name]
-    x, _ = queries(v, f, seed=10)
+    x, close = queries(v, f, seed=seed)
     ref = MeshDistance(v, f)
     c_ref, n_ref = ref.closest(x)
-    d_ref = ref(torch.as_tensor(x)).numpy()
+    return v, f, x, close, ref, (c_ref, n_ref, ref(torch.as_tensor(x)).numpy())
+
+
+@pytest.mark.parametrize("name", ["sphere", "box", "torus"])
+def test_float64_search_has_the_semantics_of_mesh_distance(name):
+    v, f, x, _, ref, (c_ref, n_ref, d_ref) = libigl_reference(name, seed=10)
     dist = TorchMeshDistance(v, f, dtype=torch.float64)
     c, n = dist.closest(torch.as_tensor(x))
     d = dist(torch.as_tensor(x)).numpy()
@@ -79,11 +85,7 @@ def test_float64_search_has_the_semantics_of_mesh_distance(name):
 
 @pytest.mark.parametrize("name", ["sphere", "box", "torus"])
 def test_float32_matches_mesh_distance(name):
-    v, f = meshes()[name]
-    x, close = queries(v, f, seed=20)
-    ref = MeshDistance(v, f)
-    c_ref, n_ref = ref.closest(x)
-    d_ref = ref(torch.as_tensor(x)).numpy()
+    v, f, x, close, ref, (c_ref, n_ref, d_ref) = libigl_reference(name, seed=20)
     dist = TorchMeshDistance(v, f)
     assert dist.vertices.dtype == torch.float32
     c, n = (t.double().numpy() for t in dist.closest(torch.as_tensor(x, dtype=torch.float32)))
