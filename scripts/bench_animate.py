@@ -2,7 +2,7 @@
 
     python scripts/bench_animate.py --run out/demo/run --res 128 [--frames 100] \\
         [--motion cmu_01_01] [--json out/bench/animate.json] [--device auto] \\
-        [--precision float32|bf16] [--net-chunk N]
+        [--precision float32|bf16] [--net-chunk N] [--batch K]
 
 The avatar is loaded (not timed), the motion read and retargeted to the run's body (not timed),
 then ``--warmup`` meshes (default 1, frame 0, not timed) and ``--frames`` meshes, one
@@ -17,7 +17,9 @@ SDF evaluations per mesh are the extraction's own count (``ExtractStats.evaluati
 points of every grid level); the projection step's and the colours' evaluations are not in it.
 ``--res`` takes 128 or 256 as ``scanimate animate`` documents them, and any R >= 16 (small ones
 for tests). ``--precision`` and ``--net-chunk`` set :class:`Avatar`'s precision of the grid
-evaluation and its points per net call. Peak memory: this process's maximum resident set
+evaluation and its points per net call; ``--batch K`` makes K meshes at a time with their grids
+evaluated together (``Avatar.pose_meshes``; the extraction seconds per mesh then count the
+whole batch's evaluation). Peak memory: this process's maximum resident set
 (``getrusage``), and
 ``torch.cuda.max_memory_allocated`` on CUDA. Denormals are flushed to zero on the CPU, as the
 ``scanimate`` command does. Prints a summary and writes JSON::
@@ -26,7 +28,7 @@ evaluation and its points per net call. Peak memory: this process's maximum resi
      "meshes_per_second", "seconds_per_mesh", "evaluations_per_mesh",
      "evaluations_per_mesh_min", "evaluations_per_mesh_max", "dense_evaluations",
      "extract_seconds_per_mesh", "vertices_per_mesh", "faces_per_mesh",
-     "precision", "net_chunk", "memo_nodes", "memo_reused_fraction",
+     "precision", "batch", "net_chunk", "memo_nodes", "memo_reused_fraction",
      "peak_rss_mb", "peak_cuda_mb"}
 
 ``memo_nodes``: grid nodes whose pose-independent terms the avatar holds at the end;
@@ -48,7 +50,7 @@ from bench_common import peak_rss_mb, report
 
 def bench(run_dir: Path, resolution: int, frames: int, motion_name: str, device_name: str,
           warmup: int = 1, log=print, precision: str | None = None,
-          net_chunk: int | None = None) -> dict:
+          net_chunk: int | None = None, batch: int = 1) -> dict:
     """Animate ``frames`` frames of the motion (see the module docstring); the JSON result."""
     from scanimate.animate.avatar import Avatar
     from scanimate.data.motion import load_motion
@@ -67,25 +69,28 @@ def bench(run_dir: Path, resolution: int, frames: int, motion_name: str, device_
         if device.type == "cuda":
             torch.cuda.synchronize(device)
 
-    def one(i: int):
-        k = i % n_motion
-        return avatar.pose_mesh(motion.poses[k], motion.trans[k], resolution=resolution)
+    def group(first: int, count: int):
+        ks = [(first + j) % n_motion for j in range(count)]
+        return avatar.pose_meshes([motion.poses[k] for k in ks], [motion.trans[k] for k in ks],
+                                  resolution=resolution)
 
     for _ in range(warmup):
-        one(0)
-    log(f"timing {frames} meshes at res {resolution} ...")
+        group(0, 1)
+    log(f"timing {frames} meshes at res {resolution}, {batch} at a time ...")
     evals, extract_s, verts, faces = [], [], [], []
     dense = None
     sync()
     t0 = time.perf_counter()
-    for i in range(frames):
-        mesh = one(i)
+    meshes = []
+    for first in range(0, frames, batch):
+        meshes = group(first, min(batch, frames - first))
         sync()
-        evals.append(mesh.stats.evaluations)
-        extract_s.append(mesh.stats.seconds)
-        verts.append(len(mesh.vertices))
-        faces.append(len(mesh.faces))
-        dense = mesh.stats.dense_evaluations
+        for mesh in meshes:
+            evals.append(mesh.stats.evaluations)
+            extract_s.append(mesh.stats.seconds)
+            verts.append(len(mesh.vertices))
+            faces.append(len(mesh.faces))
+            dense = mesh.stats.dense_evaluations
     seconds = time.perf_counter() - t0
     reused = sum(m.reused for m in avatar.node_memos)
     computed = sum(m.computed for m in avatar.node_memos)
@@ -101,6 +106,7 @@ def bench(run_dir: Path, resolution: int, frames: int, motion_name: str, device_
             "extract_seconds_per_mesh": float(np.mean(extract_s)),
             "vertices_per_mesh": float(np.mean(verts)), "faces_per_mesh": float(np.mean(faces)),
             "precision": str(avatar.precision or torch.float32).replace("torch.", ""),
+            "batch": batch,
             "net_chunk": avatar.net_chunk,
             "memo_nodes": sum(len(m) for m in avatar.node_memos),
             "memo_reused_fraction": reused / max(1, reused + computed),
@@ -140,6 +146,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--precision", default=None, choices=("float32", "bf16", "auto"),
                         help="the SDF net's products while the grid is evaluated (default: "
                              "the run's precision)")
+    parser.add_argument("--batch", type=int, default=1,
+                        help="frames whose grids are evaluated together (Avatar.pose_meshes)")
     parser.add_argument("--net-chunk", type=int, default=None,
                         help="points per net call (default: the avatar's)")
     args = parser.parse_args(argv)
@@ -147,12 +155,14 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--res must be >= 16 (128 or 256 for figures worth reporting)")
     if args.frames < 1:
         parser.error("--frames must be >= 1")
+    if args.batch < 1:
+        parser.error("--batch must be >= 1")
     if args.warmup < 0:
         parser.error("--warmup must be >= 0")
     return report("bench_animate",
                   lambda log: bench(args.run, args.res, args.frames, args.motion, args.device,
                                     args.warmup, log=log, precision=args.precision,
-                                    net_chunk=args.net_chunk),
+                                    net_chunk=args.net_chunk, batch=args.batch),
                   format_summary, args.json)
 
 

@@ -133,6 +133,13 @@ def test_missing_subject_and_run_dirs(tmp_path, capsys):
     _one_line_error(capsys, code, "norun")
 
 
+def test_a_negative_animation_batch_is_one_error_and_writes_nothing(tmp_path, capsys):
+    code = main(["animate", str(tmp_path / "norun"), "--motion", "cmu_01_01", "--batch", "-1",
+                 "--out", str(tmp_path / "a")])
+    _one_line_error(capsys, code, "--batch must be >= 0")
+    assert not (tmp_path / "a").exists()
+
+
 def test_disk_full_leaves_nothing_half_written(tmp_path, monkeypatch, capsys, body_subject):
     """A failing write (simulated ENOSPC) leaves no partial file and gives one line."""
     import scanimate.utils.io as io

@@ -106,6 +106,18 @@ def test_tiny_demo(tmp_path, capsys):
     assert "(2 frames, " in printed
     morph = "2 frames, morph animation" in printed
     assert len(trimesh.load(tmp_path / "motion.glb").geometry) == (1 if morph else 2)
+    # frames made two at a time (their grids evaluated together) are the frames made alone
+    for batch in ("1", "2"):
+        assert main(["animate", str(out / "run"), "--motion", "cmu_01_01", "--frames", "0:240",
+                     "--stride", "80", "--res", "32", "--batch", batch, "--out",
+                     str(tmp_path / f"batch{batch}"), "--quiet"]) == 0
+    alone = sorted((tmp_path / "batch1").glob("frame_*.ply"))
+    paired = sorted((tmp_path / "batch2").glob("frame_*.ply"))
+    assert [p.name for p in alone] == [p.name for p in paired] and len(alone) == 3
+    for a, b in zip(alone, paired, strict=True):
+        ma, mb = read_mesh(a), read_mesh(b)
+        assert np.array_equal(ma.faces, mb.faces)
+        assert np.abs(ma.vertices - mb.vertices).max() < 1e-5
     # the rigged avatar: a skinned GLB with the SMPL skeleton, g^c weights and an animation
     from scanimate.body import PARENTS
     from scanimate.export.gltf import read_rigged_glb

@@ -35,12 +35,31 @@ def test_memoised_grid_values_equal_the_plain_sdf_for_every_pose(run_dir, body_s
     step = (avatar.box[1] - avatar.box[0]) / np.array(cells)
     ijk = np.stack(np.indices(np.array(cells) + 1).reshape(3, -1), axis=1)[::7]
     points = torch.as_tensor(avatar.box[0] + ijk * step, dtype=torch.float32)
+    avatar.precision = None  # float32, to compare with the plain SDF
     for i, pose in enumerate(poses()):
-        plain = avatar.sdf_function(pose)(points)
-        memoised = avatar.sdf_function(pose, memo)(points)
-        assert torch.allclose(memoised, plain, atol=1e-6)
+        plain = avatar.sdf_function(pose)(points).detach()
+        memoised = avatar.grid_values([pose], [points.numpy()], memo)[0]
+        assert np.allclose(memoised, plain.numpy(), atol=1e-6)
         assert len(memo) == len(points)  # filled by the first pose, reused by the second
         assert memo.reused == i * len(points)
+    # two poses in one batch: each gets its own pose's values
+    both = avatar.grid_values(poses(), [points.numpy()[:50], points.numpy()[50:90]], memo)
+    for pose, got, part in zip(poses(), both, (slice(0, 50), slice(50, 90)), strict=True):
+        assert np.allclose(got, avatar.sdf_function(pose)(points[part]).detach().numpy(),
+                           atol=1e-6)
+
+
+def test_poses_extracted_together_give_the_meshes_of_one_at_a_time(run_dir, body_subject):
+    avatar = Avatar(run_dir, subject_dir=body_subject, precision="float32")
+    together = avatar.pose_meshes(poses(), [np.zeros(3), np.ones(3)], resolution=40,
+                                  coarse=16)
+    for pose, transl, mesh in zip(poses(), [np.zeros(3), np.ones(3)], together, strict=True):
+        alone = avatar.pose_mesh(pose, transl, resolution=40, coarse=16)
+        assert np.array_equal(alone.faces, mesh.faces)
+        assert np.abs(alone.vertices - mesh.vertices).max() < 1e-5
+        assert alone.stats.evaluations == mesh.stats.evaluations
+    assert not np.array_equal(together[0].faces.shape, together[1].faces.shape) or not \
+        np.allclose(together[0].canonical_vertices, together[1].canonical_vertices)
 
 
 def test_pose_mesh_is_the_same_first_and_again_and_bf16_stays_on_the_surface(run_dir,

@@ -20,7 +20,7 @@ from scanimate.mesh.extract import (
     ExtractStats,
     cubic_cells,
     drop_floating_pieces,
-    extract_mesh,
+    extraction_steps,
     project_to_level_set,
 )
 from scanimate.models.trained_run import TrainedRun
@@ -106,42 +106,58 @@ class Avatar:
         return w[0] if d is None else torch.cat([w[0], d[0, :, None]], dim=1)
 
     @torch.no_grad()
-    def sdf_function(self, pose: np.ndarray, memo: NodeMemo | None = None,
-                     precision: torch.dtype | None = None):
-        """points (M, 3) canonical -> (M,) signed distance (m) for a (72,) pose.
-
-        Without ``memo`` and ``precision`` it is differentiable in the points (the
-        projection's Newton step); with a ``memo`` the pose-independent terms come from it
-        (constant), and ``precision`` runs the SDF net's products in that dtype."""
+    def sdf_function(self, pose: np.ndarray):
+        """points (M, 3) canonical -> (M,) signed distance (m) for a (72,) pose, float32 and
+        differentiable in the points (the projection's Newton step; the pose encoding's
+        weights held fixed), the box's faces counted as outside."""
         feats = joint_rotation_features(torch.as_tensor(pose, dtype=torch.float32)[None])
         feats = feats.to(self.device)
-        box = torch.as_tensor(self.box, dtype=torch.float32)
-        tol = 1e-6 * float((box[1] - box[0]).max())
-        body_prior = self.geometry.body_distance is not None
 
         def fn(points: torch.Tensor) -> torch.Tensor:
             x = points.to(self.device, torch.float32)
-            if memo is None and precision is None:
-                values = self.geometry.sdf(x[None], feats, self.forward_net)[0].cpu()
-            else:
-                terms = (self._pose_independent(x) if memo is None
-                         else memo(x, self._pose_independent))
-                w, d = (terms[:, :-1], terms[:, -1]) if body_prior else (terms, None)
-                parts = []
-                with matmul_precision(precision):
-                    for s in range(0, len(x), self.net_chunk):
-                        part = slice(s, s + self.net_chunk)
-                        parts.append(self.geometry.sdf_from_terms(
-                            x[None, part], feats, w[None, part],
-                            None if d is None else d[None, part])[0])
-                values = torch.cat(parts).cpu() if parts else x.new_zeros(0).cpu()
-            # the box's faces count as outside, so a surface that reaches them is capped there
-            # and the mesh stays closed
-            p = points.float().cpu()
-            on_face = ((p - box[0]).abs() <= tol).any(-1) | ((p - box[1]).abs() <= tol).any(-1)
-            return torch.where(on_face, values.clamp_min(1e-4), values)
+            values = self.geometry.sdf(x[None], feats, self.forward_net)[0].cpu()
+            return self._cap_box_faces(points, values)
 
         return fn
+
+    def _cap_box_faces(self, points: torch.Tensor, values: torch.Tensor) -> torch.Tensor:
+        """(M,) values at (M, 3) points with the box's faces counted as outside (at least
+        0.1 mm), so that a surface that reaches them is capped there and the mesh stays
+        closed."""
+        box = torch.as_tensor(self.box, dtype=torch.float32)
+        tol = 1e-6 * float((box[1] - box[0]).max())
+        p = points.float().cpu()
+        on_face = ((p - box[0]).abs() <= tol).any(-1) | ((p - box[1]).abs() <= tol).any(-1)
+        return torch.where(on_face, values.clamp_min(1e-4), values)
+
+    @torch.no_grad()
+    def grid_values(self, poses: list[np.ndarray], points: list[np.ndarray],
+                    memo: NodeMemo) -> list[np.ndarray]:
+        """f at the grid nodes of several poses in one batch: (M_k, 3) canonical points of
+        pose k -> (M_k,) signed distances (m). The pose-independent terms come from ``memo``,
+        the pose encodings are made per pose, and the SDF net runs over all the points
+        together in :attr:`net_chunk` chunks, in :attr:`precision`."""
+        sizes = [len(p) for p in points]
+        x = torch.from_numpy(np.concatenate(points).astype(np.float32)).to(self.device)
+        terms = memo(x, self._pose_independent)
+        body_prior = self.geometry.body_distance is not None
+        w, d = (terms[:, :-1], terms[:, -1]) if body_prior else (terms, None)
+        conds, start = [], 0
+        for pose, size in zip(poses, sizes, strict=True):
+            feats = joint_rotation_features(torch.as_tensor(pose, dtype=torch.float32)[None])
+            conds.append(self.geometry.pose_encoding(w[None, start:start + size],
+                                                     feats.to(self.device))[0])
+            start += size
+        cond = torch.cat(conds)
+        parts = []
+        with matmul_precision(self.precision):
+            for s in range(0, len(x), self.net_chunk):
+                part = slice(s, s + self.net_chunk)
+                parts.append(self.geometry.sdf_from_condition(
+                    x[None, part], cond[None, part], None if d is None else d[None, part])[0])
+        values = torch.cat(parts).cpu() if parts else torch.zeros(0)
+        values = self._cap_box_faces(x.cpu(), values).numpy()
+        return np.split(values, np.cumsum(sizes)[:-1])
 
     @torch.no_grad()
     def canonical_mesh(self, pose: np.ndarray, resolution: int = 128, coarse: int = 32,
@@ -156,17 +172,40 @@ class Avatar:
         ``project_steps`` Newton steps then move the marching-cubes vertices onto the zero level
         set (at most half a cell each), in float32 and differentiating everything, so
         they lie on f's float32 zero level set whatever :attr:`precision` the grid used."""
+        return self.canonical_meshes([pose], resolution, coarse, drop_floating,
+                                     project_steps)[0]
+
+    @torch.no_grad()
+    def canonical_meshes(self, poses: list[np.ndarray], resolution: int = 128, coarse: int = 32,
+                         drop_floating: bool = True, project_steps: int = 1) -> list[tuple]:
+        """:meth:`canonical_mesh` of several poses, their grids evaluated in lockstep: each
+        level's nodes of every pose go through the SDF net in one batch
+        (:meth:`grid_values`), so that a GPU gets large batches; the meshes are those of
+        :meth:`canonical_mesh` pose by pose (up to the rounding of a different batching)."""
         cells, coarse_cells = cubic_cells(self.box, resolution, coarse)
-        grid_fn = self.sdf_function(pose, self.node_memo(cells), self.precision)
-        verts, faces, stats = extract_mesh(grid_fn, self.box, resolution=cells,
-                                           coarse=coarse_cells, torch_input=True)
-        if drop_floating:
-            verts, faces = drop_floating_pieces(verts, faces)
-        if project_steps > 0 and len(verts):
-            half_cell = 0.5 * float(np.min((self.box[1] - self.box[0]) / np.asarray(cells)))
-            verts = project_to_level_set(verts, self.sdf_function(pose), project_steps,
-                                         max_step=half_cell)
-        return verts, faces, stats
+        memo = self.node_memo(cells)
+        steps = [extraction_steps(self.box, cells, coarse_cells) for _ in poses]
+        requests: list[np.ndarray | None] = [next(s) for s in steps]
+        extracted: list[tuple | None] = [None] * len(poses)
+        while any(r is not None for r in requests):
+            active = [k for k, r in enumerate(requests) if r is not None]
+            values = self.grid_values([poses[k] for k in active],
+                                      [requests[k] for k in active], memo)
+            for k, v in zip(active, values, strict=True):
+                try:
+                    requests[k] = steps[k].send(v)
+                except StopIteration as done:
+                    requests[k], extracted[k] = None, done.value
+        half_cell = 0.5 * float(np.min((self.box[1] - self.box[0]) / np.asarray(cells)))
+        out = []
+        for pose, (verts, faces, stats) in zip(poses, extracted, strict=True):
+            if drop_floating:
+                verts, faces = drop_floating_pieces(verts, faces)
+            if project_steps > 0 and len(verts):
+                verts = project_to_level_set(verts, self.sdf_function(pose), project_steps,
+                                             max_step=half_cell)
+            out.append((verts, faces, stats))
+        return out
 
     @torch.no_grad()
     def skin(self, canonical_vertices: np.ndarray, pose: np.ndarray, transl: np.ndarray
@@ -202,8 +241,19 @@ class Avatar:
     def pose_mesh(self, pose: np.ndarray, transl: np.ndarray, resolution: int = 128,
                   coarse: int = 32) -> PosedMesh:
         """The clothed avatar in one pose."""
-        verts, faces, stats = self.canonical_mesh(pose, resolution, coarse)
-        if len(faces) == 0:
-            raise InputError("the avatar's surface is empty for this pose (untrained geometry?)")
-        world = self.skin(verts, pose, transl)
-        return PosedMesh(world, faces, verts, self.colors(verts, pose), stats)
+        return self.pose_meshes([pose], [transl], resolution, coarse)[0]
+
+    def pose_meshes(self, poses: list[np.ndarray], transls: list[np.ndarray],
+                    resolution: int = 128, coarse: int = 32) -> list[PosedMesh]:
+        """The clothed avatar in several poses, their grids evaluated together
+        (:meth:`canonical_meshes`)."""
+        meshes = []
+        for pose, transl, (verts, faces, stats) in zip(
+                poses, transls, self.canonical_meshes(list(poses), resolution, coarse),
+                strict=True):
+            if len(faces) == 0:
+                raise InputError("the avatar's surface is empty for this pose (untrained "
+                                 "geometry?)")
+            world = self.skin(verts, pose, transl)
+            meshes.append(PosedMesh(world, faces, verts, self.colors(verts, pose), stats))
+        return meshes

@@ -27,6 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sequence", type=Path, default=None,
                         help="also write the whole motion as one animated GLB here")
     parser.add_argument("--device", default="auto")
+    parser.add_argument("--batch", type=int, default=0,
+                        help="frames whose grids are evaluated together (0: 4 on a GPU, 1 on "
+                             "the CPU)")
     parser.add_argument("--quiet", action="store_true")
 
 
@@ -49,9 +52,8 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from scanimate.animate.avatar import Avatar
-    from scanimate.data.meshio import Mesh, write_mesh
     from scanimate.data.motion import load_motion, resample
-    from scanimate.export.gltf import write_animated_glb, write_glb
+    from scanimate.export.gltf import write_animated_glb
     from scanimate.utils.device import resolve_device
     from scanimate.utils.io import atomic_write_json
 
@@ -59,7 +61,11 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--stride must be >= 1")
     if args.res < 16:
         raise ConfigError("--res must be >= 16")
-    avatar = Avatar(args.run, resolve_device(args.device))
+    if args.batch < 0:
+        raise ConfigError("--batch must be >= 0")
+    device = resolve_device(args.device)
+    avatar = Avatar(args.run, device)
+    batch = args.batch or (4 if device.type == "cuda" else 1)
     motion = load_motion(args.motion, body=avatar.subject.body, joint_map=args.joint_map)
     if args.fps:
         motion = resample(motion, args.fps)
@@ -71,16 +77,16 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     evals, sequence = [], []
-    for i in tqdm(range(len(motion)), desc="animate", disable=args.quiet, mininterval=1.0):
-        posed = avatar.pose_mesh(motion.poses[i], motion.trans[i], resolution=args.res)
-        evals.append(posed.stats.evaluations)
-        path = out / f"frame_{i:05d}.{args.format}"
-        if args.format == "glb":
-            write_glb(path, posed.vertices, posed.faces, posed.colors)
-        else:
-            write_mesh(path, Mesh(posed.vertices, posed.faces, posed.colors))
-        if args.sequence is not None:
-            sequence.append((posed.vertices, posed.faces, posed.colors))
+    bar = tqdm(total=len(motion), desc="animate", disable=args.quiet, mininterval=1.0)
+    for first in range(0, len(motion), batch):
+        group = range(first, min(first + batch, len(motion)))
+        meshes = avatar.pose_meshes([motion.poses[i] for i in group],
+                                    [motion.trans[i] for i in group], resolution=args.res)
+        for i, posed in zip(group, meshes, strict=True):
+            _write_frame(out, i, posed, args, sequence)
+            evals.append(posed.stats.evaluations)
+        bar.update(len(group))
+    bar.close()
     seconds = time.perf_counter() - t0
     if args.sequence is not None:
         mode = write_animated_glb(args.sequence, sequence, motion.fps)
@@ -94,3 +100,17 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {len(motion)} meshes to {out} ({seconds / len(motion):.2f} s per frame at "
           f"{args.res}^3, {motion.fps:g} fps)")
     return 0
+
+
+def _write_frame(out: Path, i: int, posed, args: argparse.Namespace, sequence: list) -> None:
+    """Frame ``i``'s mesh as ``frame_IIIII.<format>``, kept for ``--sequence`` when asked."""
+    from scanimate.data.meshio import Mesh, write_mesh
+    from scanimate.export.gltf import write_glb
+
+    path = out / f"frame_{i:05d}.{args.format}"
+    if args.format == "glb":
+        write_glb(path, posed.vertices, posed.faces, posed.colors)
+    else:
+        write_mesh(path, Mesh(posed.vertices, posed.faces, posed.colors))
+    if args.sequence is not None:
+        sequence.append((posed.vertices, posed.faces, posed.colors))

@@ -19,7 +19,7 @@ marching cubes exactly.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -97,12 +97,9 @@ def _evaluate_nodes(
 ) -> np.ndarray:
     """SDF at grid nodes given by flat indices into the (R+1) node grid (R: (3,) cells per
     axis), chunked -> (M,)."""
-    shape = _node_shape(resolution)
-    step = (box[1] - box[0]) / resolution
     out = np.empty(len(flat_index), dtype=np.float32)
     for start in range(0, len(flat_index), chunk):
-        ijk = np.stack(np.unravel_index(flat_index[start : start + chunk], shape), axis=-1)
-        points = (box[0] + ijk * step).astype(np.float32)
+        points = _node_points(flat_index[start : start + chunk], resolution, box)
         out[start : start + len(points)] = _evaluate(sdf_fn, points, chunk, torch_input)
     return out
 
@@ -219,7 +216,30 @@ def extract_mesh(
 
     Returns:
         vertices (V, 3) float64, faces (F, 3) int64 (see :func:`marching_cubes`), and stats.
+
+    :func:`extraction_steps` is the same extraction as a generator, for a caller that
+    evaluates several extractions' points together.
     """
+    steps = extraction_steps(box, resolution, coarse, level, margin)
+    points = next(steps)
+    while True:
+        try:
+            points = steps.send(_evaluate(sdf_fn, points, chunk, torch_input))
+        except StopIteration as done:
+            return done.value
+
+
+def extraction_steps(
+    box: np.ndarray | torch.Tensor,
+    resolution: int | tuple[int, int, int] = 256,
+    coarse: int | tuple[int, int, int] = 32,
+    level: float = 0.0,
+    margin: float = 1.0,
+) -> Generator[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray, ExtractStats]]:
+    """:func:`extract_mesh` as a generator: it yields the (M, 3) float32 grid nodes of each
+    level to evaluate, takes their (M,) values through ``send``, and returns (as
+    ``StopIteration.value``) what :func:`extract_mesh` returns. Arguments as there; the
+    stats' ``seconds`` include the time the caller took to evaluate."""
     t0 = time.perf_counter()
     box = _check_box(box)
     fine, res = _cells_per_axis(resolution), _cells_per_axis(coarse)
@@ -230,8 +250,8 @@ def extract_mesh(
                          f"{fine.tolist()}/{res.tolist()}")
     stats = ExtractStats(evaluations=0, seconds=0.0, resolution=resolution)
     flat = np.arange(int(np.prod(_node_shape(res))), dtype=np.int64)
-    values = _evaluate_nodes(sdf_fn, flat, res, box, chunk, torch_input)
-    values = values.reshape(_node_shape(res))
+    values = yield _node_points(flat, res, box)
+    values = _checked(values, len(flat)).reshape(_node_shape(res))
     stats.evaluations_per_level.append(len(flat))
     known = np.ones(values.shape, dtype=bool)
     cells = _all_cells(res)
@@ -251,13 +271,29 @@ def extract_mesh(
         cells = (2 * cells[:, None, :] + _CORNERS).reshape(-1, 3)
         need &= ~known
         flat = np.flatnonzero(need)
-        values.reshape(-1)[flat] = _evaluate_nodes(sdf_fn, flat, res, box, chunk, torch_input)
+        found = yield _node_points(flat, res, box)
+        values.reshape(-1)[flat] = _checked(found, len(flat))
         known.reshape(-1)[flat] = True
         stats.evaluations_per_level.append(len(flat))
     stats.evaluations = int(sum(stats.evaluations_per_level))
     vertices, faces = marching_cubes(values, box, level)
     stats.seconds = time.perf_counter() - t0
     return vertices, faces, stats
+
+
+def _node_points(flat_index: np.ndarray, resolution: np.ndarray, box: np.ndarray) -> np.ndarray:
+    """(M,) flat indices into the (R+1) node grid (R: (3,) cells per axis) -> (M, 3) float32
+    node positions."""
+    ijk = np.stack(np.unravel_index(flat_index, _node_shape(resolution)), axis=-1)
+    step = (box[1] - box[0]) / resolution
+    return (box[0] + ijk * step).astype(np.float32)
+
+
+def _checked(values: np.ndarray, count: int) -> np.ndarray:
+    values = np.asarray(values, dtype=np.float32).reshape(-1)
+    if len(values) != count:
+        raise ValueError(f"got {len(values)} values for {count} points")
+    return values
 
 
 def extract_mesh_dense(

@@ -131,9 +131,16 @@ class GeometryModel(nn.Module):
         """Signed distance in metres -> (B, N) at (B, N, 3) canonical points for (B, 23, 4)
         pose features, given the points' :meth:`pose_independent_terms` (the same value as
         :meth:`sdf`)."""
+        return self.sdf_from_condition(x, self.pose_encoding(weights, features), body_distance)
+
+    def sdf_from_condition(self, x: Tensor, cond: Tensor, body_distance: Tensor | None
+                           ) -> Tensor:
+        """Signed distance in metres -> (B, N) at (B, N, 3) canonical points given their
+        (B, N, 92) pose encoding and (B, N) body distance (None without the body prior): the
+        net's part, which points of different poses can share one call for."""
         if (body_distance is None) != (self.body_distance is None):
             raise ValueError("body_distance must be given exactly when the model has the body "
                              "prior")
-        f, _ = self.sdf_net(self.normalize(x), self.pose_encoding(weights, features))
+        f, _ = self.sdf_net(self.normalize(x), cond)
         f = f[..., 0] * self.scale
         return f if body_distance is None else f + body_distance
