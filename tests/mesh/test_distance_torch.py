@@ -329,7 +329,7 @@ def test_to_returns_a_copy_with_the_same_results_and_bad_meshes_are_rejected():
         TorchMeshDistance(np.zeros((3, 3)), np.array([[0, 1, 3]]))
 
 
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
 def test_cuda_matches_cpu():
     v, f = meshes()["torus"]
     x = torch.as_tensor(queries(v, f, seed=9)[0], dtype=torch.float32)
