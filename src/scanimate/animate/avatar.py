@@ -138,7 +138,8 @@ class Avatar:
         the pose encodings are made per pose, and the SDF net runs over all the points
         together in :attr:`net_chunk` chunks, in :attr:`precision`."""
         sizes = [len(p) for p in points]
-        x = torch.from_numpy(np.concatenate(points).astype(np.float32)).to(self.device)
+        on_host = torch.from_numpy(np.concatenate(points).astype(np.float32))
+        x = on_host.to(self.device)
         terms = memo(x, self._pose_independent)
         body_prior = self.geometry.body_distance is not None
         w, d = (terms[:, :-1], terms[:, -1]) if body_prior else (terms, None)
@@ -156,7 +157,7 @@ class Avatar:
                 parts.append(self.geometry.sdf_from_condition(
                     x[None, part], cond[None, part], None if d is None else d[None, part])[0])
         values = torch.cat(parts).cpu() if parts else torch.zeros(0)
-        values = self._cap_box_faces(x.cpu(), values).numpy()
+        values = self._cap_box_faces(on_host, values).numpy()
         return np.split(values, np.cumsum(sizes)[:-1])
 
     @torch.no_grad()
