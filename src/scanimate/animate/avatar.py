@@ -28,9 +28,6 @@ from scanimate.nets.mlp import POINT_CHUNK, matmul_precision
 from scanimate.nets.pose_encoding import joint_rotation_features
 from scanimate.utils.device import resolve_precision
 
-NET_CHUNK = POINT_CHUNK
-"""Points per call of the nets (the default of :attr:`Avatar.net_chunk`)."""
-
 
 @dataclass
 class PosedMesh:
@@ -80,7 +77,7 @@ class Avatar:
         self.canonical_pose = torch.as_tensor(self.space.pose, dtype=torch.float32)
         self.precision = resolve_precision(precision or self.cfg.precision, self.device)
         self._memos: dict[tuple[int, int, int], NodeMemo] = {}
-        self.net_chunk = NET_CHUNK
+        self.net_chunk = POINT_CHUNK  # points per call of the nets
 
     @property
     def box(self) -> np.ndarray:
@@ -99,6 +96,11 @@ class Avatar:
             self._memos[key] = NodeMemo(self.box, key)
         return self._memos[key]
 
+    def _pose_features(self, pose: np.ndarray) -> torch.Tensor:
+        """(1, 23, 4) joint rotation features of a (72,) pose, on the avatar's device."""
+        return joint_rotation_features(torch.as_tensor(pose, dtype=torch.float32)[None]).to(
+            self.device)
+
     def _pose_independent(self, x: torch.Tensor) -> torch.Tensor:
         """(M, 3) canonical points -> (M, J) g^c weights, with the body's distance (m) as an
         extra last column when the geometry has the body prior."""
@@ -110,8 +112,7 @@ class Avatar:
         """points (M, 3) canonical -> (M,) signed distance (m) for a (72,) pose, float32 and
         differentiable in the points (the projection's Newton step; the pose encoding's
         weights held fixed), the box's faces counted as outside."""
-        feats = joint_rotation_features(torch.as_tensor(pose, dtype=torch.float32)[None])
-        feats = feats.to(self.device)
+        feats = self._pose_features(pose)
 
         def fn(points: torch.Tensor) -> torch.Tensor:
             x = points.to(self.device, torch.float32)
@@ -145,9 +146,8 @@ class Avatar:
         w, d = (terms[:, :-1], terms[:, -1]) if body_prior else (terms, None)
         conds, start = [], 0
         for pose, size in zip(poses, sizes, strict=True):
-            feats = joint_rotation_features(torch.as_tensor(pose, dtype=torch.float32)[None])
             conds.append(self.geometry.pose_encoding(w[None, start:start + size],
-                                                     feats.to(self.device))[0])
+                                                     self._pose_features(pose))[0])
             start += size
         cond = torch.cat(conds)
         parts = []
@@ -231,8 +231,7 @@ class Avatar:
         """(V, 3) vertex colours in [0, 1] from the texture field (None without one)."""
         if self.texture is None:
             return None
-        feats = joint_rotation_features(torch.as_tensor(pose, dtype=torch.float32)[None])
-        feats = feats.to(self.device)
+        feats = self._pose_features(pose)
         x = torch.as_tensor(canonical_vertices, dtype=torch.float32, device=self.device)[None]
         n = self.net_chunk
         out = [self.texture(self.geometry, self.forward_net, x[:, s:s + n], feats)

@@ -22,7 +22,7 @@ import numpy as np
 from scanimate.errors import InputError
 from scanimate.mesh.boundary import boundary_loop_count
 from scanimate.mesh.normals import face_areas
-from scanimate.utils.io import atomic_write
+from scanimate.utils.io import atomic_save_npz, atomic_write
 
 MESH_SUFFIXES = (".ply", ".obj")
 """Formats the project writes (and lists in mesh folders)."""
@@ -120,7 +120,7 @@ class Mesh:
 
         colors = None
         if self.colors is not None:
-            colors = np.round(np.clip(self.colors, 0.0, 1.0) * 255).astype(np.uint8)
+            colors = _colors_to_uint8(self.colors)
         normals = None if self.normals is None else self.normals.copy()
         return trimesh.Trimesh(self.vertices.copy(), self.faces.copy(), vertex_normals=normals,
                                vertex_colors=colors, process=False, validate=False)
@@ -134,6 +134,11 @@ class Mesh:
             colors = np.asarray(visual.vertex_colors)[:, :3]
         normals = np.asarray(mesh.vertex_normals) if include_normals else None
         return cls(np.asarray(mesh.vertices), np.asarray(mesh.faces), colors, normals)
+
+
+def _colors_to_uint8(colors: np.ndarray) -> np.ndarray:
+    """(V, 3) float colours in [0, 1] -> (V, 3) uint8 (rounded, clipped)."""
+    return np.round(np.clip(colors, 0.0, 1.0) * 255).astype(np.uint8)
 
 
 def _colors_to_float(colors: np.ndarray) -> np.ndarray:
@@ -747,9 +752,8 @@ def write_mesh(path: str | Path, mesh: Mesh, binary: bool = True,
         arrays = {"vertices": mesh.vertices.astype(np.float32),
                   "faces": mesh.faces.astype(np.int32)}
         if mesh.colors is not None:
-            arrays["colors"] = np.round(np.clip(mesh.colors, 0, 1) * 255).astype(np.uint8)
-        with atomic_write(path, "wb") as handle:
-            np.savez_compressed(handle, **arrays)
+            arrays["colors"] = _colors_to_uint8(mesh.colors)
+        atomic_save_npz(path, arrays)
     else:
         raise InputError(f"cannot write mesh format {suffix or '(none)'!r}; use .ply, .obj or "
                          f".npz", path)
@@ -761,7 +765,7 @@ def _write_ply(handle, mesh: Mesh, binary: bool, positions: str = "double") -> N
     if mesh.normals is not None:
         groups.append(("float", "<f4", "%.9g", ("nx", "ny", "nz"), mesh.normals))
     if mesh.colors is not None:
-        rgb = np.round(np.clip(mesh.colors, 0.0, 1.0) * 255).astype(np.uint8)
+        rgb = _colors_to_uint8(mesh.colors)
         groups.append(("uchar", "u1", "%d", ("red", "green", "blue"), rgb))
     header = ["ply", f"format {'binary_little_endian' if binary else 'ascii'} 1.0",
               "comment written by scanimate", f"element vertex {mesh.n_vertices}"]

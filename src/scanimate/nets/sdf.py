@@ -249,6 +249,7 @@ class SDFNet(nn.Module):
             delta = grad_h * slopes[i - 1]
         return sdf, full_precision(feature), self.encoding.backward_to_input(x, grad_enc)
 
+
 def spatial_gradient(fn, x: Tensor, create_graph: bool = True) -> tuple[Tensor, Tensor]:
     """``fn(x)`` (B, N, 1) and its gradient (B, N, 3) in the (B, N, 3) points, by autograd.
 

@@ -245,7 +245,7 @@ def train_geometry_stage(run: TrainedRun, subject: Subject, resume: bool, progre
                               optimizer_state=opt_state, on_step=on_step,
                               checkpoint=checkpoint, checkpoint_every=every,
                               precision=resolve_precision(cfg.precision, device),
-                           read_every=cfg.log_every)
+                              read_every=cfg.log_every)
 
     def preview():
         return canonical_preview(model, skin.forward_net)
@@ -301,7 +301,7 @@ def train_texture_stage(run: TrainedRun, subject: Subject, resume: bool, progres
                              optimizer_state=opt_state, on_step=on_step,
                              checkpoint=checkpoint, checkpoint_every=every,
                              precision=resolve_precision(cfg.precision, device),
-                           read_every=cfg.log_every)
+                             read_every=cfg.log_every)
 
     return _resumable_stage(run, "texture", model, train_fn, cfg.texture.iterations, resume,
                             progress, logger, ("color_l1",))

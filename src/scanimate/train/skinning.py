@@ -51,9 +51,6 @@ class Batch:
     corner_weights: Tensor | None  # (B, T, 3, 24) their nearest body weights (g^s's prior)
     keep: Tensor  # (B, T) smoothness mask
 
-    def to(self, device: torch.device) -> Batch:
-        return Batch(**{k: None if v is None else v.to(device) for k, v in self.__dict__.items()})
-
 
 @dataclass
 class Draws:
@@ -69,8 +66,6 @@ class Draws:
 
     def to(self, device: torch.device) -> Draws:
         """The draws on ``device``, staged through pinned memory when it is a GPU."""
-        if device.type == "cpu":
-            return self
         return Draws([staged(t, device) for t in self.faces],
                      [staged(t, device) for t in self.bary],
                      [staged(t, device) for t in self.triangles], staged(self.body_idx, device))
