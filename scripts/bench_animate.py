@@ -81,7 +81,6 @@ def bench(run_dir: Path, resolution: int, frames: int, motion_name: str, device_
     dense = None
     sync()
     t0 = time.perf_counter()
-    meshes = []
     for first in range(0, frames, batch):
         meshes = group(first, min(batch, frames - first))
         sync()
