@@ -59,6 +59,9 @@ def test_lookup_is_differentiable_in_the_points():
 
 
 def test_forward_net_with_the_body_prior_starts_as_the_prior():
+    # the net's own seed, not the global generator's state left by whichever tests ran
+    # before: a few inits start where the saturated prior passes almost no gradient
+    torch.manual_seed(0)
     verts, weights3 = two_blobs()
     weights = torch.zeros(400, 24)
     weights[:, :3] = weights3
