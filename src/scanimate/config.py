@@ -32,6 +32,13 @@ class CanonicalConfig:
 
     hip_degrees: float = 25.0
     """Canonical (Vitruvian) pose: each hip turned outwards by this angle about +z."""
+    bridged_hip_degrees: float | None = None
+    """(impl) The hip angle used instead of ``hip_degrees`` when the scans show cloth hanging
+    between the legs, away from both (a skirt, a dress; :func:`scanimate.models.canonical.
+    bridged_fraction` over ``bridged_threshold`` in most of up to 8 training scans): spread
+    legs would tear such cloth into two tubes in the canonical scans. None: never (paper)."""
+    bridged_threshold: float = 0.05
+    """Share of the scan points around the thighs that must hang between them."""
     box_margin: float = 0.15
     """The canonical box is the canonical body's box grown by this fraction of its size per
     side: g^c normalises its input by it, f lives in it and the avatar is extracted in it."""

@@ -25,7 +25,7 @@ from scanimate.body import JOINT_NAMES, PARENTS, lbs
 from scanimate.cli import main
 from scanimate.data.meshio import read_mesh
 from scanimate.export import blender_check
-from scanimate.export.gltf import read_rigged_glb, write_rigged_glb
+from scanimate.export.gltf import read_rigged_glb, write_animated_glb, write_rigged_glb
 from tests.view.tiny import tiny_run
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -107,6 +107,17 @@ def blender(tiny_subject, tmp_path_factory):
     fps = 1.0 / (clip.times[1] - clip.times[0])
     keys = [0, 3, len(clip.times) - 1]
     anim = json.loads((tmp / "anim" / "motion.json").read_text())
+    # the frames as one node per frame whatever their topology ("auto" picks morph targets
+    # when every frame happens to share one), and three frames of one topology as morphs
+    frames = [read_mesh(p) for p in sorted((tmp / "anim").glob("frame_*.ply"))]
+    seq = tmp / "sequence_nodes.glb"
+    write_animated_glb(seq, [(m.vertices, m.faces, m.colors) for m in frames], anim["fps"],
+                       mode="nodes")
+    base = frames[0]
+    morphs = [(base.vertices + [0.1 * k, 0.02 * k * k, 0.0], base.faces, base.colors)
+              for k in range(3)]
+    morph = tmp / "sequence_morph.glb"
+    assert write_animated_glb(morph, morphs, anim["fps"], mode="auto") == "morph"
     jobs = [
         {"glb": str(rigged), "out": str(tmp / "rigged.npz"),
          "evaluate": [{"animation": "cmu_01_01", "time": k / fps} for k in keys]},
@@ -116,10 +127,12 @@ def blender(tiny_subject, tmp_path_factory):
          "evaluate": [{"animation": None, "time": (k + 0.25) / anim["fps"]}
                       for k in range(anim["frames"])]},
         {"glb": str(textured), "out": str(tmp / "atlas.npz"), "evaluate": []},
+        {"glb": str(morph), "out": str(tmp / "morph.npz"),
+         "evaluate": [{"animation": None, "time": t / anim["fps"]} for t in (0, 1, 2, 1.25)]},
     ]
     reports = blender_reports(jobs, tmp)
     return {"tmp": tmp, "rig": rig, "clips": clips, "keys": keys, "fps": fps,
-            "anim": anim, "reports": reports, "atlas": atlas}
+            "anim": anim, "reports": reports, "atlas": atlas, "morphs": morphs}
 
 
 def _skinned(report) -> str:
@@ -201,6 +214,17 @@ def test_pose_dependent_sequence(blender):
         assert theirs.shape == mesh.vertices.shape
         dist, _ = KDTree(theirs).query(mesh.vertices)
         assert dist.max() < TOL_M
+
+
+def test_morph_sequence(blender):
+    report, morphs = blender["reports"][4], blender["morphs"]
+    (name,) = {key.split("/")[1] for key in report if key.startswith("eval")}
+    for k in range(3):  # at the key times, frame k exactly
+        np.testing.assert_allclose(from_blender(report[f"eval{k}/{name}"]), morphs[k][0],
+                                   atol=TOL_M)
+    # between keys the targets' weights are interpolated linearly
+    between = 0.75 * morphs[1][0] + 0.25 * morphs[2][0]
+    np.testing.assert_allclose(from_blender(report[f"eval3/{name}"]), between, atol=TOL_M)
 
 
 def test_texture_atlas(blender):

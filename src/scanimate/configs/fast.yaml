@@ -1,5 +1,9 @@
 # Sized for 2 CPU cores. Each entry departs from the paper (the defaults, see paper.yaml);
 # figures measured with these settings belong in benchmark output (scripts/bench_*.py), not here.
+canonical:
+  # a skirt or a dress (cloth hanging between the legs in the scans) is canonicalised with the
+  # legs straight down, as it hangs: spread legs would tear it into two tubes
+  bridged_hip_degrees: 0.0
 skinning:
   net:
     # smaller nets: a CPU step at the paper's width costs too much for the budget
@@ -43,6 +47,12 @@ geometry:
     init_radius: 0.5
   # CPU budget: fewer steps and samples
   iterations: 450
+  # so few steps: twice the rate with one late decay (as the texture stage), and the normal
+  # term weighted down, since the noisy scan normals leave it a floor that otherwise outweighs
+  # the surface term |f| and slows the fit of sharp features such as a skirt's hem
+  lr: 0.002
+  lr_milestones: [0.9]
+  normal_weight: 0.3
   batch_frames: 2
   surface_points: 2000
   box_points: 500

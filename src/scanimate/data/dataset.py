@@ -8,6 +8,7 @@ Layout (CAPE-like, as written by ``scanimate synth``)::
     <subject>/frames/<id>.npz     pose (72,) axis-angle, transl (3,) metres, betas (K,)
     <subject>/gt/<id>.ply         clean posed clothed mesh (optional)
     <subject>/gt/canonical.ply    clean canonical clothed mesh, gt/weights.npy (V, 24) (optional)
+    <subject>/gt/rest.ply         the same mesh in the rest pose (optional)
 
 ``<id>`` is ``<seq>_<frame:04d>``. A folder without ``subject.json`` (plain CAPE scans + fits,
 in ``frames/`` or the folder itself) has every frame in "train". CAPE's ``trans`` is read as
@@ -434,6 +435,12 @@ class SubjectDataset:
             raise InputError(f"weights have shape {shape}, expected ({mesh.n_vertices}, 24)", wpath)
         weights = _finite_array({"weights": weights}, ("weights",), wpath)
         return mesh, weights.astype(np.float32)
+
+    def gt_rest(self) -> Mesh | None:
+        """``gt/rest.ply`` (metres), the clean clothed mesh in the rest pose that
+        ``gt/canonical.ply`` was skinned from (same vertices), or None."""
+        path = self.root / "gt" / "rest.ply"
+        return self._read_extra(path) if path.is_file() else None
 
     def validate(self, checks: Iterable[Callable[[Frame], Iterable[str] | None]] = ()
                  ) -> list[str]:

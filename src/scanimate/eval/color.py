@@ -20,6 +20,7 @@ from pykdtree.kdtree import KDTree
 
 from scanimate.data.dataset import SubjectDataset
 from scanimate.data.meshio import read_mesh
+from scanimate.eval.gt_canonical import gt_canonical_in
 from scanimate.eval.surface import avatar_mesh, select_frames
 
 
@@ -51,7 +52,9 @@ def color_errors(avatar, subject_dir: Path, split: str, resolution: int = 128,
     the nearest-scan baseline's colours at the subject's GT canonical vertices (the same for
     every split) between the calls of one avatar and subject."""
     ds = SubjectDataset(subject_dir, split=split)
-    gt = ds.gt_canonical()
+    subject = avatar.subject
+    gt = gt_canonical_in(ds, avatar.space.pose, subject.rest_joints().numpy(),
+                         subject.body.parents)
     if avatar.texture is None or gt is None or gt[0].colors is None:
         return None
     canon_gt = np.asarray(gt[0].vertices)

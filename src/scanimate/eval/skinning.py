@@ -194,13 +194,17 @@ def skinning_truth_absent(subject_dir: Path) -> str | None:
     return None
 
 
-def load_gt(subject_dir: Path, ids: list[str]):
-    """GT canonical mesh, weights and posed vertices of a synthetic subject (or None)."""
+def load_gt(subject_dir: Path, ids: list[str], pose: np.ndarray, rest_joints: np.ndarray,
+            parents):
+    """GT canonical mesh (in the (72,) canonical ``pose``; ``rest_joints`` (24, 3) and
+    ``parents`` of the subject's skeleton), weights and posed vertices of a synthetic subject
+    (or None)."""
     from scanimate.data.dataset import SubjectDataset
     from scanimate.data.meshio import read_mesh
+    from scanimate.eval.gt_canonical import gt_canonical_in
 
     ds = SubjectDataset(subject_dir)
-    gt = ds.gt_canonical()
+    gt = gt_canonical_in(ds, pose, rest_joints, parents)
     if gt is None or gt[1] is None:
         return None
     posed = {}

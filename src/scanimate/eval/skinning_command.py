@@ -40,12 +40,14 @@ def evaluate_run(run_dir: Path, data: Path | None = None, frames: int | None = N
     space = run.canonical_space(subject)
     model, _ = run.load_skinning(subject, space)
     scans = select_frames(run.posed_scans(subject, space), frames)
-    gt = load_gt(run.subject_dir, [s.id for s in scans])
+    rest_joints = subject.rest_joints()
+    gt = load_gt(run.subject_dir, [s.id for s in scans], space.pose, rest_joints.numpy(),
+                 subject.body.parents)
     if gt is None:
-        raise InputError("subject has no ground truth (gt/canonical.ply + gt/weights.npy)",
+        raise InputError("subject has no ground truth (gt/canonical.ply + gt/weights.npy, "
+                         "and gt/rest.ply for a run in another canonical pose)",
                          run.subject_dir)
     canon_body = subject.canonical_body(space.pose).numpy()
-    rest_joints = subject.rest_joints()
     results = evaluate_skinning(model, scans, gt[0], gt[1], gt[2],
                                 subject.body.tensor("weights"), canon_body, rest_joints[0],
                                 cfg.skinning.refine_iterations,

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scanimate.body.skeleton import vitruvian_pose
+from scanimate.body.skeleton import JOINT_INDEX, vitruvian_pose
 from scanimate.config import CanonicalConfig
 from scanimate.errors import InputError
 from scanimate.utils.io import atomic_write_json
@@ -31,14 +31,16 @@ class CanonicalSpace:
     box: np.ndarray
 
     @classmethod
-    def for_body(cls, canonical_vertices: np.ndarray, cfg: CanonicalConfig) -> CanonicalSpace:
-        """The space of a body already posed in ``cfg``'s canonical pose: its (V, 3) vertices'
-        bounding box grown by ``cfg.box_margin`` of its size on each side."""
+    def for_body(cls, canonical_vertices: np.ndarray, cfg: CanonicalConfig,
+                 pose: np.ndarray | None = None) -> CanonicalSpace:
+        """The space of a body already posed in the (72,) canonical ``pose`` (default
+        ``cfg``'s): its (V, 3) vertices' bounding box grown by ``cfg.box_margin`` of its size
+        on each side."""
         v = np.asarray(canonical_vertices, dtype=np.float64)
         lo, hi = v.min(0), v.max(0)
         size = hi - lo
         box = np.stack([lo - cfg.box_margin * size, hi + cfg.box_margin * size])
-        return cls(canonical_pose(cfg), box)
+        return cls(canonical_pose(cfg) if pose is None else np.asarray(pose, np.float64), box)
 
     def to_json(self) -> dict:
         return {"pose": self.pose.tolist(), "box": self.box.tolist()}
@@ -67,7 +69,77 @@ class CanonicalSpace:
         return cls.from_json(data, path)
 
 
-def canonical_pose(cfg: CanonicalConfig) -> np.ndarray:
-    """(72,) float64 canonical pose that ``cfg`` names (the Vitruvian pose, hips spread by
-    ``cfg.hip_degrees``)."""
+def canonical_pose(cfg: CanonicalConfig, bridged: bool = False) -> np.ndarray:
+    """(72,) float64 canonical pose that ``cfg`` names: the Vitruvian pose, hips spread by
+    ``cfg.hip_degrees`` (by ``cfg.bridged_hip_degrees`` for ``bridged`` scans, if set)."""
+    if bridged and cfg.bridged_hip_degrees is not None:
+        return vitruvian_pose(cfg.bridged_hip_degrees)
     return vitruvian_pose(cfg.hip_degrees)
+
+
+def thigh_masks(body_weights: np.ndarray, share: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """(V, 24) body weights -> (V,) bool left and right thigh-and-shin vertices (hip and knee
+    joints together over ``share``)."""
+    w = np.asarray(body_weights)
+    return ((w[:, JOINT_INDEX["left_hip"]] + w[:, JOINT_INDEX["left_knee"]]) > share,
+            (w[:, JOINT_INDEX["right_hip"]] + w[:, JOINT_INDEX["right_knee"]]) > share)
+
+
+def bridged_fraction(scan_points: np.ndarray, body_vertices: np.ndarray, left: np.ndarray,
+                     right: np.ndarray, gap: float = 0.05, reach: float = 0.25) -> float:
+    """Share of the scan points around the legs that hang between them, away from both.
+
+    A point counts when its nearest body vertex is on a leg (``left`` / ``right``, (V,) bool:
+    :func:`thigh_masks`), it lies more than ``gap`` and less than ``reach`` metres from the
+    nearest vertex of each leg, and between the two (its projection on the segment joining
+    them falls in the middle 60 %, the legs more than 2 ``gap`` apart there). Cloth that hugs
+    each leg (trousers, tights) has next to none; a skirt or a dress spans the gap.
+
+    Args:
+        scan_points: (N, 3) scan points, metres, in the space of ``body_vertices``.
+        body_vertices: (V, 3) the fitted body in the same pose.
+        left, right: (V,) bool leg vertices.
+
+    Returns:
+        The share in [0, 1]; 0 when no point is near the legs.
+    """
+    from pykdtree.kdtree import KDTree
+
+    p = np.ascontiguousarray(scan_points, dtype=np.float64)
+    b = np.ascontiguousarray(body_vertices, dtype=np.float64)
+    _, nearest = KDTree(b).query(p, k=1)
+    legs = left | right
+    q = p[legs[nearest]]
+    if not len(q):
+        return 0.0
+    bl, br = np.ascontiguousarray(b[left]), np.ascontiguousarray(b[right])
+    dl, il = KDTree(bl).query(q, k=1)
+    dr, ir = KDTree(br).query(q, k=1)
+    a, c = bl[il], br[ir]
+    ac = c - a
+    span = (ac * ac).sum(1)
+    t = ((q - a) * ac).sum(1) / np.maximum(span, 1e-12)
+    hangs = ((dl > gap) & (dr > gap) & (dl < reach) & (dr < reach) & (t > 0.2) & (t < 0.8)
+             & (span > (2 * gap) ** 2))
+    return float(hangs.mean())
+
+
+def legs_bridged(frames: list, body, betas: np.ndarray, threshold: float,
+                 max_frames: int = 8, stride: int = 3) -> tuple[bool, list[float]]:
+    """Whether most of up to ``max_frames`` evenly spaced ``frames`` (their scans, every
+    ``stride``-th vertex, against the body posed by their fits) have a
+    :func:`bridged_fraction` over ``threshold``; also returns the fractions."""
+    import torch
+
+    if not frames:
+        return False, []
+    pick = np.unique(np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).round())
+    left, right = thigh_masks(body.weights)
+    shares = []
+    with torch.no_grad():
+        for i in pick.astype(int):
+            fr = frames[i]
+            posed = body(np.asarray(fr.pose), betas, np.asarray(fr.transl)).vertices[0].numpy()
+            points = np.asarray(fr.scan.vertices)[::stride]
+            shares.append(bridged_fraction(points, posed, left, right))
+    return sum(s > threshold for s in shares) * 2 > len(shares), shares

@@ -21,6 +21,7 @@ the normalisation box stored in its own checkpoint.
 
 from __future__ import annotations
 
+import logging
 import shutil
 from pathlib import Path
 
@@ -30,13 +31,15 @@ import torch
 from scanimate.config import STAGES, RunConfig, from_yaml, to_yaml
 from scanimate.data.subject import Subject
 from scanimate.errors import InputError
-from scanimate.models.canonical import CanonicalSpace, canonical_pose
+from scanimate.models.canonical import CanonicalSpace, canonical_pose, legs_bridged
 from scanimate.models.checkpoint import load_checkpoint, save_checkpoint
 from scanimate.models.geometry import GeometryModel
 from scanimate.models.posed_scan import PosedScan, prepare_scans
 from scanimate.models.skinning import SkinningModel
 from scanimate.models.texture import TextureModel
 from scanimate.utils.io import atomic_write_text
+
+log = logging.getLogger(__name__)
 
 
 class TrainedRun:
@@ -129,8 +132,18 @@ class TrainedRun:
         the one its configuration gives for the subject's body."""
         if self.canonical_space_path.is_file():
             return CanonicalSpace.load(self.canonical_space_path)
-        pose = canonical_pose(self.cfg.canonical)
-        return CanonicalSpace.for_body(subject.canonical_body(pose).numpy(), self.cfg.canonical)
+        cfg = self.cfg.canonical
+        bridged = False
+        if cfg.bridged_hip_degrees is not None:
+            bridged, shares = legs_bridged(subject.frames, subject.body, subject.betas,
+                                           cfg.bridged_threshold)
+            if bridged:
+                log.info("cloth hangs between the legs in most scans (%s of the points "
+                            "around the thighs): canonical hips at %g degrees instead of %g",
+                            ", ".join(f"{s:.0%}" for s in shares), cfg.bridged_hip_degrees,
+                            cfg.hip_degrees)
+        pose = canonical_pose(cfg, bridged)
+        return CanonicalSpace.for_body(subject.canonical_body(pose).numpy(), cfg, pose)
 
     def save_canonical_space(self, space: CanonicalSpace) -> None:
         space.save(self.canonical_space_path)

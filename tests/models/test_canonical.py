@@ -1,0 +1,113 @@
+"""The canonical pose chosen for cloth that hangs between the legs (skirts, dresses)."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from scanimate.body import load_body_model
+from scanimate.body.skeleton import JOINT_INDEX, vitruvian_pose
+from scanimate.config import RunConfig
+from scanimate.data.meshio import Mesh, write_mesh
+from scanimate.data.subject import Subject
+from scanimate.models.canonical import bridged_fraction, legs_bridged, thigh_masks
+from scanimate.models.trained_run import TrainedRun
+
+
+def _ring_points(centre_x, radius, heights, n=48):
+    phi = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.concatenate([np.stack([centre_x + radius * np.cos(phi), np.full(n, y),
+                                     radius * np.sin(phi)], 1) for y in heights])
+
+
+def test_cloth_around_each_leg_does_not_bridge_but_a_skirt_does():
+    heights = np.linspace(-0.5, -0.1, 9)
+    legs = np.concatenate([_ring_points(-0.1, 0.06, heights), _ring_points(0.1, 0.06, heights)])
+    left = np.arange(len(legs)) < len(legs) // 2
+    trousers = np.concatenate([_ring_points(-0.1, 0.075, heights),
+                               _ring_points(0.1, 0.075, heights)])
+    skirt = _ring_points(0.0, 0.22, heights, n=96)
+    assert bridged_fraction(trousers, legs, left, ~left) == 0.0
+    share = bridged_fraction(np.concatenate([legs + 0.001, skirt]), legs, left, ~left)
+    # the skirt's front and back panels span the gap between the legs: over the default
+    # threshold, though most points (the legs, the skirt's sides) do not count
+    assert RunConfig().canonical.bridged_threshold < share < 0.5
+    # nothing near the legs: nothing to judge
+    far = skirt + np.array([0.0, 2.0, 0.0])
+    assert bridged_fraction(far, legs + np.array([5.0, 0, 0]), left, ~left) == 0.0
+
+
+def test_thigh_masks_split_the_body_into_two_legs():
+    body = load_body_model("anny24-small")
+    left, right = thigh_masks(body.weights)
+    assert left.any() and right.any() and not (left & right).any()
+    rest = body.shape(None)[0][0].numpy()
+    # the model's left leg is on +x, its right on -x
+    assert rest[left, 0].mean() > 0.05 > -0.05 > rest[right, 0].mean()
+    assert rest[left, 1].mean() < body.shape(None)[1][0, JOINT_INDEX["pelvis"], 1].item()
+
+
+def _subject(root, skirt: bool, num_frames=3):
+    """Scans of the small body (pushed out by 1 cm), standing, with a tube around both legs
+    from the hips to the knees when ``skirt``."""
+    body = load_body_model("anny24-small")
+    (root / "frames").mkdir(parents=True)
+    ids = []
+    for i in range(num_frames):
+        pose = np.zeros(72)
+        pose[3 * JOINT_INDEX["left_shoulder"] + 2] = -0.2 * i
+        out = body.forward(torch.as_tensor(pose, dtype=torch.float32)[None])
+        verts = out.vertices[0].double().numpy()
+        mesh = trimesh.Trimesh(verts, body.faces, process=False)
+        verts = verts + 0.01 * mesh.vertex_normals
+        faces = body.faces
+        if skirt:
+            joints = out.joints[0].numpy()
+            top = joints[JOINT_INDEX["pelvis"], 1]
+            knee = joints[JOINT_INDEX["left_knee"], 1]
+            tube = trimesh.creation.cylinder(radius=0.2, height=top - knee, sections=64)
+            tube.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
+            tube = tube.subdivide().subdivide()
+            tube.apply_translation([joints[0, 0], (top + knee) / 2, joints[0, 2]])
+            faces = np.concatenate([faces, tube.faces + len(verts)])
+            verts = np.concatenate([verts, tube.vertices])
+        fid = f"seq_{i:04d}"
+        ids.append(fid)
+        write_mesh(root / "frames" / f"{fid}.ply", Mesh(verts, faces))
+        np.savez(root / "frames" / f"{fid}.npz", pose=pose, transl=np.zeros(3),
+                 betas=np.zeros(10))
+    meta = {"name": "s", "body_model": "anny24-small", "betas": [0.0] * 10, "units": "m",
+            "split": {"train": ids, "interp": [], "extrap": []}}
+    (root / "subject.json").write_text(json.dumps(meta))
+    return root
+
+
+@pytest.mark.parametrize("skirt", [False, True])
+def test_the_run_picks_straight_legs_for_a_skirt_only(tmp_path, skirt):
+    root = _subject(tmp_path / "subject", skirt)
+    subject = Subject.load(root)
+    bridged, shares = legs_bridged(subject.frames, subject.body, subject.betas,
+                                   RunConfig().canonical.bridged_threshold)
+    assert bridged is skirt and len(shares) == 3
+    cfg = RunConfig()
+    cfg.canonical.bridged_hip_degrees = 0.0
+    space = TrainedRun(tmp_path / "run", cfg, root).canonical_space(subject)
+    want = vitruvian_pose(0.0 if skirt else cfg.canonical.hip_degrees)
+    np.testing.assert_allclose(space.pose, want)
+    # the box is the one of the body in the pose chosen
+    body = subject.canonical_body(want).numpy()
+    assert np.all(space.box[0] < body.min(0)) and np.all(space.box[1] > body.max(0))
+    # the paper's setting never changes the pose
+    cfg.canonical.bridged_hip_degrees = None
+    space = TrainedRun(tmp_path / "run2", cfg, root).canonical_space(subject)
+    np.testing.assert_allclose(space.pose, vitruvian_pose(cfg.canonical.hip_degrees))
+
+
+
+def test_shorts_on_the_synthetic_subject_are_not_a_skirt(tiny_subject):
+    subject = Subject.load(tiny_subject)
+    threshold = RunConfig().canonical.bridged_threshold
+    bridged, shares = legs_bridged(subject.frames, subject.body, subject.betas, threshold)
+    assert not bridged and max(shares) < threshold / 2
