@@ -224,3 +224,21 @@ def test_textured_obj_colours_or_a_warning(tmp_path, capsys, small_body, with_im
     else:
         assert "skin.png" in said
         assert written.colors is None
+
+
+def test_the_neutral_pull_keeps_wrists_hands_and_toes_still(tmp_path, capsys, small_body):
+    from scanimate.fit.solver import NEUTRAL_JOINTS
+
+    poses, transl = true_poses(1, seed=3)
+    folder = tmp_path / "one"
+    write_scans(folder, small_body, poses, transl)
+    turned = {}
+    for w in (0, 100):
+        out = tmp_path / f"w{w}"
+        code, err = _run([str(folder), "--out", str(out), "--reject-mm", "1000",
+                          f"w_neutral={w}"], capsys)
+        assert code == 0, err
+        pose = np.load(out / "frames" / "walk_0000.npz")["pose"].reshape(24, 3)
+        turned[w] = np.linalg.norm(pose[list(NEUTRAL_JOINTS)], axis=1).mean()
+    # free, the fit turns them somewhere (the scan barely says where); pulled, it leaves them
+    assert turned[0] > 0.05 and turned[100] < 0.2 * turned[0], turned

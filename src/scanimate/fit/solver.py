@@ -23,6 +23,11 @@ from scanimate.body.skeleton import JOINT_INDEX, NUM_JOINTS
 from scanimate.fit import energy as E
 from scanimate.fit.prior import PosePrior, joint_limits, limit_penalty, shape_penalty
 
+NEUTRAL_JOINTS: tuple[int, ...] = tuple(JOINT_INDEX[n] for n in (
+    "left_wrist", "right_wrist", "left_hand", "right_hand", "left_foot", "right_foot"))
+"""Joints whose rotation the scan barely shows: scanners capture hands and feet badly, and a
+wrist's or a toe's turn moves little surface."""
+
 
 @dataclass
 class SolverConfig:
@@ -50,6 +55,10 @@ class SolverConfig:
     w_scan: float = 1.0
     w_limits: float = 1.0
     w_pose_prior: float = 0.02
+    w_neutral: float = 3.0
+    """Weight of a pull towards no rotation on the joints a clothed scan hardly constrains
+    (:data:`NEUTRAL_JOINTS`: wrists, hands, toes), per squared radian (0: none). Free, those
+    joints soak up the arms' twist; landmarks still move them."""
     w_shape: float = 0.0005
     w_smooth_pose: float = 0.5
     w_smooth_transl: float = 20.0
@@ -145,6 +154,8 @@ class Solver:
             "prior": (self.prior.penalty(state.pose) if self.prior is not None
                       else state.pose.new_zeros(b)),
             "floor": torch.cat([E.floor_penalty(pts[k: k + 1], tg[k].floor) for k in range(b)]),
+            "neutral": (state.pose.reshape(b, NUM_JOINTS, 3)[:, list(NEUTRAL_JOINTS)] ** 2
+                        ).sum((1, 2)),
         }
         marks = [t.landmarks for t in tg]
         if any(m is not None for m in marks):
@@ -154,7 +165,7 @@ class Solver:
             terms["landmarks"] = E.landmark_penalty(joints, goal, mask)
         total = (cfg.w_body * terms["body"] + cfg.w_scan * terms["scan"]
                  + cfg.w_limits * terms["limits"] + cfg.w_pose_prior * terms["prior"]
-                 + cfg.w_floor * terms["floor"]
+                 + cfg.w_neutral * terms["neutral"] + cfg.w_floor * terms["floor"]
                  + cfg.w_landmarks * terms.get("landmarks", 0.0)).sum()
         total = total + cfg.w_shape * shape_penalty(state.betas, self.body.betas_std).sum()
         if pairs is not None and len(pairs):
