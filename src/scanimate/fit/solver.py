@@ -55,10 +55,12 @@ class SolverConfig:
     w_scan: float = 1.0
     w_limits: float = 1.0
     w_pose_prior: float = 0.02
-    w_neutral: float = 3.0
+    w_neutral: float = 0.0
     """Weight of a pull towards no rotation on the joints a clothed scan hardly constrains
-    (:data:`NEUTRAL_JOINTS`: wrists, hands, toes), per squared radian (0: none). Free, those
-    joints soak up the arms' twist; landmarks still move them."""
+    (:data:`NEUTRAL_JOINTS`: wrists, hands, toes), per squared radian (0: none, the default).
+    Free, those joints soak up the arms' twist; pulled (3 is a good value), the arms' rotations
+    come out better but the fit of some sequences worse (see the notes of the fitting issue);
+    landmarks still move them."""
     w_shape: float = 0.0005
     w_smooth_pose: float = 0.5
     w_smooth_transl: float = 20.0
