@@ -49,16 +49,20 @@ def color_errors(avatar, subject_dir: Path, split: str, resolution: int = 128,
     without GT colours or without a texture field. ``posed_meshes``: the ``cache`` of
     :func:`scanimate.eval.surface.avatar_mesh` (what ``evaluate_split(ours_meshes=...)``
     filled), so that a frame already posed is not posed again. ``baseline_cache``: a dict that keeps
-    the nearest-scan baseline's colours at the subject's GT canonical vertices (the same for
-    every split) between the calls of one avatar and subject."""
+    the GT canonical mesh in the run's canonical pose and the nearest-scan baseline's colours at
+    its vertices (the same for every split) between the calls of one avatar and subject."""
+    if avatar.texture is None:
+        return None
     ds = SubjectDataset(subject_dir, split=split)
-    subject = avatar.subject
-    gt = gt_canonical_in(ds, avatar.space.pose, subject.rest_joints().numpy(),
-                         subject.body.parents)
-    if avatar.texture is None or gt is None or gt[0].colors is None:
+    cache = {} if baseline_cache is None else baseline_cache
+    if "gt" not in cache:
+        subject = avatar.subject
+        cache["gt"] = gt_canonical_in(ds, avatar.space.pose, subject.rest_joints().numpy(),
+                                      subject.body.parents)
+    gt = cache["gt"]
+    if gt is None or gt[0].colors is None:
         return None
     canon_gt = np.asarray(gt[0].vertices)
-    cache = {} if baseline_cache is None else baseline_cache
     if "colors" not in cache:
         scan_pts, scan_cols = canonical_scan_colors(avatar.run, list(avatar.subject.ids))
         _, idx = KDTree(scan_pts).query(canon_gt, k=1)

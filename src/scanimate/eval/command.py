@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     if args.baseline_run is not None:
         baseline = Avatar(args.baseline_run, device, subject_dir=subject_dir)
     results = {}
-    baseline_colors: dict = {}  # the nearest-scan colour baseline, found once for all splits
+    baseline_colors: dict = {}  # GT canonical mesh and nearest-scan colours, once for all splits
     splits = _splits(subject_dir, args.split)
     # "ours" posed once per frame, for the surface figures, the colours and the video
     meshes: dict[str, dict] = {s: {} for s in splits}

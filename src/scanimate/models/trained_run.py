@@ -129,7 +129,9 @@ class TrainedRun:
 
     def canonical_space(self, subject: Subject) -> CanonicalSpace:
         """The space saved with the run, or (a new run, or one written before it was saved)
-        the one its configuration gives for the subject's body."""
+        the one its configuration gives for the subject's body: with
+        ``canonical.bridged_hip_degrees`` set, the subject's scans decide between the two hip
+        angles (:func:`~scanimate.models.canonical.legs_bridged`)."""
         if self.canonical_space_path.is_file():
             return CanonicalSpace.load(self.canonical_space_path)
         cfg = self.cfg.canonical
@@ -139,9 +141,9 @@ class TrainedRun:
                                            cfg.bridged_threshold)
             if bridged:
                 log.info("cloth hangs between the legs in most scans (%s of the points "
-                            "around the thighs): canonical hips at %g degrees instead of %g",
-                            ", ".join(f"{s:.0%}" for s in shares), cfg.bridged_hip_degrees,
-                            cfg.hip_degrees)
+                         "around the thighs): canonical hips at %g degrees instead of %g",
+                         ", ".join(f"{s:.0%}" for s in shares), cfg.bridged_hip_degrees,
+                         cfg.hip_degrees)
         pose = canonical_pose(cfg, bridged)
         return CanonicalSpace.for_body(subject.canonical_body(pose).numpy(), cfg, pose)
 
