@@ -89,7 +89,13 @@ def test_units_and_up_axis_do_not_change_the_fit(fitted, scans, small_body):
     assert abs(a - b) < 5.0, (a, b)
 
 
-def test_extrap_and_bad_split(scans, tmp_path, capsys):
+def test_extrap_and_bad_split(scans, tmp_path, capsys, monkeypatch):
+    import scanimate.fit.fitter as fitter
+
+    def no_fit(*args, **kwargs):
+        raise AssertionError("a bad --extrap must be refused before any fitting")
+
+    monkeypatch.setattr(fitter, "fit_scans", no_fit)
     root, _, _ = scans
     code = main(["fit", str(root / "plain"), "--out", str(tmp_path / "s"), "--body",
                  "anny24-small", "--extrap", "nope", "--quiet", *quick_overrides()])

@@ -90,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
     from scanimate.fit.output import make_split, write_subject
     from scanimate.fit.prior import PosePrior
     from scanimate.fit.report import fit_pictures, report_dict, report_html
+    from scanimate.fit.scans import find_scans
     from scanimate.utils.device import resolve_device
     from scanimate.utils.io import check_output_dir
 
@@ -98,6 +99,9 @@ def run(args: argparse.Namespace) -> int:
     check_output_dir(args.out, args.force)  # refuse before any work
     if args.landmarks is not None and not args.landmarks.is_file():
         raise InputError("landmarks file not found", args.landmarks)
+    extrap = [s.strip() for s in args.extrap.split(",") if s.strip()]
+    files = find_scans(args.scans)
+    make_split([f.id for f in files], [f.seq for f in files], extrap, args.every)  # refuse early
     body = load_body_model(args.body, path=args.body_path or None)
     options = FitOptions(units=args.units, up=args.up, max_faces=args.max_faces,
                          reject_mm=args.reject_mm)
@@ -124,7 +128,6 @@ def run(args: argparse.Namespace) -> int:
     for r in result.rejected:
         log.warning("scanimate: warning: rejected %s: %s", r["file"], r["reason"])
     ids = [f.file.id for f in result.fits]
-    extrap = [s.strip() for s in args.extrap.split(",") if s.strip()]
     split = make_split(ids, [f.file.seq for f in result.fits], extrap, args.every)
     report = report_dict(result, options, split)
     write_subject(args.out, result, body, split, report, report_html(report),
