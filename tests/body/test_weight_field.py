@@ -86,3 +86,23 @@ def test_forward_net_with_the_body_prior_starts_as_the_prior():
         ForwardSkinningNet(box, cfg)
     with pytest.raises(ValueError, match="forward_prior"):
         ForwardSkinningNet(box, SkinningNetConfig(forward_prior="nearest"), verts, weights)
+
+
+def test_a_repeated_grid_comes_from_the_memo_as_a_copy_and_new_inputs_are_rebuilt(monkeypatch):
+    import scanimate.body.weight_field as wf
+
+    built = []
+    real = wf._blend_onto_grid
+    monkeypatch.setattr(wf, "_blend_onto_grid", lambda *a: built.append(1) or real(*a))
+    monkeypatch.setattr(wf, "_GRIDS", type(wf._GRIDS)())
+    verts, weights = two_blobs()
+    first = body_weight_grid(verts, weights, BOX, 0.1)
+    first.zero_()  # a caller's copy: changing it leaves the memo alone
+    again = body_weight_grid(verts, weights, BOX, 0.1)
+    assert len(built) == 1 and torch.allclose(again.sum(-1), torch.ones(21, 11, 6), atol=1e-6)
+    moved = verts.clone()
+    moved[:, 0] += 0.3
+    other = body_weight_grid(moved, weights, BOX, 0.1)
+    assert len(built) == 2 and not torch.equal(other, again)
+    body_weight_grid(verts, weights, BOX, 0.2)
+    assert len(built) == 3

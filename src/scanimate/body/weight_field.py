@@ -9,6 +9,9 @@ correction of this field (``SkinningNetConfig.forward_prior = "body"``).
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
+
 import numpy as np
 import torch
 from pykdtree.kdtree import KDTree
@@ -21,12 +24,31 @@ def grid_shape(box: Tensor, cell: float) -> tuple[int, int, int]:
     return tuple(max(2, int(np.ceil(s / cell)) + 1) for s in size)
 
 
+GRID_MEMO_SIZE = 4
+"""Grids :func:`body_weight_grid` keeps: every stage of a run, and every command a process runs
+on that run (``scanimate demo`` trains, animates, evaluates and views in one), build the same
+one."""
+_GRIDS: OrderedDict[str, Tensor] = OrderedDict()
+
+
+def _grid_key(vertices: Tensor, weights: Tensor, box: Tensor, cell: float, neighbours: int
+              ) -> str:
+    digest = hashlib.sha1()
+    for t in (vertices, weights, box):
+        arr = np.ascontiguousarray(t.detach().double().cpu().numpy())
+        digest.update(str(arr.shape).encode())
+        digest.update(arr.tobytes())
+    digest.update(f"{float(cell)!r} {int(neighbours)}".encode())
+    return digest.hexdigest()
+
+
 def body_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float,
                      neighbours: int = 8) -> Tensor:
     """Body weights blended onto the nodes of a regular grid over ``box``.
 
     Each node takes the inverse-square-distance blend of its ``neighbours`` nearest body
-    vertices' weights (rows still sum to 1).
+    vertices' weights (rows still sum to 1). The last :data:`GRID_MEMO_SIZE` grids are kept,
+    keyed by the inputs' values; each call returns a copy of its own.
 
     Args:
         vertices: (V, 3) body vertices (canonical space).
@@ -38,6 +60,20 @@ def body_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float
     Returns:
         (nx, ny, nz, J) float32 node weights, the layout :func:`sample_weight_grid` reads.
     """
+    key = _grid_key(vertices, weights, box, cell, neighbours)
+    if key in _GRIDS:
+        _GRIDS.move_to_end(key)
+        return _GRIDS[key].clone()
+    grid = _blend_onto_grid(vertices, weights, box, cell, neighbours)
+    _GRIDS[key] = grid
+    while len(_GRIDS) > GRID_MEMO_SIZE:
+        _GRIDS.popitem(last=False)
+    return grid.clone()
+
+
+def _blend_onto_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float,
+                     neighbours: int) -> Tensor:
+    """:func:`body_weight_grid` without the memo."""
     nx, ny, nz = grid_shape(box, cell)
     lo, hi = box[0].double().cpu().numpy(), box[1].double().cpu().numpy()
     axes = [np.linspace(lo[i], hi[i], n) for i, n in enumerate((nx, ny, nz))]

@@ -43,10 +43,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "interpolation (0: none)")
     parser.add_argument("--max-faces", type=int, default=300_000,
                         help="simplify the written training scans to at most this many faces")
+    parser.add_argument("--fit-faces", type=int, default=20_000,
+                        help="the fitter samples its points from a copy of each scan simplified "
+                             "to at most this many faces")
     parser.add_argument("--reject-mm", type=float, default=30.0,
                         help="reject a frame whose body lies this far outside the scan (mm)")
     parser.add_argument("--fps", type=float, default=30.0, help="frame rate of the sequences")
     parser.add_argument("--device", default="auto", help="auto, cpu or cuda[:N]")
+    parser.add_argument("--workers", type=int, default=0, metavar="N",
+                        help="processes that read and simplify the scans (0: one per core, "
+                             "at most 4)")
     parser.add_argument("--force", action="store_true", help="replace an existing SUBJECT")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("overrides", nargs="*", metavar="key=value",
@@ -94,8 +100,10 @@ def run(args: argparse.Namespace) -> int:
     from scanimate.utils.device import resolve_device
     from scanimate.utils.io import check_output_dir
 
-    if args.every < 0 or args.max_faces < 1000 or not args.fps > 0:
-        raise InputError("--every must be >= 0, --max-faces >= 1000 and --fps > 0")
+    if (args.every < 0 or min(args.max_faces, args.fit_faces) < 1000 or not args.fps > 0
+            or args.workers < 0):
+        raise InputError("--every and --workers must be >= 0, --max-faces and --fit-faces "
+                         ">= 1000 and --fps > 0")
     check_output_dir(args.out, args.force)  # refuse before any work
     if args.landmarks is not None and not args.landmarks.is_file():
         raise InputError("landmarks file not found", args.landmarks)
@@ -104,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
     make_split([f.id for f in files], [f.seq for f in files], extrap, args.every)  # refuse early
     body = load_body_model(args.body, path=args.body_path or None)
     options = FitOptions(units=args.units, up=args.up, max_faces=args.max_faces,
-                         reject_mm=args.reject_mm)
+                         fit_faces=args.fit_faces, reject_mm=args.reject_mm,
+                         workers=args.workers)
     apply_overrides(options.solver, list(args.overrides or []))
     bar = None
     if not args.quiet:

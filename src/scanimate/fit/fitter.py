@@ -33,6 +33,7 @@ from scanimate.fit.scans import (
     resolve_world,
 )
 from scanimate.fit.solver import FitState, Solver, SolverConfig, Target
+from scanimate.utils.workers import default_workers, map_in_workers
 
 log = logging.getLogger(__name__)
 
@@ -48,6 +49,8 @@ class FitOptions:
     pool_points: int = 12_000
     reject_mm: float = 30.0
     """A frame whose body lies on average this far outside its scan (mm) is rejected."""
+    workers: int = 0
+    """Processes that read and simplify the scans (0: one per core, at most 4)."""
     solver: SolverConfig = field(default_factory=SolverConfig)
 
 
@@ -130,6 +133,39 @@ def parse_landmarks(path: Path, world: WorldFrame, ids: list[str]) -> dict[str, 
     return out
 
 
+@dataclass
+class _ReadJob:
+    """One scan to read and prepare (:func:`_read_frame`, possibly in a worker process)."""
+
+    index: int
+    file: ScanFile
+    world: WorldFrame
+    check_units: bool
+    first_name: str
+    max_faces: int
+    fit_faces: int
+    pool_points: int
+
+
+def _read_frame(job: _ReadJob) -> tuple[Frame, str | None]:
+    """Read, check and prepare one scan: the frame and why it is not a person (or None).
+
+    Raises:
+        InputError: unreadable scan, or (``check_units``) units other than the first scan's.
+    """
+    mesh = read_scan(job.file.path)
+    if job.check_units:
+        from scanimate.data.units import detect_units
+
+        unit, _ = detect_units(mesh.vertices, job.world.up)
+        if unit != job.world.units:
+            raise InputError(f"this scan looks like {unit} but {job.first_name} like "
+                             f"{job.world.units}; pass --units to say which", job.file.path)
+    frame = prepare_frame(job.file, mesh, job.world, job.max_faces, job.fit_faces,
+                          job.pool_points, seed=job.index)
+    return frame, check_person(frame)
+
+
 def fit_scans(
     folder: Path, body: BodyModel, options: FitOptions, device: torch.device | None = None,
     landmarks: Path | None = None, prior: PosePrior | None = None,
@@ -143,27 +179,22 @@ def fit_scans(
     t0 = time.perf_counter()
     files = find_scans(folder)
     picks = sorted({0, *np.linspace(0, len(files) - 1, min(len(files), 5)).round().astype(int)})
-    voters = {int(k): read_scan(files[k].path) for k in picks}  # read once, used below too
-    world, detected = resolve_world(list(voters.values()), options.units, options.up)
+    # a few scans vote on units and up axis (read again below: no large arguments to send)
+    world, detected = resolve_world([read_scan(files[k].path) for k in picks], options.units,
+                                    options.up)
     frames: dict[str, Frame] = {}
     rejected: list[dict] = []
     warnings: list[str] = []
-    for k, f in enumerate(files):
-        mesh = voters.pop(k) if k in voters else read_scan(f.path)
-        if options.units == "auto" and k:
-            from scanimate.data.units import detect_units
-
-            unit, _ = detect_units(mesh.vertices, world.up)
-            if unit != world.units:
-                raise InputError(f"this scan looks like {unit} but {files[0].path.name} like "
-                                 f"{world.units}; pass --units to say which", f.path)
-        frame = prepare_frame(f, mesh, world, options.max_faces, options.fit_faces,
-                              options.pool_points, seed=k)
-        reason = check_person(frame)
+    jobs = [_ReadJob(k, f, world, options.units == "auto" and k > 0, files[0].path.name,
+                     options.max_faces, options.fit_faces, options.pool_points)
+            for k, f in enumerate(files)]
+    workers = options.workers or default_workers()
+    prepared = map_in_workers(_read_frame, jobs, workers)
+    for k, (f, (frame, reason)) in enumerate(zip(files, prepared, strict=True)):
         if reason:
             rejected.append({"id": f.id, "file": f.path.name, "reason": reason})
-            continue
-        frames[f.id] = frame
+        else:
+            frames[f.id] = frame
         if progress:
             progress("read", k + 1, len(files))
     if not frames:

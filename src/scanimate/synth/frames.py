@@ -10,7 +10,6 @@ from __future__ import annotations
 import multiprocessing as mp
 import pickle
 import tempfile
-import warnings
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -96,46 +95,34 @@ def _worker_frame(job: FrameJob) -> dict:
 
 
 def run_frames(ctx: FrameContext, jobs: list[FrameJob], workers: int, progress: bool) -> list:
-    """Render ``jobs`` in order, in ``workers`` spawned processes (or inline for 1).
+    """Render ``jobs`` in order, in ``workers`` spawned processes (or inline for 1), through
+    :func:`scanimate.utils.workers.map_in_workers` (which falls back to this process, with a
+    warning, when the workers cannot start).
 
     The context goes to the workers through a temporary pickle file, not as a spawn argument:
     CPython's spawn writes process arguments into a pipe it keeps open itself, so a large
-    argument and a worker dying at start-up would block the parent forever. If the workers
-    cannot run (e.g. a calling script without an ``if __name__ == "__main__":`` guard), the
-    frames are rendered inline, with a warning.
+    argument and a worker dying at start-up would block the parent forever.
     """
-    from concurrent.futures import ProcessPoolExecutor
-    from concurrent.futures.process import BrokenProcessPool
-
     from tqdm import tqdm
+
+    from scanimate.utils.workers import map_in_workers
 
     bar = tqdm(total=len(jobs), unit="frame", desc="synth", disable=not progress)
     results: list[dict] = []
     try:
-        broken = False
-        if workers > 1 and len(jobs) >= 4:
-            with tempfile.TemporaryDirectory(prefix="scanimate-synth-") as tmp:
-                ctx_path = str(Path(tmp) / "context.pkl")
-                with open(ctx_path, "wb") as handle:
-                    pickle.dump(ctx, handle, protocol=pickle.HIGHEST_PROTOCOL)
-                try:
-                    with ProcessPoolExecutor(min(workers, len(jobs)), mp.get_context("spawn"),
-                                             _init_worker, (ctx_path,)) as pool:
-                        for result in pool.map(_worker_frame, jobs):
-                            results.append(result)
-                            bar.update()
-                    return results
-                except BrokenProcessPool:
-                    broken = True
-            if broken:
-                warnings.warn("synth worker processes failed (is the calling script missing an "
-                              "`if __name__ == '__main__':` guard?); continuing in one process",
-                              RuntimeWarning, stacklevel=2)
-                bar.reset()
-                results = []
-        for job in jobs:
-            results.append(render_frame(ctx, job))
-            bar.update()
+        if workers <= 1:
+            for job in jobs:
+                results.append(render_frame(ctx, job))
+                bar.update()
+            return results
+        with tempfile.TemporaryDirectory(prefix="scanimate-synth-") as tmp:
+            ctx_path = str(Path(tmp) / "context.pkl")
+            with open(ctx_path, "wb") as handle:
+                pickle.dump(ctx, handle, protocol=pickle.HIGHEST_PROTOCOL)
+            for result in map_in_workers(_worker_frame, jobs, workers, _init_worker,
+                                         (ctx_path,)):
+                results.append(result)
+                bar.update()
     finally:
         bar.close()
     return results
