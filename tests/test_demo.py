@@ -35,7 +35,8 @@ def test_demo_fit_step(tiny_subject, tmp_path):
     assert {k: sorted(v) for k, v in meta["split"].items()} == {
         k: sorted(v) for k, v in truth["split"].items()}
     assert sorted(p.stem for p in (fitted / "gt").glob("*.npz")) == sorted(
-        p.stem for p in (tiny_subject / "frames").glob("*.ply"))
+        [p.stem for p in (tiny_subject / "frames").glob("*.ply")] + ["topology"])
+    assert read_mesh(next((fitted / "gt").glob("walk_*.npz"))).n_faces > 1000
     fit = json.loads((tmp_path / "fit.json").read_text())
     assert fit["frames"] == 13 and fit["rejected"] == []
     assert fit["rest_vertex_mm"] < 40 and np.median(fit["per_frame_mpjpe_mm"]) < 40

@@ -45,6 +45,9 @@ def test_layout_complete(tiny_subject):
         assert scan.colors is not None and scan.n_faces > 1000
         gt = read_mesh(tiny_subject / "gt" / f"{frame_id}.npz")
         assert np.array_equal(gt.faces, canonical.faces)
+        assert np.abs(gt.colors - canonical.colors).max() <= 0.5 / 255 + 1e-7
+        with np.load(tiny_subject / "gt" / f"{frame_id}.npz") as stored:  # faces shared
+            assert sorted(stored.files) == ["topology", "vertices"]
         with np.load(tiny_subject / "frames" / f"{frame_id}.npz") as fit:
             assert fit["pose"].shape == (72,) and fit["transl"].shape == (3,)
             assert np.allclose(fit["betas"], meta["betas"])
@@ -67,7 +70,7 @@ def test_same_seed_same_bytes_even_with_workers(tiny_subject, tmp_path):
                                extrap_motions="", workers=2)
     first, second = _files(tiny_subject), _files(again)
     shared = [n for n in second if n not in ("subject.json", "gt/poses.npz")]
-    assert len(shared) == 4 + 5 * 3  # static files; scans, fits, GT of 5 frames
+    assert len(shared) == 5 + 5 * 3  # static files; scans, fits, GT of 5 frames
     assert all(first[n] == second[n] for n in shared)
     a, b = (json.loads(d["subject.json"]) for d in (first, second))
     assert a["betas"] == b["betas"] and a["motions"]["walk"] == b["motions"]["walk"]

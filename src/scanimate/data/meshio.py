@@ -31,8 +31,11 @@ READ_SUFFIXES = (".ply", ".obj", ".glb", ".gltf", ".stl")
 ARRAYS_SUFFIX = ".npz"
 """The project's compact mesh: ``vertices`` (V, 3) float32, ``faces`` (F, 3) int32 and,
 optionally, ``colors`` (V, 3) uint8 in one compressed ``.npz`` (the synthetic subjects' ground
-truth, ``gt/<id>.npz``). :func:`read_mesh` and :func:`write_mesh` take it; scan folders do not
-list it (a ``frames/<id>.npz`` is a body fit)."""
+truth, ``gt/<id>.npz``). Meshes that share one topology (every frame of a subject's ground
+truth) may hold only ``vertices`` and ``topology``, the file name of a sibling ``.npz`` of this
+kind in the same folder whose faces and colours they take (:func:`referenced_files`).
+:func:`read_mesh` and :func:`write_mesh` take it; scan folders do not list it (a
+``frames/<id>.npz`` is a body fit)."""
 _KINDS = {".ply": "PLY", ".obj": "OBJ", ".glb": "GLB", ".gltf": "glTF", ".stl": "STL"}
 
 
@@ -228,14 +231,58 @@ def read_mesh(path: str | Path) -> Mesh:
     return mesh
 
 
-def _read_arrays(path: Path) -> Mesh:
-    """A mesh written by :func:`write_mesh` as compressed arrays (:data:`ARRAYS_SUFFIX`)."""
+def _load_arrays(path: Path) -> dict[str, np.ndarray]:
     try:
         with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in ("vertices", "faces", "colors") if k in data.files}
+            return {k: data[k] for k in ("vertices", "faces", "colors", "topology")
+                    if k in data.files}
+    except FileNotFoundError as exc:
+        raise InputError("mesh arrays file not found", path) from exc
     except Exception as exc:
         raise InputError(f"corrupt or unreadable mesh arrays ({type(exc).__name__})",
                          path) from exc
+
+
+def _topology_path(path: Path, arrays: dict[str, np.ndarray]) -> Path | None:
+    """The sibling file that a shared-topology ``.npz`` names, or None (checked: a plain
+    ``.npz`` file name, not the file itself)."""
+    if "topology" not in arrays:
+        return None
+    name = str(arrays["topology"])
+    if (arrays["topology"].ndim != 0 or Path(name).name != name or name in ("", ".", "..")
+            or not name.endswith(ARRAYS_SUFFIX) or name == path.name):
+        raise InputError(f"mesh arrays name a bad topology file {name!r}", path)
+    return path.with_name(name)
+
+
+def referenced_files(path: str | Path) -> list[Path]:
+    """Other files that a mesh file needs to be read: the topology of a shared-topology
+    ``.npz`` (:data:`ARRAYS_SUFFIX`); none for any other file.
+
+    Raises:
+        InputError: an unreadable ``.npz``, or one naming a bad topology file.
+    """
+    path = Path(path)
+    if path.suffix.lower() != ARRAYS_SUFFIX:
+        return []
+    topology = _topology_path(path, _load_arrays(path))
+    return [] if topology is None else [topology]
+
+
+def _read_arrays(path: Path) -> Mesh:
+    """A mesh written by :func:`write_mesh` as compressed arrays (:data:`ARRAYS_SUFFIX`)."""
+    arrays = _load_arrays(path)
+    topology = _topology_path(path, arrays)
+    if topology is not None:
+        if "faces" in arrays:
+            raise InputError("mesh arrays hold both faces and a topology file", path)
+        shared = _load_arrays(topology)
+        if "topology" in shared or "faces" not in shared:
+            raise InputError("a topology file needs its own 'faces' (and no topology of its "
+                             "own)", topology)
+        arrays["faces"] = shared["faces"]
+        if "colors" not in arrays and "colors" in shared:
+            arrays["colors"] = shared["colors"]
     if "vertices" not in arrays or "faces" not in arrays:
         raise InputError("mesh arrays need 'vertices' and 'faces'", path)
     v, f = arrays["vertices"], arrays["faces"]
@@ -720,7 +767,7 @@ def _merge_duplicates(mesh: Mesh) -> Mesh:
 
 
 def write_mesh(path: str | Path, mesh: Mesh, binary: bool = True,
-               positions: str = "double") -> None:
+               positions: str = "double", topology: str | None = None) -> None:
     """Write ``mesh`` to a ``.ply`` (binary little-endian by default, or ascii) or ``.obj``
     file, or to the project's compact ``.npz`` (float32 positions, uint8 colours, no normals,
     compressed: :data:`ARRAYS_SUFFIX`).
@@ -734,6 +781,9 @@ def write_mesh(path: str | Path, mesh: Mesh, binary: bool = True,
         mesh: the mesh to write.
         binary: PLY only: binary (True) or ascii (False).
         positions: PLY only: "double" or "float".
+        topology: ``.npz`` only: the file name of a sibling ``.npz`` holding this mesh's faces
+            and colours (a mesh of the same topology, written before); only the vertices are
+            written here. The caller vouches that the topology matches.
 
     Raises:
         InputError: unsupported suffix.
@@ -749,10 +799,14 @@ def write_mesh(path: str | Path, mesh: Mesh, binary: bool = True,
         with atomic_write(path, "w", newline="\n") as handle:
             _write_obj(handle, mesh)
     elif suffix == ARRAYS_SUFFIX:
-        arrays = {"vertices": mesh.vertices.astype(np.float32),
-                  "faces": mesh.faces.astype(np.int32)}
-        if mesh.colors is not None:
-            arrays["colors"] = _colors_to_uint8(mesh.colors)
+        arrays = {"vertices": mesh.vertices.astype(np.float32)}
+        if topology is not None:
+            _topology_path(path, {"topology": np.array(topology)})  # a plain sibling name
+            arrays["topology"] = np.array(topology)
+        else:
+            arrays["faces"] = mesh.faces.astype(np.int32)
+            if mesh.colors is not None:
+                arrays["colors"] = _colors_to_uint8(mesh.colors)
         atomic_save_npz(path, arrays)
     else:
         raise InputError(f"cannot write mesh format {suffix or '(none)'!r}; use .ply, .obj or "

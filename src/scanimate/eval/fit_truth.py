@@ -17,6 +17,7 @@ import numpy as np
 
 from scanimate.body.model import BodyModel
 from scanimate.data.dataset import SubjectDataset
+from scanimate.data.meshio import referenced_files
 from scanimate.errors import InputError
 
 
@@ -63,8 +64,9 @@ def fit_figures(body: BodyModel, fitted: Path, synthetic: Path,
 
 
 def attach_ground_truth(synthetic: Path, fitted: Path) -> int:
-    """Copy the clean mesh ``gt/<id>.*`` of every fitted frame from the synthetic subject
-    (fitted as written: same world) into ``fitted/gt/``; returns the count.
+    """Copy the clean mesh ``gt/<id>.*`` of every fitted frame (and the topology file it
+    shares) from the synthetic subject (fitted as written: same world) into ``fitted/gt/``;
+    returns the count of frames.
 
     Raises:
         InputError: the fitted subject's scans were converted (units or axes).
@@ -75,10 +77,14 @@ def attach_ground_truth(synthetic: Path, fitted: Path) -> int:
                          "can be attached only to a subject fitted as written", fitted)
     (fitted / "gt").mkdir(exist_ok=True)
     count = 0
+    copied: set[Path] = set()
     truth = SubjectDataset(synthetic)
     for npz in sorted((fitted / "frames").glob("*.npz")):
         src = truth.gt_path(npz.stem)
         if src is not None:
-            shutil.copyfile(src, fitted / "gt" / src.name)
+            for path in (src, *referenced_files(src)):  # a shared topology too, once
+                if path not in copied:
+                    shutil.copyfile(path, fitted / "gt" / path.name)
+                    copied.add(path)
             count += 1
     return count

@@ -71,9 +71,9 @@ def render_frame(ctx: FrameContext, job: FrameJob) -> dict:
     verts, faces, cols = scan(gt, ctx.faces, ctx.colors, ctx.dense_faces, ctx.dense_matrix,
                               ctx.scanner, rng)
     # float32 positions: every frame's scan and clean mesh, most of a subject's bytes; the
-    # clean mesh as compressed arrays (meshio.ARRAYS_SUFFIX)
+    # clean mesh as compressed vertices, its faces and colours shared (meshio.ARRAYS_SUFFIX)
     L.write_mesh_scaled(ctx.out_dir / "gt" / f"{job.id}.npz", gt, ctx.faces, ctx.colors,
-                        ctx.scale)
+                        ctx.scale, topology=L.GT_TOPOLOGY)
     L.write_mesh_scaled(ctx.out_dir / "frames" / f"{job.id}.ply", verts, faces, cols, ctx.scale,
                         positions="float")
     L.write_fit(ctx.out_dir / "frames" / f"{job.id}.npz", job.fit_pose, job.transl, ctx.betas,

@@ -5,8 +5,10 @@
     <subject>/minimal_body.ply        rest-pose unclothed body of this shape
     <subject>/frames/<id>.ply         raw scan, world space, vertex colours
     <subject>/frames/<id>.npz         body fit: pose (72,), transl (3,), betas (10,)
-    <subject>/gt/<id>.npz             clean posed clothed mesh, world space, fixed topology,
-                                      as compressed arrays (read_mesh reads it)
+    <subject>/gt/<id>.npz             clean posed clothed mesh, world space: its vertices as
+                                      compressed arrays, faces and colours from topology.npz
+                                      (read_mesh reads it whole)
+    <subject>/gt/topology.npz         the clean mesh's fixed faces and colours (rest vertices)
     <subject>/gt/canonical.ply        clean clothed mesh in the canonical (Vitruvian) pose
     <subject>/gt/rest.ply             the same in the rest T-pose
     <subject>/gt/weights.npy          (V, 24) float32 ground-truth skinning weights
@@ -36,6 +38,8 @@ from scanimate.data.meshio import Mesh, read_mesh, write_mesh
 from scanimate.utils.io import atomic_save_npz, atomic_write_bytes, check_output_dir
 
 LAYOUT_FILES = ("subject.json", "minimal_body.ply", "preview.png")
+GT_TOPOLOGY = "topology.npz"
+"""In ``gt/``: the faces and colours every frame's clean mesh shares (with the rest vertices)."""
 LAYOUT_DIRS = ("frames", "gt")
 
 
@@ -66,13 +70,14 @@ def save_npy(path: Path, array: np.ndarray) -> None:
 
 
 def write_mesh_scaled(path: Path, vertices: np.ndarray, faces: np.ndarray,
-                      colors: np.ndarray | None, scale: float, positions: str = "double"
-                      ) -> None:
+                      colors: np.ndarray | None, scale: float, positions: str = "double",
+                      topology: str | None = None) -> None:
     """Write a mesh whose (V, 3) metre vertices are multiplied by ``scale`` (1 or 1000);
     ``positions``: "double" or "float" (float32 PLY, as :func:`write_mesh`; a ``.npz`` path
-    is always float32)."""
+    is always float32); ``topology``: a ``.npz`` path's shared faces file (see
+    :func:`scanimate.data.meshio.write_mesh`)."""
     write_mesh(path, Mesh(np.asarray(vertices, dtype=np.float64) * scale, faces, colors),
-               positions=positions)
+               positions=positions, topology=topology)
 
 
 def write_fit(path: Path, pose: np.ndarray, transl: np.ndarray, betas: np.ndarray,

@@ -318,22 +318,24 @@ def _progress_log(line: str) -> None:
 
 def write_static(out: Path, cfg: SynthConfig, body, betas, clothed: ClothedBody, jobs,
                  garment=None) -> None:
-    """minimal_body.ply, gt/rest.ply, gt/canonical.ply, gt/weights.npy, gt/poses.npz; with a
-    simulated ``garment`` gt/rest.ply holds it too (its rest template) and there is no
-    canonical mesh or weights file (free cloth has no skinning weights)."""
+    """minimal_body.ply, gt/rest.ply, gt/topology.npz, gt/canonical.ply, gt/weights.npy,
+    gt/poses.npz; with a simulated ``garment`` gt/rest.ply and gt/topology.npz hold it too
+    (its rest template) and there is no canonical mesh or weights file (free cloth has no
+    skinning weights)."""
     from scanimate.utils.io import atomic_save_npz
 
     v_shaped, _ = body.shape(np.asarray(betas), dtype=torch.float64)
     s = cfg.scale
     L.write_mesh_scaled(out / "minimal_body.ply", v_shaped[0].numpy(), body.faces, None, s)
     if garment is not None:
-        L.write_mesh_scaled(out / "gt" / "rest.ply",
-                            np.concatenate([clothed.rest_vertices, garment.rest]),
-                            np.concatenate([clothed.faces, garment.faces + clothed.num_vertices]),
-                            np.concatenate([clothed.colors, garment.colors]), s)
+        rest = (np.concatenate([clothed.rest_vertices, garment.rest]),
+                np.concatenate([clothed.faces, garment.faces + clothed.num_vertices]),
+                np.concatenate([clothed.colors, garment.colors]))
     else:
-        L.write_mesh_scaled(out / "gt" / "rest.ply", clothed.rest_vertices, clothed.faces,
-                            clothed.colors, s)
+        rest = (clothed.rest_vertices, clothed.faces, clothed.colors)
+    L.write_mesh_scaled(out / "gt" / "rest.ply", *rest, s)
+    L.write_mesh_scaled(out / "gt" / L.GT_TOPOLOGY, *rest, s)  # every frame's faces, colours
+    if garment is None:
         L.write_mesh_scaled(out / "gt" / "canonical.ply", clothed.canonical_vertices,
                             clothed.faces, clothed.colors, s)
         L.save_npy(out / "gt" / "weights.npy", clothed.weights.astype(np.float32))
