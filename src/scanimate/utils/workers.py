@@ -60,7 +60,10 @@ def map_in_workers(fn: Callable[[Any], Any], jobs: Iterable[Any], workers: int,
         initializer, initargs: run once in each worker before its first job, and once in
             this process before the jobs that run inline.
 
-    Each worker's numerical libraries get ``cores // workers`` threads (at least one).
+    Each worker's numerical libraries get ``cores // workers`` threads (at least one): a
+    caller that computes while it consumes the results would share the cores with them, and
+    both would slow down (see the fitter, which reads all its scans first). Jobs are
+    sent at the first ``next()``; closing the iterator early cancels those not yet started.
     """
     from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures.process import BrokenProcessPool
@@ -71,11 +74,14 @@ def map_in_workers(fn: Callable[[Any], Any], jobs: Iterable[Any], workers: int,
         try:
             count = min(workers, len(jobs))
             threads = max(1, default_workers(limit=1 << 16) // count)
-            with ProcessPoolExecutor(count, mp.get_context("spawn"), _start_worker,
-                                     (threads, initializer, initargs)) as pool:
+            pool = ProcessPoolExecutor(count, mp.get_context("spawn"), _start_worker,
+                                       (threads, initializer, initargs))
+            try:
                 for result in pool.map(fn, jobs):
                     done += 1
                     yield result
+            finally:  # a caller that stops early (an error, or close()) cancels the rest
+                pool.shutdown(wait=True, cancel_futures=True)
             return
         except BrokenProcessPool:
             warnings.warn("worker processes failed (is the calling script missing an "
