@@ -2,7 +2,7 @@
 
     python scripts/bench_animate.py --run out/demo/run --res 128 [--frames 100] \\
         [--motion cmu_01_01] [--json out/bench/animate.json] [--device auto] \\
-        [--precision float32|bf16] [--net-chunk N] [--batch K]
+        [--precision float32|tf32|bf16] [--net-chunk N] [--batch K]
 
 The avatar is loaded (not timed), the motion read and retargeted to the run's body (not timed),
 then ``--warmup`` meshes (default 1, frame 0, not timed) and ``--frames`` meshes, one
@@ -142,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--motion", default="cmu_01_01", help="built-in clip or motion file")
     parser.add_argument("--json", type=Path, default=None, help="write the result here")
     parser.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda:N")
-    parser.add_argument("--precision", default=None, choices=("float32", "bf16", "auto"),
+    parser.add_argument("--precision", default=None, choices=("float32", "tf32", "bf16", "auto"),
                         help="the SDF net's products while the grid is evaluated (default: "
                              "the run's precision)")
     parser.add_argument("--batch", type=int, default=1,

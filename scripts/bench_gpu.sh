@@ -4,7 +4,8 @@
 #   1. bench_train.py at the paper's settings on the tiny subject (the overrides);
 #   2. bench_train.py, paper preset, on a CAPE-sized subject (100 scans): the projected
 #      full-schedule time;
-#   3. a short fast-preset run, then bench_animate.py at 256 and 128.
+#   3. a short fast-preset run, then bench_animate.py at 256 and 128;
+#   4. bench_precision.py on the GPU: bf16 and TF32 against float32 (paper sizes).
 # JSON and logs go to ${OUT:-out/bench_gpu}. Wheels for a Python 3.12 machine, made on a
 # machine with pip access, from the repo root:
 #   python3 -m pip download --no-deps --only-binary=:all: --python-version 3.12 \
@@ -37,4 +38,8 @@ $PY -m scanimate train "$W/cape" --out "$W/run" --preset fast --quiet device=cud
 for r in 256 128; do
   $PY scripts/bench_animate.py --run "$W/run" --res $r --frames 100 --device cuda \
     --json "$OUT/animate_$r.json" 2>&1 | tee "$OUT/animate_$r.log"
+done
+for p in bf16 tf32; do
+  $PY scripts/bench_precision.py --device cuda --precision $p --json "$OUT/precision_$p.json" \
+    2>&1 | tee "$OUT/precision_$p.log"
 done

@@ -1,10 +1,12 @@
-"""How far bfloat16 matrix products (``precision=bf16``) move what training computes.
+"""How far bfloat16 (``precision=bf16``) or TF32 (``precision=tf32``, CUDA only) matrix
+products move what training computes.
 
-    python scripts/bench_precision.py [--run RUN] [--points 20000] [--json out/bench/precision.json]
+    python scripts/bench_precision.py [--run RUN] [--points 20000] [--precision bf16|tf32]
+        [--device cpu|cuda] [--json out/bench/precision.json]
 
 The nets are evaluated twice on the same inputs, once in float32 and once under
-``scanimate.nets.mlp.matmul_precision(torch.bfloat16)`` (what ``precision=bf16`` does in
-training), and the differences are printed:
+``scanimate.nets.mlp.matmul_precision`` of the chosen precision (what the ``precision`` key
+does in training), and the differences are printed:
 
 - the SDF net (the paper's sizes, or the trained run's net with ``--run``): the signed distance
   (mean and max absolute error, in the net's normalised units and in mm of a 1 m half box), the
@@ -30,7 +32,7 @@ import torch
 from bench_common import report
 
 
-def _sdf_figures(net, x, cond) -> dict:
+def _sdf_figures(net, x, cond, candidate) -> dict:
     from scanimate.nets.mlp import matmul_precision
 
     target = torch.nn.functional.normalize(torch.randn_like(x), dim=-1)
@@ -46,7 +48,7 @@ def _sdf_figures(net, x, cond) -> dict:
         return f.detach(), grad.detach(), float(eikonal.detach()), weights
 
     f32, g32, e32, w32 = run(None)
-    f16, g16, e16, w16 = run(torch.bfloat16)
+    f16, g16, e16, w16 = run(candidate)
     err = (f16 - f32).abs()
     cos = torch.nn.functional.cosine_similarity(g16, g32, dim=-1).clamp(-1, 1)
     return {
@@ -54,28 +56,33 @@ def _sdf_figures(net, x, cond) -> dict:
         "sdf_mean_abs_mm_per_m": float(err.mean()) * 1000.0,
         "grad_mean_rel": float(((g16 - g32).norm(dim=-1) / g32.norm(dim=-1)).mean()),
         "grad_mean_angle_deg": float(torch.rad2deg(torch.acos(cos)).mean()),
-        "eikonal_f32": e32, "eikonal_bf16": e16,
+        "eikonal_f32": e32, "eikonal_candidate": e16,
         "weight_grad_norm_rel": float((w16.norm() - w32.norm()).abs() / w32.norm()),
         "weight_grad_cosine": float(torch.nn.functional.cosine_similarity(
             w16.double(), w32.double(), dim=0)),
     }
 
 
-def _skinning_figures(forward_net, x) -> dict:
+def _skinning_figures(forward_net, x, candidate) -> dict:
     from scanimate.nets.mlp import matmul_precision
 
     with torch.no_grad():
         w32 = forward_net(x)
-        with matmul_precision(torch.bfloat16):
+        with matmul_precision(candidate):
             w16 = forward_net(x)
     return {"weights_mean_abs": float((w16 - w32).abs().mean()),
             "weights_max_abs": float((w16 - w32).abs().max())}
 
 
-def bench(run_dir: Path | None, points: int, seed: int, log=print) -> dict:
+def bench(run_dir: Path | None, points: int, seed: int, log=print, precision: str = "bf16",
+          device: str = "cpu") -> dict:
     from scanimate.config import load_config
     from scanimate.nets.sdf import SDFNet
     from scanimate.nets.skinning import ForwardSkinningNet
+    from scanimate.utils.device import resolve_device, resolve_precision
+
+    dev = resolve_device(device)
+    candidate = resolve_precision(precision, dev)
 
     torch.manual_seed(seed)
     if run_dir is None:
@@ -104,20 +111,26 @@ def bench(run_dir: Path | None, points: int, seed: int, log=print) -> dict:
         x = geometry.normalize(canon)
         cond = geometry.condition(canon, torch.zeros(1, 23, 4), forward_net)
         source = f"trained run {run_dir.name}"
-    log(f"comparing float32 and bfloat16 on {points} points ({source}) ...")
-    return {"source": source, "points": points, "sdf": _sdf_figures(sdf, x, cond),
-            "skinning": _skinning_figures(forward_net, canon)}
+    sdf, forward_net = sdf.to(dev), forward_net.to(dev)
+    x, canon = x.to(dev), canon.to(dev)
+    cond = None if cond is None else cond.to(dev)
+    log(f"comparing float32 and {precision} on {points} points ({source}, {dev}) ...")
+    return {"source": source, "points": points, "precision": precision, "device": str(dev),
+            "sdf": _sdf_figures(sdf, x, cond, candidate),
+            "skinning": _skinning_figures(forward_net, canon, candidate)}
 
 
 def format_table(result: dict) -> str:
     s, k = result["sdf"], result["skinning"]
     return "\n".join([
-        f"bf16 against float32, {result['points']} points, {result['source']}",
+        f"{result['precision']} against float32, {result['points']} points, "
+        f"{result['source']}, {result['device']}",
         f"SDF value        mean |err| {s['sdf_mean_abs']:.2e} (max {s['sdf_max_abs']:.2e}) "
         f"normalised units = {s['sdf_mean_abs_mm_per_m']:.3f} mm per m of half box",
         f"SDF gradient     mean relative error {s['grad_mean_rel']:.2e}, mean angle "
         f"{s['grad_mean_angle_deg']:.3f} deg",
-        f"eikonal term     float32 {s['eikonal_f32']:.5f}, bf16 {s['eikonal_bf16']:.5f}",
+        f"eikonal term     float32 {s['eikonal_f32']:.5f}, {result['precision']} "
+        f"{s['eikonal_candidate']:.5f}",
         f"weight gradients norm relative error {s['weight_grad_norm_rel']:.2e}, cosine "
         f"{s['weight_grad_cosine']:.5f}",
         f"skinning g^c     mean |err| {k['weights_mean_abs']:.2e} (max "
@@ -131,13 +144,17 @@ def main(argv: list[str] | None = None) -> int:
                         "paper's sizes with random weights)")
     parser.add_argument("--points", type=int, default=20000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--precision", default="bf16", choices=("bf16", "tf32"),
+                        help="the precision compared with float32 (tf32 differs only on CUDA)")
+    parser.add_argument("--device", default="cpu", help="cpu, cuda[:N] or auto")
     parser.add_argument("--json", type=Path, default=None, help="write the result here")
     args = parser.parse_args(argv)
     if args.points < 1:
         parser.error("--points must be >= 1")
     if args.run is not None and not args.run.is_dir():
         parser.error(f"run directory not found: {args.run}")
-    return report("bench_precision", lambda log: bench(args.run, args.points, args.seed, log),
+    return report("bench_precision", lambda log: bench(args.run, args.points, args.seed, log,
+                                                       args.precision, args.device),
                   format_table, args.json)
 
 

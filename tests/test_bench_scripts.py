@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import torch
+
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 TINY = ["skinning.net.widths=[16,16,16]", "skinning.scan_points=200",
         "skinning.body_points=200", "skinning.smooth_triangles=50",
@@ -83,10 +85,16 @@ def test_bench_precision_json(tmp_path):
     # bf16 is in use (errors above zero) and close to float32 (paper sizes)
     assert 0 < sdf["sdf_mean_abs"] <= sdf["sdf_max_abs"] < 0.05
     assert 0 < sdf["grad_mean_rel"] < 0.05 and sdf["grad_mean_angle_deg"] < 3.0
-    assert abs(sdf["eikonal_bf16"] - sdf["eikonal_f32"]) < 0.05 * sdf["eikonal_f32"]
+    assert abs(sdf["eikonal_candidate"] - sdf["eikonal_f32"]) < 0.05 * sdf["eikonal_f32"]
     assert sdf["weight_grad_cosine"] > 0.99
     assert 0 < skin["weights_mean_abs"] < 0.01
-    assert "SDF gradient" in stdout
+    assert "SDF gradient" in stdout and result["precision"] == "bf16"
+    # TF32 exists only on CUDA: on the CPU it is float32 itself, to the bit
+    if not torch.cuda.is_available():
+        _run([SCRIPTS / "bench_precision.py", "--points", 300, "--precision", "tf32",
+              "--json", out], tmp_path)
+        same = json.loads(out.read_text())
+        assert same["sdf"]["sdf_max_abs"] == 0 and same["skinning"]["weights_max_abs"] == 0
 
 
 def test_bench_animate_rejects_tiny_res(tmp_path):

@@ -266,7 +266,8 @@ class RunConfig:
     device: str = "auto"
     """"auto" (CUDA when available), "cpu" or "cuda[:N]"."""
     precision: str = "auto"
-    """Matrix products of the nets while training: "float32", "bf16" (bfloat16 under
+    """Matrix products of the nets while training: "float32", "tf32" (float32, but CUDA's
+    matrix products may use TF32 tensor cores; float32 on a CPU), "bf16" (bfloat16 under
     ``torch.autocast``; weights, optimiser, skinning and losses stay float32) or "auto" (bf16
     on a CUDA GPU that supports it and on a CPU with AMX tiles, float32 elsewhere). Inference
     is float32."""

@@ -25,12 +25,20 @@ def matmul_precision(dtype: torch.dtype | None) -> Iterator[None]:
     under ``torch.autocast`` in ``dtype`` (``torch.bfloat16``): matrix products in that
     precision, the backward pass of what was computed here too; weights stay float32 and the
     blocks return float32, so what the caller does with their outputs (softmax, skinning,
-    losses) is float32. ``None`` (the default outside any context): float32 throughout."""
-    token = _MATMUL_DTYPE.set(dtype)
+    losses) is float32. ``None`` (the default outside any context): float32 throughout.
+    ``torch.float32`` (``precision=tf32``): float32 throughout, except that CUDA's float32
+    matrix products may use TF32 tensor cores (inputs rounded to a 10-bit mantissa, sums in
+    float32); the same as ``None`` on a CPU."""
+    tf32 = dtype == torch.float32
+    token = _MATMUL_DTYPE.set(None if tf32 else dtype)
+    previous = torch.backends.cuda.matmul.fp32_precision
+    if tf32:
+        torch.backends.cuda.matmul.fp32_precision = "tf32"
     try:
         yield
     finally:
         _MATMUL_DTYPE.reset(token)
+        torch.backends.cuda.matmul.fp32_precision = previous
 
 
 def full_precision(t: Tensor) -> Tensor:

@@ -22,7 +22,7 @@ def resolve_device(name: str) -> torch.device:
         raise InputError(f"unknown device {name!r}") from exc
 
 
-PRECISIONS = ("float32", "bf16", "auto")
+PRECISIONS = ("float32", "tf32", "bf16", "auto")
 
 
 def resolve_precision(name: str, device: torch.device) -> torch.dtype | None:
@@ -33,6 +33,8 @@ def resolve_precision(name: str, device: torch.device) -> torch.dtype | None:
         raise InputError(f"unknown precision {name!r}; choose from {', '.join(PRECISIONS)}")
     if name == "float32":
         return None
+    if name == "tf32":
+        return torch.float32
     if name == "bf16":
         return torch.bfloat16
     if device.type == "cuda":
