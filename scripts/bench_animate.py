@@ -2,7 +2,7 @@
 
     python scripts/bench_animate.py --run out/demo/run --res 128 [--frames 100] \\
         [--motion cmu_01_01] [--json out/bench/animate.json] [--device auto] \\
-        [--precision float32|tf32|bf16] [--net-chunk N] [--batch K]
+        [--precision float32|tf32|bf16] [--net-chunk N] [--batch K] [--overlap on|off]
 
 The avatar is loaded (not timed), the motion read and retargeted to the run's body (not timed),
 then ``--warmup`` meshes (default 1, frame 0, not timed) and ``--frames`` meshes, one
@@ -19,16 +19,18 @@ points of every grid level); the projection step's and the colours' evaluations 
 for tests). ``--precision`` and ``--net-chunk`` set :class:`Avatar`'s precision of the grid
 evaluation and its points per net call; ``--batch K`` makes K meshes at a time with their grids
 evaluated together (``Avatar.pose_meshes``; the extraction seconds per mesh then count the
-whole batch's evaluation). Peak memory: this process's maximum resident set
-(``getrusage``), and
-``torch.cuda.max_memory_allocated`` on CUDA. Denormals are flushed to zero on the CPU, as the
-``scanimate`` command does. Prints a summary and writes JSON::
+whole batch's evaluation); ``--overlap on`` finishes each batch (marching cubes, projection,
+skinning, colours) in a second thread while the next one's grids are evaluated
+(``Avatar.stream_meshes``, what ``scanimate animate`` does on a GPU). Peak memory: this
+process's maximum resident set (``getrusage``), and ``torch.cuda.max_memory_allocated`` on
+CUDA. Denormals are flushed to zero on the CPU, as the ``scanimate`` command does. Prints a
+summary and writes JSON::
 
     {"run", "motion", "resolution", "frames", "warmup", "device", "seconds",
      "meshes_per_second", "seconds_per_mesh", "evaluations_per_mesh",
      "evaluations_per_mesh_min", "evaluations_per_mesh_max", "dense_evaluations",
      "extract_seconds_per_mesh", "vertices_per_mesh", "faces_per_mesh",
-     "precision", "batch", "net_chunk", "memo_nodes", "memo_reused_fraction",
+     "precision", "batch", "overlap", "net_chunk", "memo_nodes", "memo_reused_fraction",
      "peak_rss_mb", "peak_cuda_mb"}
 
 ``memo_nodes``: grid nodes whose pose-independent terms the avatar holds at the end;
@@ -50,7 +52,7 @@ from bench_common import peak_rss_mb, report
 
 def bench(run_dir: Path, resolution: int, frames: int, motion_name: str, device_name: str,
           warmup: int = 1, log=print, precision: str | None = None,
-          net_chunk: int | None = None, batch: int = 1) -> dict:
+          net_chunk: int | None = None, batch: int = 1, overlap: bool = False) -> dict:
     """Animate ``frames`` frames of the motion (see the module docstring); the JSON result."""
     from scanimate.animate.avatar import Avatar
     from scanimate.data.motion import load_motion
@@ -81,15 +83,15 @@ def bench(run_dir: Path, resolution: int, frames: int, motion_name: str, device_
     dense = None
     sync()
     t0 = time.perf_counter()
-    for first in range(0, frames, batch):
-        meshes = group(first, min(batch, frames - first))
-        sync()
-        for mesh in meshes:
-            evals.append(mesh.stats.evaluations)
-            extract_s.append(mesh.stats.seconds)
-            verts.append(len(mesh.vertices))
-            faces.append(len(mesh.faces))
-            dense = mesh.stats.dense_evaluations
+    ks = [k % n_motion for k in range(frames)]
+    for mesh in avatar.stream_meshes([motion.poses[k] for k in ks], [motion.trans[k] for k in ks],
+                                     resolution=resolution, batch=batch, overlap=overlap):
+        evals.append(mesh.stats.evaluations)
+        extract_s.append(mesh.stats.seconds)
+        verts.append(len(mesh.vertices))
+        faces.append(len(mesh.faces))
+        dense = mesh.stats.dense_evaluations
+    sync()
     seconds = time.perf_counter() - t0
     reused = sum(m.reused for m in avatar.node_memos)
     computed = sum(m.computed for m in avatar.node_memos)
@@ -105,7 +107,7 @@ def bench(run_dir: Path, resolution: int, frames: int, motion_name: str, device_
             "extract_seconds_per_mesh": float(np.mean(extract_s)),
             "vertices_per_mesh": float(np.mean(verts)), "faces_per_mesh": float(np.mean(faces)),
             "precision": str(avatar.precision or torch.float32).replace("torch.", ""),
-            "batch": batch,
+            "batch": batch, "overlap": overlap,
             "net_chunk": avatar.net_chunk,
             "memo_nodes": sum(len(m) for m in avatar.node_memos),
             "memo_reused_fraction": reused / max(1, reused + computed),
@@ -147,6 +149,9 @@ def main(argv: list[str] | None = None) -> int:
                              "the run's precision)")
     parser.add_argument("--batch", type=int, default=1,
                         help="frames whose grids are evaluated together (Avatar.pose_meshes)")
+    parser.add_argument("--overlap", choices=("on", "off"), default="off",
+                        help="finish each batch in a second thread while the next is "
+                             "evaluated (Avatar.stream_meshes)")
     parser.add_argument("--net-chunk", type=int, default=None,
                         help="points per net call (default: the avatar's)")
     args = parser.parse_args(argv)
@@ -161,7 +166,8 @@ def main(argv: list[str] | None = None) -> int:
     return report("bench_animate",
                   lambda log: bench(args.run, args.res, args.frames, args.motion, args.device,
                                     args.warmup, log=log, precision=args.precision,
-                                    net_chunk=args.net_chunk, batch=args.batch),
+                                    net_chunk=args.net_chunk, batch=args.batch,
+                                    overlap=args.overlap == "on"),
                   format_summary, args.json)
 
 

@@ -78,3 +78,21 @@ def test_pose_mesh_is_the_same_first_and_again_and_bf16_stays_on_the_surface(run
         avatar.box, 40, 16)[0])))
     # the projection in float32 puts the bf16 grid's vertices back on the float32 surface
     assert np.median(dist) < 0.05 * cell
+
+
+def test_streamed_meshes_are_the_same_with_and_without_the_finishing_thread(run_dir,
+                                                                            body_subject):
+    avatar = Avatar(run_dir, subject_dir=body_subject, precision="float32")
+    ps = [*poses(), poses()[0] * 0.5]
+    ts = [np.zeros(3), np.ones(3), np.full(3, 0.5)]
+    plain = list(avatar.stream_meshes(ps, ts, resolution=40, coarse=16, batch=2,
+                                      overlap=False))
+    threaded = list(avatar.stream_meshes(ps, ts, resolution=40, coarse=16, batch=2,
+                                         overlap=True))
+    assert len(plain) == len(threaded) == 3
+    for a, b, pose, transl in zip(plain, threaded, ps, ts, strict=True):
+        assert np.array_equal(a.faces, b.faces)
+        assert np.abs(a.vertices - b.vertices).max() < 1e-6
+        alone = avatar.pose_mesh(pose, transl, resolution=40, coarse=16)
+        assert np.array_equal(alone.faces, b.faces)  # the poses stay in their order
+        assert np.abs(alone.vertices - b.vertices).max() < 1e-5

@@ -7,6 +7,7 @@ g^c and T(theta) (root rotation removed), then re-apply the global rotation and 
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -183,23 +184,41 @@ class Avatar:
         level's nodes of every pose go through the SDF net in one batch
         (:meth:`grid_values`), so that a GPU gets large batches; the meshes are those of
         :meth:`canonical_mesh` pose by pose (up to the rounding of a different batching)."""
+        grids = self._evaluated_grids(poses, resolution, coarse)
+        return self._finish_canonical(grids, poses, drop_floating, project_steps)
+
+    @torch.no_grad()
+    def _evaluated_grids(self, poses: list[np.ndarray], resolution: int, coarse: int
+                         ) -> tuple[list, float]:
+        """Every level of the poses' extractions but marching cubes: per pose its extraction
+        generator and the values of its finest level, not yet sent; and half a cell (m)."""
         cells, coarse_cells = cubic_cells(self.box, resolution, coarse)
+        levels = int(np.log2(int(np.asarray(cells)[0]) // int(np.asarray(coarse_cells)[0]))) + 1
         memo = self.node_memo(cells)
         steps = [extraction_steps(self.box, cells, coarse_cells) for _ in poses]
         requests: list[np.ndarray | None] = [next(s) for s in steps]
-        extracted: list[tuple | None] = [None] * len(poses)
-        while any(r is not None for r in requests):
-            active = [k for k, r in enumerate(requests) if r is not None]
-            values = self.grid_values([poses[k] for k in active],
-                                      [requests[k] for k in active], memo)
-            for k, v in zip(active, values, strict=True):
-                try:
-                    requests[k] = steps[k].send(v)
-                except StopIteration as done:
-                    requests[k], extracted[k] = None, done.value
+        finest: list[np.ndarray | None] = [None] * len(poses)
+        for level in range(levels):
+            values = self.grid_values(list(poses), requests, memo)
+            if level == levels - 1:
+                finest = values
+                break
+            requests = [st.send(v) for st, v in zip(steps, values, strict=True)]
         half_cell = 0.5 * float(np.min((self.box[1] - self.box[0]) / np.asarray(cells)))
+        return list(zip(steps, finest, strict=True)), half_cell
+
+    def _finish_canonical(self, grids: tuple[list, float], poses: list[np.ndarray],
+                          drop_floating: bool, project_steps: int) -> list[tuple]:
+        """Marching cubes of :meth:`_evaluated_grids`' finest levels, then the floating pieces
+        dropped and the vertices projected (see :meth:`canonical_mesh`)."""
+        pending, half_cell = grids
         out = []
-        for pose, (verts, faces, stats) in zip(poses, extracted, strict=True):
+        for pose, (step, values) in zip(poses, pending, strict=True):
+            try:
+                step.send(values)
+                raise RuntimeError("the extraction asked for another level")
+            except StopIteration as done:
+                verts, faces, stats = done.value
             if drop_floating:
                 verts, faces = drop_floating_pieces(verts, faces)
             if project_steps > 0 and len(verts):
@@ -247,13 +266,51 @@ class Avatar:
                     resolution: int = 128, coarse: int = 32) -> list[PosedMesh]:
         """The clothed avatar in several poses, their grids evaluated together
         (:meth:`canonical_meshes`)."""
-        meshes = []
-        for pose, transl, (verts, faces, stats) in zip(
-                poses, transls, self.canonical_meshes(list(poses), resolution, coarse),
-                strict=True):
-            if len(faces) == 0:
-                raise InputError("the avatar's surface is empty for this pose (untrained "
-                                 "geometry?)")
-            world = self.skin(verts, pose, transl)
-            meshes.append(PosedMesh(world, faces, verts, self.colors(verts, pose), stats))
+        grids = self._evaluated_grids(list(poses), resolution, coarse)
+        return self._finish_posed(grids, list(poses), list(transls))
+
+    def stream_meshes(self, poses: list[np.ndarray], transls: list[np.ndarray],
+                      resolution: int = 128, coarse: int = 32, batch: int = 1,
+                      overlap: bool | None = None) -> Iterator[PosedMesh]:
+        """:meth:`pose_meshes` of consecutive groups of ``batch`` poses, yielded one mesh at a
+        time in order. With ``overlap`` (default: on a GPU) a second thread finishes each
+        group (marching cubes on the CPU, projection, skinning, colours) while the next
+        group's grids are evaluated; the meshes are the same either way."""
+        poses, transls = list(poses), list(transls)
+        if overlap is None:
+            overlap = self.device.type == "cuda"
+        groups = [range(s, min(s + max(1, batch), len(poses)))
+                  for s in range(0, len(poses), max(1, batch))]
+        if not overlap:
+            for g in groups:
+                yield from self.pose_meshes([poses[i] for i in g], [transls[i] for i in g],
+                                            resolution, coarse)
+            return
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(1, thread_name_prefix="scanimate-finish") as pool:
+            pending = None
+            for g in groups:
+                grids = self._evaluated_grids([poses[i] for i in g], resolution, coarse)
+                job = pool.submit(self._finish_posed, grids, [poses[i] for i in g],
+                                  [transls[i] for i in g])
+                if pending is not None:
+                    yield from pending.result()
+                pending = job
+            if pending is not None:
+                yield from pending.result()
+
+    def _finish_posed(self, grids: tuple[list, float], poses: list[np.ndarray],
+                      transls: list[np.ndarray]) -> list[PosedMesh]:
+        """:meth:`_finish_canonical`, then each mesh skinned, placed and coloured."""
+        with torch.no_grad():  # grad mode is per thread: say it here too
+            canonical = self._finish_canonical(grids, poses, True, 1)
+            meshes = []
+            for pose, transl, (verts, faces, stats) in zip(poses, transls, canonical,
+                                                           strict=True):
+                if len(faces) == 0:
+                    raise InputError("the avatar's surface is empty for this pose (untrained "
+                                     "geometry?)")
+                world = self.skin(verts, pose, transl)
+                meshes.append(PosedMesh(world, faces, verts, self.colors(verts, pose), stats))
         return meshes

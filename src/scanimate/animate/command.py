@@ -30,6 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch", type=int, default=0,
                         help="frames whose grids are evaluated together (0: 4 on a GPU, 1 on "
                              "the CPU)")
+    parser.add_argument("--overlap", choices=("auto", "on", "off"), default="auto",
+                        help="finish each group's meshes (marching cubes, skinning, colours) "
+                             "in a second thread while the next group's grids are evaluated "
+                             "(auto: on a GPU)")
     parser.add_argument("--quiet", action="store_true")
 
 
@@ -78,14 +82,13 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     evals, sequence = [], []
     bar = tqdm(total=len(motion), desc="animate", disable=args.quiet, mininterval=1.0)
-    for first in range(0, len(motion), batch):
-        group = range(first, min(first + batch, len(motion)))
-        meshes = avatar.pose_meshes([motion.poses[i] for i in group],
-                                    [motion.trans[i] for i in group], resolution=args.res)
-        for i, posed in zip(group, meshes, strict=True):
-            _write_frame(out, i, posed, args, sequence)
-            evals.append(posed.stats.evaluations)
-        bar.update(len(group))
+    overlap = {"auto": None, "on": True, "off": False}[args.overlap]
+    meshes = avatar.stream_meshes(list(motion.poses), list(motion.trans), resolution=args.res,
+                                  batch=batch, overlap=overlap)
+    for i, posed in enumerate(meshes):
+        _write_frame(out, i, posed, args, sequence)
+        evals.append(posed.stats.evaluations)
+        bar.update(1)
     bar.close()
     seconds = time.perf_counter() - t0
     if args.sequence is not None:
