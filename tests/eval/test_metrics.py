@@ -83,3 +83,20 @@ def test_bad_inputs_raise():
         s2m_distance(np.zeros((4, 3)), v, f + len(v))
     with pytest.raises(ValueError):
         normal_error(np.zeros((3, 3)), np.zeros((4, 3)), v, f)
+
+
+def test_the_report_is_the_three_metrics_on_the_same_samples():
+    mesh = trimesh.creation.torus(major_radius=0.3, minor_radius=0.1)
+    v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    rng = np.random.default_rng(4)
+    bent = v + 0.004 * np.sin(7 * v[:, [1, 2, 0]]) + 0.001 * rng.standard_normal(v.shape)
+    report = surface_report(v, f, bent, f, n=3000, seed=5)
+    points, face = sample_points(v, f, 3000, 5)
+    normals = face_normals(v, f[face], unit=True)
+    s2m = s2m_distance(points, bent, f)
+    assert report.s2m_mm == pytest.approx(1000 * s2m.mean(), rel=1e-12)
+    assert report.normal_error == pytest.approx(normal_error(normals, points, bent, f)[0],
+                                                rel=1e-12)
+    assert report.normal_error > 1e-4  # the bend tilts the normals: not a trivial zero
+    back = s2m_distance(sample_points(bent, f, 3000, 6)[0], v, f)
+    assert report.chamfer_mm == pytest.approx(500 * (s2m.mean() + back.mean()), rel=1e-12)

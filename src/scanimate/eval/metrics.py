@@ -94,11 +94,17 @@ def normal_error(
     Returns:
         mean D_n (float, in [0, 2]) and the per-point values (N,).
     """
-    n_ref = _as_points(ref_normals, "ref_normals")
-    if len(n_ref) != len(ref_points):
-        raise ValueError(f"{len(n_ref)} normals for {len(ref_points)} points")
-    n_ref = n_ref / np.maximum(np.linalg.norm(n_ref, axis=1, keepdims=True), 1e-12)
+    if len(ref_normals) != len(ref_points):
+        raise ValueError(f"{len(ref_normals)} normals for {len(ref_points)} points")
     _, face, _ = closest_points(ref_points, pred_vertices, pred_faces)
+    return _normal_error_on(ref_normals, face, pred_vertices, pred_faces)
+
+
+def _normal_error_on(ref_normals: np.ndarray, face: np.ndarray, pred_vertices: np.ndarray,
+                     pred_faces: np.ndarray) -> tuple[float, np.ndarray]:
+    """:func:`normal_error` with the predicted faces (N,) closest to the points known."""
+    n_ref = _as_points(ref_normals, "ref_normals")
+    n_ref = n_ref / np.maximum(np.linalg.norm(n_ref, axis=1, keepdims=True), 1e-12)
     v, f = _as_mesh(pred_vertices, pred_faces)
     n_pred = face_normals(v, f[face], unit=True)
     per_point = 1.0 - np.einsum("nd,nd->n", n_ref, n_pred)
@@ -157,8 +163,8 @@ def surface_report(
     ``n`` samples on the prediction.
     """
     points, normals = _surface_samples(ref_vertices, ref_faces, n, seed)
-    s2m = s2m_distance(points, pred_vertices, pred_faces)
-    d_n, _ = normal_error(normals, points, pred_vertices, pred_faces)
+    s2m, face, _ = closest_points(points, pred_vertices, pred_faces)  # D_s2m and D_n share it
+    d_n, _ = _normal_error_on(normals, face, pred_vertices, pred_faces)
     pred_points, _ = sample_surface(*_as_mesh(pred_vertices, pred_faces), n, seed + 1)
     back = s2m_distance(pred_points, ref_vertices, ref_faces)
     return SurfaceReport(
