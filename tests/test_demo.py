@@ -12,6 +12,7 @@ about a constant colour.
 import json
 
 import numpy as np
+import pytest
 
 from scanimate.cli import main
 from scanimate.data.meshio import read_mesh
@@ -90,6 +91,25 @@ def test_tiny_demo(tmp_path, capsys):
     report = (out / "report.md").read_text()
     assert "| ours |" in report and "Wall time per step" in report
     assert "nearest training-scan point" in report
+    # without a GT canonical mesh (fitted bodies, simulated cloth) the colours are compared
+    # through the avatar's own surface: the same "ours", a baseline near the exact one's
+    import shutil
+
+    from scanimate.animate.avatar import Avatar
+    from scanimate.eval.color import color_errors, format_color_table
+
+    bare = tmp_path / "bare"
+    shutil.copytree(out / "subject", bare)
+    (bare / "gt" / "canonical.ply").unlink()
+    (bare / "gt" / "rest.ply").unlink()
+    avatar = Avatar(out / "run")
+    exact = color_errors(avatar, out / "subject", "interp", resolution=32, max_frames=1)
+    near = color_errors(avatar, bare, "interp", resolution=32, max_frames=1)
+    assert exact["correspondence"] == "gt_canonical" and near["correspondence"] == "avatar"
+    assert "field_at_gt" not in near and near["ours"] == pytest.approx(exact["ours"])
+    assert abs(near["nearest_scan"] - exact["nearest_scan"]) < 0.03
+    table = format_color_table({"interp": {"color": near}})
+    assert "looked up at the avatar's surface" in table and "true surface" not in table
     assert f"{splits['interp']['methods']['ours']['s2m_mm']:.2f}" in report
     # the same run animated to GLB: one file per frame and the whole motion as one file
     glb_dir = tmp_path / "glb"

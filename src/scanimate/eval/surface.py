@@ -54,6 +54,7 @@ class TriMesh:
     vertices: np.ndarray
     faces: np.ndarray
     colors: np.ndarray | None = None  # (V, 3) in [0, 1], for pictures only
+    canonical: np.ndarray | None = None  # (V, 3) an avatar mesh's canonical vertices
 
 
 def reference_mesh(frame, units: str = "m") -> tuple[TriMesh, str]:
@@ -168,7 +169,7 @@ def avatar_mesh(avatar, frame, resolution: int = 128, cache: dict | None = None)
     if cache is not None and frame.id in cache:
         return cache[frame.id]
     posed = avatar.pose_mesh(frame.pose, frame.transl, resolution=resolution)
-    mesh = TriMesh(posed.vertices, posed.faces, posed.colors)
+    mesh = TriMesh(posed.vertices, posed.faces, posed.colors, posed.canonical_vertices)
     if cache is not None:
         cache[frame.id] = mesh
     return mesh
