@@ -10,8 +10,9 @@ stage is trained once with ``--preset`` and shared, then one geometry stage per 
 scored by ``scanimate eval`` on both held-out splits (D_s2m, Chamfer, D_n against the clean GT
 posed meshes). Rows:
 
-* ``ours``: the preset as it is (fast: body-weight priors, ``geometry.prior=body``); its eval
-  also gives the ``rigged scan`` and ``naked body`` baselines;
+* ``ours``: the preset as it is (fast: body-weight priors, ``geometry.prior=body``), with its
+  texture stage; its eval also gives the ``rigged scan`` and ``naked body`` baselines and the
+  colour error against the nearest training-scan point's colour;
 * ``global``: ``geometry.pose_encoding=global`` (the paper's ablation);
 * ``sdf_no_prior``: ``geometry.prior=none`` (the implicit surface learned whole);
 * ``skin_no_prior``: ``skinning.net.forward_prior=none skinning.net.inverse_prior=none``
@@ -103,6 +104,7 @@ def bench_subject(args, preset: str, log) -> dict:
         timings[f"train {run.name} {stages}"] = round(time.perf_counter() - t0, 1)
 
     results: dict[str, dict] = {}
+    colour: dict = {}
     skin = runs / "skinning"
     if args.collect:
         return _collect(args, preset, subject, meta)
@@ -116,7 +118,7 @@ def bench_subject(args, preset: str, log) -> dict:
             train(run, "skinning,geometry", ROWS[row], False)
         else:
             _copy_skinning(skin, run)
-            train(run, "geometry", ROWS[row], True)
+            train(run, "geometry,texture" if row == "ours" else "geometry", ROWS[row], True)
         t0 = time.perf_counter()
         out = run / "eval.json"
         if row == "ours":
@@ -124,6 +126,7 @@ def bench_subject(args, preset: str, log) -> dict:
             _cli(["eval", str(run), "--json", str(out), *evals, *extra])
             methods = ("ours", "rigged_scan", "naked_body")
             results |= _scores(out, methods)
+            colour = _colours(out)
         elif row != "global":
             _cli(["eval", str(run), "--json", str(out), "--no-baselines", *evals])
             results[row] = _scores(out, ("ours",))["ours"]
@@ -131,7 +134,20 @@ def bench_subject(args, preset: str, log) -> dict:
     if "global" in args.rows:
         results["global"] = _scores(runs / "ours" / "eval.json", ("global_encoding",)
                                     )["global_encoding"]
-    return _summary(subject, meta, results, timings)
+    return _summary(subject, meta, results, timings) | ({"colour": colour} if colour else {})
+
+
+def _colours(eval_json: Path) -> dict:
+    """{method: {split: mean |dRGB|}} of an eval JSON's colour figures (empty without)."""
+    data = json.loads(eval_json.read_text())
+    splits = data.get("splits", data)
+    out: dict[str, dict] = {}
+    for split in ("interp", "extrap"):
+        colour = (splits.get(split) or {}).get("color") or {}
+        for method in ("ours", "nearest_scan"):
+            if method in colour:
+                out.setdefault(method, {})[split] = colour[method]
+    return out
 
 
 def _collect(args, preset: str, subject: Path, meta: dict) -> dict:
@@ -140,7 +156,10 @@ def _collect(args, preset: str, subject: Path, meta: dict) -> dict:
     copy of the subject without ``gt/``) go to ``results_scans``."""
     out = _summary(subject, meta, _collected(args, preset, "eval.json"), {})
     scans = _collected(args, preset, "eval_scans.json")
-    return out | ({"results_scans": scans} if scans else {})
+    ours = args.root / preset / "runs" / "ours" / "eval.json"
+    colour = _colours(ours) if ours.is_file() else {}
+    return (out | ({"results_scans": scans} if scans else {})
+            | ({"colour": colour} if colour else {}))
 
 
 def _collected(args, preset: str, name: str) -> dict:
@@ -198,6 +217,13 @@ def table(result: dict) -> str:
                            ("results_scans", "reference: held-out raw scans")):
             if sub.get(key):
                 lines += [f"{title}:", "", *_rows(sub[key], result["preset"]), ""]
+        if sub.get("colour"):
+            c = sub["colour"]
+            cells = [" / ".join(f"{c[m][sp]:.4f}" for sp in ("interp", "extrap") if sp in c[m])
+                     for m in ("ours", "nearest_scan") if m in c]
+            lines += ["colour, mean abs RGB interp / extrap: " + ", ".join(
+                f"{name} {cell}" for name, cell in zip(("ours", "nearest training-scan point"),
+                                                       cells, strict=False)), ""]
     return "\n".join(lines)
 
 
