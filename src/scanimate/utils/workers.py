@@ -35,8 +35,9 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"
 
 def _start_worker(threads: int, initializer: Callable[..., None] | None, initargs: tuple
                   ) -> None:
-    """A worker's first step: ``threads`` threads for its numerical libraries (set before they
-    load, so that the workers together do not oversubscribe the cores), then the caller's
+    """A worker's first step: ``threads`` threads for its numerical libraries, so that the
+    workers together do not oversubscribe the cores (the environment is set before the jobs'
+    modules load OpenMP: torch, pykdtree; numpy's BLAS has loaded already), then the caller's
     initializer."""
     for name in THREAD_VARIABLES:
         os.environ[name] = str(threads)
