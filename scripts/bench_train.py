@@ -137,6 +137,7 @@ def bench(subject_dir: Path, preset: str, overrides: list[str], iters: int,
     from scanimate.train.run import (
         body_samples,
         canonical_space,
+        geometry_schedule,
         read_canonical_scans,
         swap_hands_feet,
         write_canonical_scans,
@@ -193,7 +194,7 @@ def bench(subject_dir: Path, preset: str, overrides: list[str], iters: int,
 
         torch.manual_seed(cfg.seed + 2)
         geometry = run.build_geometry(subject, space).to(device)
-        geo_total = max(1, cfg.geometry.iterations)
+        geo_total = max(1, geometry_schedule(cfg.geometry, space).iterations)
         geo_cfg = replace(cfg.geometry, iterations=max(geo_total, needed))
         log(f"timing geometry ({needed} iterations) ...")
         timing = StepTimer(iters, device, profile, "geometry").run(

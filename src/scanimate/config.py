@@ -217,6 +217,10 @@ class GeometryConfig:
     """Generations of the kinematic chain M spans (the authors' ``n_traverse``)."""
     iterations: int = 10000
     """Not stated in the paper; our default for the paper preset."""
+    bridged_iterations: int | None = None
+    """Steps instead of ``iterations`` for a subject whose cloth hangs between the legs (its
+    run's canonical space took ``canonical.bridged_hip_degrees``: a skirt, a dress), whose
+    hem, a step from the cloth's radius to the leg's, takes longer to fit; None: the same."""
     batch_frames: int = 4
     surface_points: int = 5000
     box_points: int = 2000

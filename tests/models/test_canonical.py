@@ -12,8 +12,15 @@ from scanimate.body.skeleton import JOINT_INDEX, vitruvian_pose
 from scanimate.config import RunConfig
 from scanimate.data.meshio import Mesh, write_mesh
 from scanimate.data.subject import Subject
-from scanimate.models.canonical import bridged_fraction, legs_bridged, thigh_masks
+from scanimate.errors import InputError
+from scanimate.models.canonical import (
+    CanonicalSpace,
+    bridged_fraction,
+    legs_bridged,
+    thigh_masks,
+)
 from scanimate.models.trained_run import TrainedRun
+from scanimate.train.run import geometry_schedule
 
 
 def _ring_points(centre_x, radius, heights, n=48):
@@ -99,10 +106,29 @@ def test_the_run_picks_straight_legs_for_a_skirt_only(tmp_path, skirt):
     # the box is the one of the body in the pose chosen
     body = subject.canonical_body(want).numpy()
     assert np.all(space.box[0] < body.min(0)) and np.all(space.box[1] > body.max(0))
+    # the choice is saved with the space, and gives a skirt its longer geometry schedule
+    assert space.bridged is skirt
+    space.save(tmp_path / "space.json")
+    assert CanonicalSpace.load(tmp_path / "space.json").bridged is skirt
+    cfg.geometry.bridged_iterations = 3 * cfg.geometry.iterations
+    steps = geometry_schedule(cfg.geometry, space).iterations
+    assert steps == (3 if skirt else 1) * cfg.geometry.iterations
     # the paper's setting never changes the pose
     cfg.canonical.bridged_hip_degrees = None
     space = TrainedRun(tmp_path / "run2", cfg, root).canonical_space(subject)
     np.testing.assert_allclose(space.pose, vitruvian_pose(cfg.canonical.hip_degrees))
+    assert not space.bridged
+    assert geometry_schedule(cfg.geometry, space).iterations == cfg.geometry.iterations
+
+
+def test_spaces_saved_before_the_choice_was_recorded_read_as_not_bridged(tmp_path):
+    path = tmp_path / "space.json"
+    path.write_text(json.dumps({"pose": [0.0] * 72, "box": [[-1, -1, -1], [1, 1, 1]]}))
+    assert CanonicalSpace.load(path).bridged is False
+    path.write_text(json.dumps({"pose": [0.0] * 72, "box": [[-1, -1, -1], [1, 1, 1]],
+                                "bridged": "yes"}))
+    with pytest.raises(InputError, match="bridged must be true or false"):
+        CanonicalSpace.load(path)
 
 
 

@@ -47,6 +47,9 @@ geometry:
     init_radius: 0.5
   # CPU budget: fewer steps and samples
   iterations: 450
+  # a skirt or a dress (its run's canonical pose chosen for cloth between the legs): more
+  # steps, for the hem
+  bridged_iterations: 1500
   # so few steps: twice the rate with one late decay (as the texture stage), and the normal
   # term weighted down, since the noisy scan normals leave it a floor that otherwise outweighs
   # the surface term |f| and slows the fit of sharp features such as a skirt's hem

@@ -25,14 +25,17 @@ class CanonicalSpace:
     pose: (72,) float64 axis-angle (radians) of the canonical pose.
     box: (2, 3) float64 min and max corner (metres) of the canonical box: g^c normalises its
         input by it, f lives in it, the avatar is extracted in it.
+    bridged: whether the pose was chosen for cloth that hangs between the legs
+        (:func:`legs_bridged`; False for spaces saved before it was recorded).
     """
 
     pose: np.ndarray
     box: np.ndarray
+    bridged: bool = False
 
     @classmethod
     def for_body(cls, canonical_vertices: np.ndarray, cfg: CanonicalConfig,
-                 pose: np.ndarray | None = None) -> CanonicalSpace:
+                 pose: np.ndarray | None = None, bridged: bool = False) -> CanonicalSpace:
         """The space of a body already posed in the (72,) canonical ``pose`` (default
         ``cfg``'s): its (V, 3) vertices' bounding box grown by ``cfg.box_margin`` of its size
         on each side."""
@@ -40,10 +43,11 @@ class CanonicalSpace:
         lo, hi = v.min(0), v.max(0)
         size = hi - lo
         box = np.stack([lo - cfg.box_margin * size, hi + cfg.box_margin * size])
-        return cls(canonical_pose(cfg) if pose is None else np.asarray(pose, np.float64), box)
+        return cls(canonical_pose(cfg) if pose is None else np.asarray(pose, np.float64), box,
+                   bool(bridged))
 
     def to_json(self) -> dict:
-        return {"pose": self.pose.tolist(), "box": self.box.tolist()}
+        return {"pose": self.pose.tolist(), "box": self.box.tolist(), "bridged": self.bridged}
 
     @classmethod
     def from_json(cls, data: dict, path: Path | None = None) -> CanonicalSpace:
@@ -55,7 +59,10 @@ class CanonicalSpace:
         if pose.shape != (72,) or box.shape != (2, 3) or not np.all(box[1] > box[0]):
             raise InputError("canonical space file: pose must be 72 numbers and box 2 x 3 with "
                              "min < max", path)
-        return cls(pose, box)
+        bridged = data.get("bridged", False)
+        if not isinstance(bridged, bool):
+            raise InputError("canonical space file: bridged must be true or false", path)
+        return cls(pose, box, bridged)
 
     def save(self, path: Path) -> None:
         atomic_write_json(path, self.to_json())

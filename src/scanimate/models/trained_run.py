@@ -145,7 +145,8 @@ class TrainedRun:
                          ", ".join(f"{s:.0%}" for s in shares), cfg.bridged_hip_degrees,
                          cfg.hip_degrees)
         pose = canonical_pose(cfg, bridged)
-        return CanonicalSpace.for_body(subject.canonical_body(pose).numpy(), cfg, pose)
+        return CanonicalSpace.for_body(subject.canonical_body(pose).numpy(), cfg, pose,
+                                       bridged and cfg.bridged_hip_degrees is not None)
 
     def save_canonical_space(self, space: CanonicalSpace) -> None:
         space.save(self.canonical_space_path)

@@ -4,6 +4,7 @@ are built and loaded, is :class:`~scanimate.models.trained_run.TrainedRun`'s bus
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 
@@ -11,7 +12,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from scanimate.config import SkinningConfig
+from scanimate.config import GeometryConfig, SkinningConfig
 from scanimate.data.subject import Subject
 from scanimate.errors import InputError
 from scanimate.models.canonical import CanonicalSpace
@@ -238,9 +239,10 @@ def train_geometry_stage(run: TrainedRun, subject: Subject, resume: bool, progre
     torch.manual_seed(cfg.seed + 2)
     model = run.build_geometry(subject, space).to(device)
     body = body_samples(subject, space)
+    geo = geometry_schedule(cfg.geometry, space)
 
     def train_fn(start, opt_state, on_step, checkpoint, every):
-        return train_geometry(model, skin.forward_net, scans, body, cfg.geometry,
+        return train_geometry(model, skin.forward_net, scans, body, geo,
                               seed=cfg.seed + 2, start_iteration=start,
                               optimizer_state=opt_state, on_step=on_step,
                               checkpoint=checkpoint, checkpoint_every=every,
@@ -250,9 +252,17 @@ def train_geometry_stage(run: TrainedRun, subject: Subject, resume: bool, progre
     def preview():
         return canonical_preview(model, skin.forward_net)
 
-    return _resumable_stage(run, "geometry", model, train_fn, cfg.geometry.iterations, resume,
+    return _resumable_stage(run, "geometry", model, train_fn, geo.iterations, resume,
                             progress, logger, ("total", "surface", "normal", "eikonal"),
                             preview)
+
+
+def geometry_schedule(cfg: GeometryConfig, space: CanonicalSpace) -> GeometryConfig:
+    """``cfg`` with ``bridged_iterations`` for its ``iterations`` when the run's canonical
+    space was chosen for cloth between the legs (and the key is set); else ``cfg`` itself."""
+    if space.bridged and cfg.bridged_iterations is not None:
+        return dataclasses.replace(cfg, iterations=int(cfg.bridged_iterations))
+    return cfg
 
 
 @torch.no_grad()
