@@ -51,3 +51,23 @@ def test_workers_that_cannot_start_fall_back_inline():
 
 def test_default_workers_is_bounded():
     assert 1 <= default_workers(limit=3) <= 3
+
+
+def _one_line(message, category, filename, lineno, line=None) -> str:
+    return f"one line: {message}\n"
+
+
+def _warn(x: int) -> int:
+    import warnings
+
+    warnings.warn(f"job {x} warns", UserWarning, stacklevel=1)
+    return x
+
+
+def test_a_worker_prints_warnings_as_the_caller_does(capfd, monkeypatch):
+    import warnings
+
+    monkeypatch.setattr(warnings, "formatwarning", _one_line)
+    assert list(map_in_workers(_warn, range(4), workers=2)) == [0, 1, 2, 3]
+    err = capfd.readouterr().err
+    assert "one line: job 0 warns" in err and "UserWarning" not in err

@@ -33,18 +33,19 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"
 """Environment variables that size the thread pools of OpenMP (torch, pykdtree) and BLAS."""
 
 
-def _start_worker(threads: int, initializer: Callable[..., None] | None, initargs: tuple
-                  ) -> None:
+def _start_worker(threads: int, formatwarning: Callable[..., str],
+                  initializer: Callable[..., None] | None, initargs: tuple) -> None:
     """A worker's first step: ``threads`` threads for its numerical libraries, so that the
     workers together do not oversubscribe the cores (the environment is set before the jobs'
-    modules load OpenMP: torch, pykdtree; numpy's BLAS has loaded already), then the caller's
-    initializer."""
+    modules load OpenMP: torch, pykdtree; numpy's BLAS has loaded already), the caller's way
+    of printing warnings (``scanimate``'s one-line form), then the caller's initializer."""
     for name in THREAD_VARIABLES:
         os.environ[name] = str(threads)
     import sys
 
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(threads)
+    warnings.formatwarning = formatwarning  # a job's warnings read as the caller's do
     if initializer is not None:
         initializer(*initargs)
 
@@ -76,7 +77,8 @@ def map_in_workers(fn: Callable[[Any], Any], jobs: Iterable[Any], workers: int,
             count = min(workers, len(jobs))
             threads = max(1, default_workers(limit=1 << 16) // count)
             pool = ProcessPoolExecutor(count, mp.get_context("spawn"), _start_worker,
-                                       (threads, initializer, initargs))
+                                       (threads, warnings.formatwarning, initializer,
+                                        initargs))
             try:
                 for result in pool.map(fn, jobs):
                     done += 1
