@@ -219,11 +219,11 @@ def table(result: dict) -> str:
                 lines += [f"{title}:", "", *_rows(sub[key], result["preset"]), ""]
         if sub.get("colour"):
             c = sub["colour"]
-            cells = [" / ".join(f"{c[m][sp]:.4f}" for sp in ("interp", "extrap") if sp in c[m])
-                     for m in ("ours", "nearest_scan") if m in c]
-            lines += ["colour, mean abs RGB interp / extrap: " + ", ".join(
-                f"{name} {cell}" for name, cell in zip(("ours", "nearest training-scan point"),
-                                                       cells, strict=False)), ""]
+            parts = [f"{name} " + " / ".join(f"{c[m][sp]:.4f}" for sp in ("interp", "extrap")
+                                             if sp in c[m])
+                     for m, name in (("ours", "ours"),
+                                     ("nearest_scan", "nearest training-scan point")) if m in c]
+            lines += ["colour, mean abs RGB interp / extrap: " + ", ".join(parts), ""]
     return "\n".join(lines)
 
 

@@ -195,17 +195,14 @@ class Avatar:
         cells, coarse_cells = cubic_cells(self.box, resolution, coarse)
         levels = int(np.log2(int(np.asarray(cells)[0]) // int(np.asarray(coarse_cells)[0]))) + 1
         memo = self.node_memo(cells)
+        poses = list(poses)
         steps = [extraction_steps(self.box, cells, coarse_cells) for _ in poses]
-        requests: list[np.ndarray | None] = [next(s) for s in steps]
-        finest: list[np.ndarray | None] = [None] * len(poses)
-        for level in range(levels):
-            values = self.grid_values(list(poses), requests, memo)
-            if level == levels - 1:
-                finest = values
-                break
-            requests = [st.send(v) for st, v in zip(steps, values, strict=True)]
+        values = self.grid_values(poses, [next(s) for s in steps], memo)
+        for _ in range(levels - 1):
+            values = self.grid_values(poses, [st.send(v) for st, v in zip(steps, values,
+                                                                          strict=True)], memo)
         half_cell = 0.5 * float(np.min((self.box[1] - self.box[0]) / np.asarray(cells)))
-        return list(zip(steps, finest, strict=True)), half_cell
+        return list(zip(steps, values, strict=True)), half_cell
 
     def _finish_canonical(self, grids: tuple[list, float], poses: list[np.ndarray],
                           drop_floating: bool, project_steps: int) -> list[tuple]:
@@ -276,24 +273,21 @@ class Avatar:
         time in order. With ``overlap`` (default: on a GPU) a second thread finishes each
         group (marching cubes on the CPU, projection, skinning, colours) while the next
         group's grids are evaluated; the meshes are the same either way."""
-        poses, transls = list(poses), list(transls)
+        poses, transls, size = list(poses), list(transls), max(1, batch)
         if overlap is None:
             overlap = self.device.type == "cuda"
-        groups = [range(s, min(s + max(1, batch), len(poses)))
-                  for s in range(0, len(poses), max(1, batch))]
+        groups = [(poses[s:s + size], transls[s:s + size]) for s in range(0, len(poses), size)]
         if not overlap:
-            for g in groups:
-                yield from self.pose_meshes([poses[i] for i in g], [transls[i] for i in g],
-                                            resolution, coarse)
+            for ps, ts in groups:
+                yield from self.pose_meshes(ps, ts, resolution, coarse)
             return
         from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(1, thread_name_prefix="scanimate-finish") as pool:
             pending = None
-            for g in groups:
-                grids = self._evaluated_grids([poses[i] for i in g], resolution, coarse)
-                job = pool.submit(self._finish_posed, grids, [poses[i] for i in g],
-                                  [transls[i] for i in g])
+            for ps, ts in groups:
+                job = pool.submit(self._finish_posed,
+                                  self._evaluated_grids(ps, resolution, coarse), ps, ts)
                 if pending is not None:
                     yield from pending.result()
                 pending = job

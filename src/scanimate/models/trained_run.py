@@ -145,8 +145,7 @@ class TrainedRun:
                          ", ".join(f"{s:.0%}" for s in shares), cfg.bridged_hip_degrees,
                          cfg.hip_degrees)
         pose = canonical_pose(cfg, bridged)
-        return CanonicalSpace.for_body(subject.canonical_body(pose).numpy(), cfg, pose,
-                                       bridged and cfg.bridged_hip_degrees is not None)
+        return CanonicalSpace.for_body(subject.canonical_body(pose).numpy(), cfg, pose, bridged)
 
     def save_canonical_space(self, space: CanonicalSpace) -> None:
         space.save(self.canonical_space_path)

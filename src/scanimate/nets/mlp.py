@@ -31,14 +31,15 @@ def matmul_precision(dtype: torch.dtype | None) -> Iterator[None]:
     float32); the same as ``None`` on a CPU."""
     tf32 = dtype == torch.float32
     token = _MATMUL_DTYPE.set(None if tf32 else dtype)
-    previous = torch.backends.cuda.matmul.fp32_precision
     if tf32:
+        previous = torch.backends.cuda.matmul.fp32_precision
         torch.backends.cuda.matmul.fp32_precision = "tf32"
     try:
         yield
     finally:
         _MATMUL_DTYPE.reset(token)
-        torch.backends.cuda.matmul.fp32_precision = previous
+        if tf32:
+            torch.backends.cuda.matmul.fp32_precision = previous
 
 
 def full_precision(t: Tensor) -> Tensor:
