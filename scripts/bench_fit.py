@@ -18,7 +18,8 @@ also split into the twist about each joint's bone and the swing left,
 seconds for the first frame and per later frame (the fitter's own timings), and the rows'
 largest MPJPE difference from ``default`` (the input-variant figure).
 ``--downstream`` also trains the fast preset on the fitted default subject and on the true
-fits, and scores both with ``scanimate eval`` (D_s2m, mm, interp and extrap). Synthetic
+fits, and scores both with ``scanimate eval`` (D_s2m, mm, interp and extrap), the fitted run
+also in its held-out frames' poses refined with it (``scanimate refit --frames 4``). Synthetic
 subjects and fits are cached under ``--work``. Prints a table and writes JSON.
 """
 
@@ -113,27 +114,39 @@ def fit_row(work: Path, row: str, log) -> dict:
 
 
 def downstream(work: Path, log) -> dict:
-    """D_s2m of the fast preset trained on the fitted default subject and on the true fits."""
+    """D_s2m of the fast preset trained on the fitted default subject and on the true fits,
+    and of the fitted run scored in its held-out poses refined with it (``scanimate
+    refit``)."""
     from scanimate.eval.fit_truth import attach_ground_truth
 
     source = synthetic(work, "default")
     fitted = work / "fits" / "default"
     attach_ground_truth(source, fitted)
+    refit = work / "fits" / "default-refit"
     out = {}
-    for name, subject in (("fitted", fitted), ("true", source)):
-        run = work / "runs" / name
+    for name, subject, run in (("fitted", fitted, "fitted"), ("true", source, "true"),
+                               ("fitted_refit", refit, "fitted")):
+        run_dir = work / "runs" / run
         metrics = work / "runs" / f"{name}.json"
         if not metrics.is_file():
-            log(f"training on the {name} fits ...")
-            _cli(["train", str(subject), "--out", str(run), "--preset", "fast", "--quiet",
-                  *(["--resume"] if (run / "config.yaml").is_file() else [])])
-            _cli(["eval", str(run), "--data", str(subject), "--split", "both", "--json",
+            if not (run_dir / "texture.json").is_file():
+                log(f"training on the {name} fits ...")
+                _cli(["train", str(subject), "--out", str(run_dir), "--preset", "fast",
+                      "--quiet", *(["--resume"] if (run_dir / "config.yaml").is_file()
+                                   else [])])
+            if name == "fitted_refit":
+                log("refitting the held-out frames with the fitted run ...")
+                _cli(["refit", str(run_dir), "--data", str(fitted), "--out", str(subject),
+                      "--frames", "4", "--force", "--quiet"])
+            _cli(["eval", str(run_dir), "--data", str(subject), "--split", "both", "--json",
                   str(metrics), "--frames", "4", "--res", "128"])
         splits = json.loads(metrics.read_text())
         splits = splits.get("splits", splits)
         out[name] = {s: round(float(splits[s]["methods"]["ours"]["s2m_mm"]), 3)
                      for s in ("interp", "extrap") if s in splits}
     out["ratio"] = {s: round(out["fitted"][s] / out["true"][s], 3) for s in out["true"]}
+    out["ratio_refit"] = {s: round(out["fitted_refit"][s] / out["true"][s], 3)
+                          for s in out["true"]}
     return out
 
 
@@ -176,7 +189,8 @@ def main() -> int:
         if "downstream_d_s2m_mm" in result:
             d = result["downstream_d_s2m_mm"]
             lines.append(f"downstream D_s2m (mm): fitted {d['fitted']}, true {d['true']}, "
-                         f"ratio {d['ratio']}")
+                         f"ratio {d['ratio']}; held-out poses refined with the avatar "
+                         f"{d['fitted_refit']}, ratio {d['ratio_refit']}")
         return "\n".join(lines)
 
     return report("bench_fit", measure, table, args.json)

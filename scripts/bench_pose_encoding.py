@@ -61,9 +61,8 @@ def mask_statistics(weights: torch.Tensor, pose_map: torch.Tensor, features: tor
 def subject_inputs(subject_dir: Path, run_dir: Path | None, num_frames: int):
     """Canonical body weights (V, 24) (body model's, or g^c of the run) and (F, 23, 4) pose
     features of up to ``num_frames`` training poses."""
-    from scanimate.data.dataset import SubjectDataset
+    from scanimate.data.dataset import SubjectDataset, select_frames
     from scanimate.data.subject import Subject
-    from scanimate.eval.surface import select_frames
     from scanimate.models.trained_run import TrainedRun
     from scanimate.nets.pose_encoding import joint_rotation_features
 

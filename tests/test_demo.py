@@ -151,3 +151,30 @@ def test_tiny_demo(tmp_path, capsys):
     assert np.allclose(rig.weights.sum(1), 1.0, atol=1e-5)
     assert len(rig.vertices) > 100 and rig.times is not None and len(rig.times) == 4
     assert main(["export", str(out / "run"), "--out", str(tmp_path / "avatar.obj")]) == 2
+
+
+def test_demo_refit_step(tiny_subject, tmp_path_factory):
+    """The demo's refit step: the scored frames refitted with the trained avatar, refit.json
+    with their fit against the truth before and after, and the report's sentence on it."""
+    import argparse
+    import shutil
+
+    from scanimate.demo import _refit, _refit_summary
+    from tests.view.tiny import tiny_run
+
+    run = tiny_run(tiny_subject, tmp_path_factory.getbasetemp())
+    root = tmp_path_factory.mktemp("demo_refit")
+    fitted = root / "fitted"  # the true fits, as if `scanimate fit` had found them exactly
+    shutil.copytree(tiny_subject, fitted)
+    meta = json.loads((fitted / "subject.json").read_text())
+    meta["fit"] = {"world": {"scale": 1.0, "rotation": np.eye(3).tolist()}}
+    (fitted / "subject.json").write_text(json.dumps(meta))
+    _refit(tiny_subject, fitted, run, root / "refit", argparse.Namespace(eval_frames=1,
+                                                                          quiet=True))
+    info = json.loads((root / "refit.json").read_text())
+    split = json.loads((tiny_subject / "subject.json").read_text())["split"]
+    assert info["ids"] == [split["interp"][0], split["extrap"][0]]
+    assert info["mpjpe_mm"][0] < 1e-3 and np.isfinite(info["mpjpe_mm"][1])
+    assert len(info["scan_to_avatar_mm"]) == 2
+    text = _refit_summary(root)
+    assert "2 scored frames' poses were then refined" in text and "MPJPE 0.0 ->" in text

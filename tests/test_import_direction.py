@@ -20,7 +20,7 @@ RANK = {
     "models": 5, "synth": 5, "fit": 5,
     "train": 6,
     "animate": 7,
-    "eval": 8, "export": 8,
+    "eval": 8, "export": 8, "refit": 8,
     "view": 9,
 }
 """Lower ranks never import higher ones; packages of one rank do not import each other."""

@@ -26,6 +26,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval-skinning": ("scanimate.eval.skinning_command",
                       "skinning figures against ground truth"),
     "animate": ("scanimate.animate.command", "pose a trained avatar with a motion"),
+    "refit": ("scanimate.refit.command",
+              "refine the subject's body poses with a trained avatar (a subject)"),
     "eval": ("scanimate.eval.command", "surface metrics on a split, with baselines"),
     "render": ("scanimate.render.command", "headless pictures and videos of meshes"),
     "export": ("scanimate.export.command", "the rigged avatar as a skinned GLB"),

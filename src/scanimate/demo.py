@@ -35,6 +35,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--true-fits", action="store_true",
                         help="train on the synthetic subject's true body fits instead of the "
                              "bodies `scanimate fit` finds in its scans")
+    parser.add_argument("--no-refit", action="store_true",
+                        help="score the held-out frames with the poses `scanimate fit` found "
+                             "(default: refine them with the trained avatar first, `scanimate "
+                             "refit`)")
     parser.add_argument("--fit-setting", action="append", default=[], metavar="KEY=VALUE",
                         help="a `scanimate fit` solver setting (repeatable), e.g. "
                              "track_iterations=20")
@@ -81,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         if subject.exists():
             shutil.rmtree(subject)
         timer.run("synthesise", _cli, ["synth", "--out", str(subject), "--preset", args.preset,
-                                       "--seed", str(args.seed), "--preview"])
+                                       "--seed", str(args.seed), "--preview", *quiet])
     if args.true_fits:
         data = subject
     else:  # fit the body to the raw scans, as a user without body fits does
@@ -102,6 +106,12 @@ def run(args: argparse.Namespace) -> int:
             info = json.loads(path.read_text())
             sec = sum(info["times"].values()) if "times" in info else info["seconds"]
             timer.seconds[f"train/{name}"] = float(sec)
+    scored = data  # the subject whose poses the held-out frames are scored in
+    if not args.true_fits and not args.no_refit:
+        scored = out / "refit"
+        timer.run("refit", _refit, subject, data, run_dir, scored, args)
+    else:  # no figures of an earlier demo's refit in this report
+        (out / "refit.json").unlink(missing_ok=True)
     if anim.exists():
         shutil.rmtree(anim)
     timer.run("animate", _cli, ["animate", str(run_dir), "--motion", args.motion, "--out",
@@ -112,14 +122,14 @@ def run(args: argparse.Namespace) -> int:
     timer.run("render turntable", _cli, ["render", "turntable",
                                          str(sorted(anim.glob("frame_*.ply"))[0]), "--out",
                                          str(out / "turntable.png")])
-    timer.run("evaluate", _cli, ["eval", str(run_dir), "--data", str(data), "--split", "both",
+    timer.run("evaluate", _cli, ["eval", str(run_dir), "--data", str(scored), "--split", "both",
                                  "--json", str(out / "metrics.json"), "--picture", str(out),
                                  "--video", str(out),
                                  "--frames", str(args.eval_frames), "--res", str(args.res)])
     viewer = out / "viewer"
     timer.run("viewer", _cli, ["view", str(run_dir), "--out", str(viewer), "--no-serve",
                                "--animation", str(anim), "--metrics", str(out / "metrics.json"),
-                               "--data", str(data), "--res", str(args.res),
+                               "--data", str(scored), "--res", str(args.res),
                                "--eval-frames", "2"])
     timer.run("viewer screenshots", _viewer_screenshots, viewer)
     timer.seconds["total"] = time.perf_counter() - t_all
@@ -148,6 +158,45 @@ def _fit(subject: Path, fitted: Path, args: argparse.Namespace) -> None:
     figures["rejected"] = report["rejected"]
     figures["refitted"] = report["summary"]["refitted"]
     atomic_write_json(fitted.parent / "fit.json", figures)
+
+
+def _refit(subject: Path, fitted: Path, run_dir: Path, refit: Path,
+           args: argparse.Namespace) -> None:
+    """``scanimate refit`` of the frames the evaluation scores (their poses refined with the
+    trained avatar), and ``refit.json``: those frames' fit against the truth before and
+    after."""
+    from scanimate.body import load_body_model
+    from scanimate.eval.fit_truth import fit_figures
+    from scanimate.utils.io import atomic_write_json
+
+    _cli(["refit", str(run_dir), "--data", str(fitted), "--out", str(refit), "--frames",
+          str(args.eval_frames), "--force", *(["--quiet"] if args.quiet else [])])
+    meta = json.loads((refit / "subject.json").read_text())
+    ids = list(meta["refit"]["frames"])
+    body = load_body_model(meta["body_model"])
+    before = fit_figures(body, fitted, subject, ids=ids)
+    after = fit_figures(body, refit, subject, ids=ids)
+    report = json.loads((refit / "refit_report.json").read_text())["summary"]
+    keys = ("mpjpe_mm", "rotation_deg")
+    atomic_write_json(refit.parent / "refit.json", {
+        "frames": len(ids), "ids": ids, "seconds": report["seconds"],
+        "scan_to_avatar_mm": report["scan_to_avatar_mm"],
+        **{k: [before[k], after[k]] for k in keys}})
+
+
+def _refit_summary(out: Path) -> str:
+    """One sentence on the refined poses of the scored frames (from ``refit.json``)."""
+    path = out / "refit.json"
+    if not path.is_file():
+        return ""
+    r = json.loads(path.read_text())
+    return (f" The {r['frames']} scored frames' poses were then refined with the trained "
+            f"avatar (`scanimate refit`, {r['seconds']:.0f} s): MPJPE "
+            f"{r['mpjpe_mm'][0]:.1f} -> {r['mpjpe_mm'][1]:.1f} mm and rotation error "
+            f"{r['rotation_deg'][0]:.1f} -> {r['rotation_deg'][1]:.1f} degrees against the "
+            f"truth, the scans' median distance to the avatar {r['scan_to_avatar_mm'][0]:.2f}"
+            f" -> {r['scan_to_avatar_mm'][1]:.2f} mm; every method below is scored in the "
+            f"refined poses.")
 
 
 def _viewer_screenshots(viewer: Path) -> None:
@@ -203,7 +252,7 @@ def write_report(out: Path, seconds: dict[str, float], args: argparse.Namespace)
              f"{sum(len(v) for v in subject['split'].values())} scans (train "
              f"{len(subject['split']['train'])}, interp {len(subject['split']['interp'])}, "
              f"extrap {len(subject['split']['extrap'])}). Training preset: "
-             f"`{args.train_preset}`. {_fit_summary(out)}")
+             f"`{args.train_preset}`. {_fit_summary(out)}{_refit_summary(out)}")
     md = f"""# scanimate demo report
 
 {intro}

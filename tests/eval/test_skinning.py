@@ -6,10 +6,10 @@ import pytest
 import torch
 import trimesh
 
+from scanimate.data.dataset import select_frames
 from scanimate.errors import ConfigError
 from scanimate.eval.skinning import canonicalisation_stats, weight_l1
 from scanimate.eval.skinning_command import evaluate_run
-from scanimate.eval.surface import select_frames
 from scanimate.models.canonicalize import CanonicalScan
 
 

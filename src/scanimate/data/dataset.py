@@ -30,7 +30,7 @@ import json
 import pickle
 import re
 import warnings
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -103,6 +103,14 @@ def register_frame_check(check: Callable[[Frame], Iterable[str] | None]) -> None
     """Add a per-frame check to :data:`FRAME_CHECKS` (once)."""
     if check not in FRAME_CHECKS:
         FRAME_CHECKS.append(check)
+
+
+def select_frames(ids: Sequence, max_frames: int | None) -> list[str]:
+    """At most ``max_frames`` ids spread evenly over ``ids`` (all of them for None)."""
+    if max_frames is None or len(ids) <= max_frames:
+        return list(ids)
+    picks = np.round(np.linspace(0, len(ids) - 1, max_frames)).astype(int)
+    return [ids[i] for i in picks]
 
 
 def parse_frame_id(frame_id: str) -> tuple[str, int]:

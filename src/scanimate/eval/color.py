@@ -26,10 +26,10 @@ from pathlib import Path
 import numpy as np
 from pykdtree.kdtree import KDTree
 
-from scanimate.data.dataset import SubjectDataset
+from scanimate.data.dataset import SubjectDataset, select_frames
 from scanimate.data.meshio import read_mesh
 from scanimate.eval.gt_canonical import gt_canonical_in
-from scanimate.eval.surface import avatar_mesh, select_frames
+from scanimate.eval.surface import avatar_mesh
 
 
 def canonical_scan_colors(run, frame_ids: list[str]) -> tuple[np.ndarray, np.ndarray]:

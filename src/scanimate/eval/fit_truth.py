@@ -28,8 +28,10 @@ def _world(fitted: Path) -> tuple[float, np.ndarray]:
 
 
 def fit_figures(body: BodyModel, fitted: Path, synthetic: Path,
-                file_transform: tuple[float, np.ndarray] = (1.0, np.eye(3))) -> dict:
-    """MPJPE, rotation and rest-body errors of every fitted frame against the truth.
+                file_transform: tuple[float, np.ndarray] = (1.0, np.eye(3)),
+                ids: list[str] | None = None) -> dict:
+    """MPJPE, rotation and rest-body errors of every fitted frame (or of ``ids``) against the
+    truth.
 
     Args:
         fitted: the subject ``scanimate fit`` wrote; synthetic: the ``scanimate synth``
@@ -48,7 +50,8 @@ def fit_figures(body: BodyModel, fitted: Path, synthetic: Path,
     units = 1000.0 if meta.get("units") == "mm" else 1.0
     scale, rot = _world(fitted)
     s, a = file_transform
-    ids = sorted(p.stem for p in (fitted / "frames").glob("*.npz"))
+    if ids is None:
+        ids = sorted(p.stem for p in (fitted / "frames").glob("*.npz"))
     if not ids:
         raise InputError("no fitted frames", fitted)
     fits = [np.load(fitted / "frames" / f"{fid}.npz") for fid in ids]

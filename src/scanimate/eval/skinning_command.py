@@ -27,8 +27,8 @@ def evaluate_run(run_dir: Path, data: Path | None = None, frames: int | None = N
     the figures are skipped, never computed against a stand-in."""
     if frames is not None and frames < 1:
         raise ConfigError("--frames must be >= 1")
+    from scanimate.data.dataset import select_frames
     from scanimate.eval.skinning import evaluate_skinning, load_gt, skinning_truth_absent
-    from scanimate.eval.surface import select_frames
     from scanimate.models.trained_run import TrainedRun
 
     run = TrainedRun.open(run_dir, data)

@@ -175,14 +175,6 @@ def avatar_mesh(avatar, frame, resolution: int = 128, cache: dict | None = None)
     return mesh
 
 
-def select_frames(ids: Sequence[str], max_frames: int | None) -> list[str]:
-    """At most ``max_frames`` ids spread evenly over ``ids`` (all of them for None)."""
-    if max_frames is None or len(ids) <= max_frames:
-        return list(ids)
-    picks = np.round(np.linspace(0, len(ids) - 1, max_frames)).astype(int)
-    return [ids[i] for i in picks]
-
-
 def rig_frame_of(subject_dir: str | Path, frame_id: str | None = None):
     """The frame to rig: ``frame_id`` (any frame of the subject) or the first training frame."""
     from scanimate.data.dataset import SubjectDataset
@@ -232,7 +224,7 @@ def evaluate_split(
         "frame_references": {id: kind}, "methods": {name: {"s2m_mm", "normal", "chamfer_mm"
         (means over frames), "per_frame": {id: {...}}}}, ...}``.
     """
-    from scanimate.data.dataset import SubjectDataset
+    from scanimate.data.dataset import SubjectDataset, select_frames
 
     unknown = [b for b in baselines if b not in BASELINES]
     if unknown:

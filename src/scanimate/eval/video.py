@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from scanimate.data.dataset import SubjectDataset
+from scanimate.data.dataset import SubjectDataset, select_frames
 from scanimate.eval.metrics import s2m_distance
-from scanimate.eval.surface import avatar_mesh, reference_mesh, select_frames
+from scanimate.eval.surface import avatar_mesh, reference_mesh
 from scanimate.render.colormap import HEAT, colormap
 
 

@@ -60,8 +60,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(see scanimate.fit.solver.SolverConfig)")
 
 
-def apply_overrides(config, overrides: list[str]) -> None:
-    """Set ``key=value`` pairs on a :class:`~scanimate.fit.solver.SolverConfig` (in place).
+def apply_overrides(config, overrides: list[str], what: str = "fit") -> None:
+    """Set ``key=value`` pairs on a settings dataclass (in place): a
+    :class:`~scanimate.fit.solver.SolverConfig`, or another named ``what`` in the messages.
 
     Raises:
         InputError: an unknown key or a value of the wrong type.
@@ -74,17 +75,17 @@ def apply_overrides(config, overrides: list[str]) -> None:
     for item in overrides:
         key, _, value = item.partition("=")
         if key not in kinds:
-            raise InputError(f"unknown fit setting {key!r}; settings: {', '.join(kinds)}")
+            raise InputError(f"unknown {what} setting {key!r}; settings: {', '.join(kinds)}")
         kind = type(getattr(config, key))
         if kind is bool:
             if value.lower() not in ("true", "false", "1", "0"):
-                raise InputError(f"fit setting {key} needs true or false, got {value!r}")
+                raise InputError(f"{what} setting {key} needs true or false, got {value!r}")
             setattr(config, key, value.lower() in ("true", "1"))
             continue
         try:
             setattr(config, key, kind(value))
         except ValueError as exc:
-            raise InputError(f"fit setting {key} needs a {kind.__name__}, got {value!r}"
+            raise InputError(f"{what} setting {key} needs a {kind.__name__}, got {value!r}"
                              ) from exc
 
 

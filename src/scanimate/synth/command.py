@@ -52,6 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--preview", action="store_true", help="also write DIR/preview.png")
     parser.add_argument("--force", action="store_true",
                         help="replace the layout in an existing non-empty DIR")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -64,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
         pose_noise=args.pose_noise, cell_mm=args.cell, workers=args.workers,
     )
     start = time.perf_counter()
-    out = synthesize_subject(args.out, preview=args.preview, force=args.force, progress=True,
+    out = synthesize_subject(args.out, preview=args.preview, force=args.force,
+                             progress=not args.quiet,
                              config=cfg, cloth_cache=args.cloth_cache)
     n_frames = sum(n for _, n in cfg.train + cfg.extrap)
     print(f"wrote {out} ({n_frames} frames, {', '.join(cfg.garments)}) "

@@ -47,9 +47,9 @@ def write_error_glb(path: str | Path, avatar, metrics: dict, subject_dir: str | 
         one dict per node: {"split", "id", "mean_mm" (this mesh's mean vertex distance),
         "s2m_mm" (the metrics file's figure for the frame, or None)}.
     """
-    from scanimate.data.dataset import SubjectDataset
+    from scanimate.data.dataset import SubjectDataset, select_frames
     from scanimate.eval.metrics import MM_PER_M, closest_points
-    from scanimate.eval.surface import avatar_mesh, reference_mesh, select_frames
+    from scanimate.eval.surface import avatar_mesh, reference_mesh
     from scanimate.export.gltf import write_animated_glb
     from scanimate.render.colormap import HEAT, colormap
 
