@@ -1,7 +1,7 @@
 """Body fitting against the truth: ``scanimate fit`` on subjects ``scanimate synth`` made.
 
     python scripts/bench_fit.py [--rows default,skirt,pose_noise,mm_zup,shuffled]
-        [--work out/bench_fit] [--json out/bench_fit/fit.json] [--downstream]
+        [--work out/bench_fit] [--json out/bench_fit/fit.json] [--downstream [--retrain]]
 
 Rows (each fits the scans only; the true fits in the subject are never read by the fitter):
 
@@ -19,7 +19,8 @@ seconds for the first frame and per later frame (the fitter's own timings), and 
 largest MPJPE difference from ``default`` (the input-variant figure).
 ``--downstream`` also trains the fast preset on the fitted default subject and on the true
 fits, and scores both with ``scanimate eval`` (D_s2m, mm, interp and extrap), the fitted run
-also in its held-out frames' poses refined with it (``scanimate refit --frames 4``). Synthetic
+also in its held-out frames' poses refined with it (``scanimate refit --frames 4``);
+``--retrain`` adds a second round (every frame refitted, trained again, refitted). Synthetic
 subjects and fits are cached under ``--work``. Prints a table and writes JSON.
 """
 
@@ -113,10 +114,10 @@ def fit_row(work: Path, row: str, log) -> dict:
             "per_joint_mpjpe_mm": fig["per_joint_mpjpe_mm"]}
 
 
-def downstream(work: Path, log) -> dict:
+def downstream(work: Path, log, retrain: bool = False) -> dict:
     """D_s2m of the fast preset trained on the fitted default subject and on the true fits,
     and of the fitted run scored in its held-out poses refined with it (``scanimate
-    refit``)."""
+    refit``); with ``retrain``, also after a second round (:func:`retrained`)."""
     from scanimate.eval.fit_truth import attach_ground_truth
 
     source = synthetic(work, "default")
@@ -144,10 +145,37 @@ def downstream(work: Path, log) -> dict:
         splits = splits.get("splits", splits)
         out[name] = {s: round(float(splits[s]["methods"]["ours"]["s2m_mm"]), 3)
                      for s in ("interp", "extrap") if s in splits}
-    out["ratio"] = {s: round(out["fitted"][s] / out["true"][s], 3) for s in out["true"]}
-    out["ratio_refit"] = {s: round(out["fitted_refit"][s] / out["true"][s], 3)
-                          for s in out["true"]}
+    if retrain:
+        out["retrained_refit"] = retrained(work, fitted, log)
+    for name in ("fitted", "fitted_refit", "retrained_refit"):
+        if name in out:
+            out[f"ratio_{name}"] = {s: round(out[name][s] / out["true"][s], 3)
+                                    for s in out["true"]}
     return out
+
+
+def retrained(work: Path, fitted: Path, log) -> dict:
+    """D_s2m after a second round: every frame refitted with the fitted run, the fast preset
+    trained again on those poses, and the held-out frames refitted with the new run."""
+    every = work / "fits" / "default-refit-all"
+    run = work / "runs" / "retrained"
+    held = work / "fits" / "default-refit-2"
+    metrics = work / "runs" / "retrained_refit.json"
+    if not metrics.is_file():
+        if not (run / "texture.json").is_file():
+            log("refitting every frame with the fitted run, then training again ...")
+            _cli(["refit", str(work / "runs" / "fitted"), "--data", str(fitted), "--out",
+                  str(every), "--split", "all", "--force", "--quiet"])
+            _cli(["train", str(every), "--out", str(run), "--preset", "fast", "--quiet",
+                  *(["--resume"] if (run / "config.yaml").is_file() else [])])
+        _cli(["refit", str(run), "--data", str(every), "--out", str(held), "--frames", "4",
+              "--force", "--quiet"])
+        _cli(["eval", str(run), "--data", str(held), "--split", "both", "--json",
+              str(metrics), "--frames", "4", "--res", "128"])
+    splits = json.loads(metrics.read_text())
+    splits = splits.get("splits", splits)
+    return {s: round(float(splits[s]["methods"]["ours"]["s2m_mm"]), 3)
+            for s in ("interp", "extrap") if s in splits}
 
 
 def main() -> int:
@@ -156,6 +184,8 @@ def main() -> int:
     parser.add_argument("--work", type=Path, default=Path("out/bench_fit"))
     parser.add_argument("--json", type=Path, default=Path("out/bench_fit/fit.json"))
     parser.add_argument("--downstream", action="store_true")
+    parser.add_argument("--retrain", action="store_true",
+                        help="with --downstream: also refit every frame, train again and score")
     args = parser.parse_args()
     rows = [r.strip() for r in args.rows.split(",") if r.strip()]
     unknown = set(rows) - set(ROWS)
@@ -172,7 +202,7 @@ def main() -> int:
                 abs(v["mpjpe_mm"] - base) for k, v in result["rows"].items()
                 if k in ("mm_zup", "shuffled", "pose_noise", "default")), 3)
         if args.downstream:
-            result["downstream_d_s2m_mm"] = downstream(args.work, log)
+            result["downstream_d_s2m_mm"] = downstream(args.work, log, args.retrain)
         return result
 
     def table(result: dict) -> str:
@@ -188,9 +218,12 @@ def main() -> int:
                          "of the default row")
         if "downstream_d_s2m_mm" in result:
             d = result["downstream_d_s2m_mm"]
-            lines.append(f"downstream D_s2m (mm): fitted {d['fitted']}, true {d['true']}, "
-                         f"ratio {d['ratio']}; held-out poses refined with the avatar "
-                         f"{d['fitted_refit']}, ratio {d['ratio_refit']}")
+            lines.append(f"downstream D_s2m (mm), true fits {d['true']}; against them:")
+            for name, label in (("fitted", "fitted"),
+                                ("fitted_refit", "fitted, held-out poses refit"),
+                                ("retrained_refit", "refit all, trained again, refit")):
+                if name in d:
+                    lines.append(f"  {label}: {d[name]} (ratio {d[f'ratio_{name}']})")
         return "\n".join(lines)
 
     return report("bench_fit", measure, table, args.json)

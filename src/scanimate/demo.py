@@ -1,7 +1,8 @@
 """``scanimate demo``: the README's main job on the built-in default subject.
 
 synthesise the subject -> fit the body to its raw scans (``scanimate fit``; the true fits are
-not read) -> train every stage (fast preset) on the fitted bodies -> animate the shipped CMU
+not read) -> train every stage (fast preset) on the fitted bodies -> refine the scored
+held-out frames' poses with the trained avatar (``scanimate refit``) -> animate the shipped CMU
 clip -> render the video and a turntable -> evaluate both splits against ground truth and
 baselines -> write ``report.md`` and ``report.html``. Each step prints its wall time. Steps
 whose output is already complete are reused (``--force`` starts over).
