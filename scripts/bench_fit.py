@@ -19,7 +19,9 @@ seconds for the first frame and per later frame (the fitter's own timings), and 
 largest MPJPE difference from ``default`` (the input-variant figure).
 ``--downstream`` also trains the fast preset on the fitted default subject and on the true
 fits, and scores both with ``scanimate eval`` (D_s2m, mm, interp and extrap), the fitted run
-also in its held-out frames' poses refined with it (``scanimate refit --frames 4``);
+also in its held-out frames' poses refined with it (``scanimate refit --frames 4``), and,
+as a control, the true-fit run in its true poses refined with it (a refit that only moved the
+avatar onto the scan, not the pose onto the truth, would lower this one too);
 ``--retrain`` adds a second round (every frame refitted, trained again, refitted). Synthetic
 subjects and fits are cached under ``--work``. Prints a table and writes JSON.
 """
@@ -123,10 +125,12 @@ def downstream(work: Path, log, retrain: bool = False) -> dict:
     source = synthetic(work, "default")
     fitted = work / "fits" / "default"
     attach_ground_truth(source, fitted)
-    refit = work / "fits" / "default-refit"
+    refits = {"fitted_refit": (fitted, work / "fits" / "default-refit"),
+              "true_refit": (source, work / "fits" / "true-refit")}
     out = {}
     for name, subject, run in (("fitted", fitted, "fitted"), ("true", source, "true"),
-                               ("fitted_refit", refit, "fitted")):
+                               ("fitted_refit", refits["fitted_refit"][1], "fitted"),
+                               ("true_refit", refits["true_refit"][1], "true")):
         run_dir = work / "runs" / run
         metrics = work / "runs" / f"{name}.json"
         if not metrics.is_file():
@@ -135,10 +139,10 @@ def downstream(work: Path, log, retrain: bool = False) -> dict:
                 _cli(["train", str(subject), "--out", str(run_dir), "--preset", "fast",
                       "--quiet", *(["--resume"] if (run_dir / "config.yaml").is_file()
                                    else [])])
-            if name == "fitted_refit":
-                log("refitting the held-out frames with the fitted run ...")
-                _cli(["refit", str(run_dir), "--data", str(fitted), "--out", str(subject),
-                      "--frames", "4", "--force", "--quiet"])
+            if name in refits:
+                log(f"refitting the held-out frames with the {run} run ...")
+                _cli(["refit", str(run_dir), "--data", str(refits[name][0]), "--out",
+                      str(subject), "--frames", "4", "--force", "--quiet"])
             _cli(["eval", str(run_dir), "--data", str(subject), "--split", "both", "--json",
                   str(metrics), "--frames", "4", "--res", "128"])
         splits = json.loads(metrics.read_text())
@@ -147,7 +151,7 @@ def downstream(work: Path, log, retrain: bool = False) -> dict:
                      for s in ("interp", "extrap") if s in splits}
     if retrain:
         out["retrained_refit"] = retrained(work, fitted, log)
-    for name in ("fitted", "fitted_refit", "retrained_refit"):
+    for name in ("fitted", "fitted_refit", "retrained_refit", "true_refit"):
         if name in out:
             out[f"ratio_{name}"] = {s: round(out[name][s] / out["true"][s], 3)
                                     for s in out["true"]}
@@ -221,7 +225,8 @@ def main() -> int:
             lines.append(f"downstream D_s2m (mm), true fits {d['true']}; against them:")
             for name, label in (("fitted", "fitted"),
                                 ("fitted_refit", "fitted, held-out poses refit"),
-                                ("retrained_refit", "refit all, trained again, refit")):
+                                ("retrained_refit", "refit all, trained again, refit"),
+                                ("true_refit", "true fits refit (a control)")):
                 if name in d:
                     lines.append(f"  {label}: {d[name]} (ratio {d[f'ratio_{name}']})")
         return "\n".join(lines)

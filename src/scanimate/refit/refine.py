@@ -17,6 +17,7 @@ energy, measured on one fixed draw of scan points, against the start.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import asdict, dataclass
 
@@ -40,12 +41,17 @@ class RefitConfig:
     """Scan points drawn afresh each iteration for the scan-to-avatar term."""
     scan_pool: int = 30000
     """Scan vertices kept (spread at random) as the scan's target points."""
-    iterations: int = 150
-    lr: float = 0.01
+    iterations: int = 300
+    lr: float = 0.015
+    """Adam's step for the pose (radians)."""
+    lr_transl: float = 0.01
+    """Adam's step for the translation (metres)."""
+    lr_final: float = 0.05
+    """Share of both steps left at the last iteration (cosine decay; 1: constant)."""
     sigma: float = 0.005
     w_prior: float = 0.02
     w_limits: float = 1.0
-    w_stay: float = 0.3
+    w_stay: float = 0.01
     resolution: int = 96
     """Cells per axis (about) of the canonical surface's extraction."""
     seed: int = 0
@@ -128,8 +134,14 @@ class Refitter:
         start_t = torch.as_tensor(np.asarray(transl, dtype=np.float32), device=dev)[None]
         p = start.clone().requires_grad_(True)
         t = start_t.clone().requires_grad_(True)
-        opt = torch.optim.Adam([p, t], lr=cfg.lr)
-        for _ in range(cfg.iterations):
+        opt = torch.optim.Adam([{"params": [p], "lr": cfg.lr},
+                                {"params": [t], "lr": cfg.lr_transl}])
+        base = [cfg.lr, cfg.lr_transl]
+        for it in range(cfg.iterations):
+            share = cfg.lr_final + (1.0 - cfg.lr_final) * 0.5 * (
+                1.0 + math.cos(math.pi * it / max(1, cfg.iterations - 1)))
+            for group, lr in zip(opt.param_groups, base, strict=True):
+                group["lr"] = lr * share
             pick = torch.as_tensor(rng.choice(len(points), min(len(points), cfg.scan_points),
                                               replace=False), device=dev)
             loss, _ = self._energy(samples, target, points[pick], p, t, start)
