@@ -15,7 +15,6 @@ complete (so a failure leaves no partial subject and an old one, with ``--force`
 
 from __future__ import annotations
 
-import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -28,7 +27,12 @@ from scanimate.body.model import BodyModel
 from scanimate.data.meshio import Mesh, write_mesh
 from scanimate.errors import InputError
 from scanimate.fit.fitter import FitResult
-from scanimate.utils.io import atomic_save_npz, atomic_write_json, check_output_dir
+from scanimate.utils.io import (
+    atomic_save_npz,
+    atomic_write_json,
+    check_output_dir,
+    replace_directory,
+)
 
 
 def make_split(ids: list[str], seqs: list[str], extrap: list[str], every: int
@@ -99,13 +103,7 @@ def write_subject(out: Path, result: FitResult, body: BodyModel, split: dict[str
         (tmp / "fit_report.html").write_text(html, encoding="utf-8")
         for name, image in pictures.items():
             write_png(tmp / name, image)
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
-            os.replace(out, old / out.name)
-            os.replace(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
+        replace_directory(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -20,7 +20,12 @@ from pathlib import Path
 import numpy as np
 
 from scanimate.errors import InputError
-from scanimate.utils.io import atomic_save_npz, atomic_write_json, check_output_dir
+from scanimate.utils.io import (
+    atomic_save_npz,
+    atomic_write_json,
+    check_output_dir,
+    replace_directory,
+)
 
 
 @dataclass
@@ -82,13 +87,7 @@ def write_refit_subject(source: Path, out: Path, fits: list[RefinedFit], refit_i
                             transl=fit.transl.reshape(3), betas=fit.betas.reshape(-1))
         atomic_write_json(tmp / "subject.json", meta)
         atomic_write_json(tmp / "refit_report.json", report)
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
-            os.replace(out, old / out.name)
-            os.replace(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
+        replace_directory(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -138,3 +139,16 @@ def check_output_dir(out: str | Path, force: bool) -> None:
         raise InputError("exists and is not a directory", out)
     if out.is_dir() and any(out.iterdir()) and not force:
         raise InputError("output folder is not empty; pass --force to replace it", out)
+
+
+def replace_directory(complete: str | Path, out: str | Path) -> None:
+    """Move the finished folder ``complete`` (a sibling of ``out``) to ``out``; an existing
+    ``out`` is moved aside first and deleted only once the new one is in place."""
+    complete, out = Path(complete), Path(out)
+    if not out.exists():
+        os.replace(complete, out)
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
+    os.replace(out, old / out.name)
+    os.replace(complete, out)
+    shutil.rmtree(old, ignore_errors=True)
