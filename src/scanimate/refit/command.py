@@ -35,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--force", action="store_true", help="replace an existing SUBJECT")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("overrides", nargs="*", metavar="key=value",
-                        help="refit settings, e.g. iterations=300 sigma=0.01 "
+                        help="refit settings, e.g. iterations=600 w_prior=0.002 "
                              "(see scanimate.refit.refine.RefitConfig)")
 
 
