@@ -40,6 +40,7 @@ import numpy as np
 from scanimate.data.meshio import ARRAYS_SUFFIX, MESH_SUFFIXES, READ_SUFFIXES, Mesh, read_mesh
 from scanimate.data.units import UNITS, detect_units, detect_up_axis, up_axis_is_clear
 from scanimate.errors import InputError
+from scanimate.utils.io import atomic_save_npz
 
 SPLITS = ("train", "interp", "extrap")
 # Keep in sync with scanimate.body.loaders.BODY_NAMES (not imported: that pulls in torch).
@@ -185,6 +186,16 @@ def read_fit(path: str | Path, allow_pickle: bool = False,
     if betas.ndim > 2 or (betas.ndim == 2 and betas.shape[0] != 1):
         raise InputError(f"'betas' has shape {betas.shape}, expected (K,)", path)
     return pose.reshape(NUM_POSE), transl.reshape(3), betas.reshape(-1)
+
+
+def write_fit(path: str | Path, pose: np.ndarray, transl: np.ndarray,
+              betas: np.ndarray) -> None:
+    """Write a body fit as :func:`read_fit` reads it: an ``.npz`` (atomically) with ``pose``
+    (72,) axis-angle radians, ``transl`` (3,) in the scan file's units and ``betas`` (K,), all
+    float64."""
+    atomic_save_npz(path, pose=np.asarray(pose, dtype=np.float64).reshape(NUM_POSE),
+                    transl=np.asarray(transl, dtype=np.float64).reshape(3),
+                    betas=np.asarray(betas, dtype=np.float64).reshape(-1))
 
 
 class SubjectDataset:

@@ -24,11 +24,11 @@ import torch
 
 from scanimate import __version__
 from scanimate.body.model import BodyModel
+from scanimate.data.dataset import write_fit
 from scanimate.data.meshio import Mesh, write_mesh
 from scanimate.errors import InputError
 from scanimate.fit.fitter import FitResult
 from scanimate.utils.io import (
-    atomic_save_npz,
     atomic_write_json,
     check_output_dir,
     replace_directory,
@@ -78,9 +78,8 @@ def write_subject(out: Path, result: FitResult, body: BodyModel, split: dict[str
         for fit in result.fits:
             frame = result.frames[fit.file.id]
             write_mesh(tmp / "frames" / f"{fit.file.id}.ply", frame.mesh, positions="float")
-            atomic_save_npz(tmp / "frames" / f"{fit.file.id}.npz",
-                            pose=fit.pose.reshape(72), transl=fit.transl.reshape(3),
-                            betas=result.betas.reshape(-1))
+            write_fit(tmp / "frames" / f"{fit.file.id}.npz", fit.pose, fit.transl,
+                      result.betas)
         with torch.no_grad():
             rest = body.shape(torch.as_tensor(result.betas, dtype=torch.float64),
                               torch.float64)[0][0].numpy()

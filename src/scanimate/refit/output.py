@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+from scanimate.data.dataset import write_fit
 from scanimate.errors import InputError
 from scanimate.utils.io import (
-    atomic_save_npz,
     atomic_write_json,
     check_output_dir,
     replace_directory,
@@ -83,8 +83,7 @@ def write_refit_subject(source: Path, out: Path, fits: list[RefinedFit], refit_i
                 _link_or_copy(src, tmp / rel / name)
         for fit in fits:
             folder = tmp / fit.replaces.resolve().parent.relative_to(source)
-            atomic_save_npz(folder / f"{fit.frame_id}.npz", pose=fit.pose.reshape(72),
-                            transl=fit.transl.reshape(3), betas=fit.betas.reshape(-1))
+            write_fit(folder / f"{fit.frame_id}.npz", fit.pose, fit.transl, fit.betas)
         atomic_write_json(tmp / "subject.json", meta)
         atomic_write_json(tmp / "refit_report.json", report)
         replace_directory(tmp, out)

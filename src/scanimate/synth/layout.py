@@ -34,8 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
+from scanimate.data.dataset import write_fit as write_fit_file
 from scanimate.data.meshio import Mesh, read_mesh, write_mesh
-from scanimate.utils.io import atomic_save_npz, atomic_write_bytes, check_output_dir
+from scanimate.utils.io import atomic_write_bytes, check_output_dir
 
 LAYOUT_FILES = ("subject.json", "minimal_body.ply", "preview.png")
 GT_TOPOLOGY = "topology.npz"
@@ -82,13 +83,9 @@ def write_mesh_scaled(path: Path, vertices: np.ndarray, faces: np.ndarray,
 
 def write_fit(path: Path, pose: np.ndarray, transl: np.ndarray, betas: np.ndarray,
               scale: float) -> None:
-    """A body fit ``.npz``: pose (72,) radians, transl (3,) in the subject's units, betas."""
-    atomic_save_npz(
-        path,
-        pose=np.asarray(pose, dtype=np.float64).reshape(72),
-        transl=np.asarray(transl, dtype=np.float64).reshape(3) * scale,
-        betas=np.asarray(betas, dtype=np.float64).reshape(-1),
-    )
+    """A body fit ``.npz`` (:func:`scanimate.data.dataset.write_fit`) whose metre ``transl``
+    is multiplied by ``scale`` (1 or 1000), the subject's units."""
+    write_fit_file(path, pose, np.asarray(transl, dtype=np.float64) * scale, betas)
 
 
 def frame_id(seq: str, index: int) -> str:
