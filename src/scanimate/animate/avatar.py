@@ -229,18 +229,23 @@ class Avatar:
              ) -> np.ndarray:
         """Forward-skin canonical vertices with g^c to the pose, then place them in the world
         (on the avatar's device)."""
-        x = torch.as_tensor(canonical_vertices, dtype=torch.float32, device=self.device)[None]
-        n = self.net_chunk
-        w = torch.cat([self.forward_net(x[:, s:s + n]) for s in range(0, x.shape[1], n)], dim=1)
-        pose_t = torch.as_tensor(pose, dtype=torch.float32, device=self.device)[None]
-        rest = self.rest_joints.to(self.device)
-        t = lbs.posed_space_transforms(pose_t, rest, self.subject.body.parents,
-                                       self.canonical_pose.to(self.device))
-        posed = lbs.lbs(x, w, t)
-        world = lbs.apply_global(posed, pose_t[:, :3], rest[None, 0],
-                                 torch.as_tensor(transl, dtype=torch.float32,
-                                                 device=self.device)[None])
+        x = torch.as_tensor(canonical_vertices, dtype=torch.float32, device=self.device)
+        world, _ = lbs.canonical_to_world(
+            x[None], self.skinning_weights(x),
+            torch.as_tensor(pose, dtype=torch.float32, device=self.device)[None],
+            torch.as_tensor(transl, dtype=torch.float32, device=self.device)[None],
+            self.rest_joints.to(self.device), self.subject.body.parents,
+            self.canonical_pose.to(self.device))
         return world[0].cpu().numpy().astype(np.float64)
+
+    @torch.no_grad()
+    def skinning_weights(self, canonical_points: torch.Tensor) -> torch.Tensor:
+        """g^c's (N, J) forward weights at (N, 3) canonical points (on the avatar's device),
+        evaluated :attr:`net_chunk` points at a time."""
+        x = canonical_points.to(self.device, torch.float32)[None]
+        n = self.net_chunk
+        return torch.cat([self.forward_net(x[:, s:s + n]) for s in range(0, x.shape[1], n)],
+                         dim=1)[0]
 
     @torch.no_grad()
     def colors(self, canonical_vertices: np.ndarray, pose: np.ndarray) -> np.ndarray | None:

@@ -272,3 +272,34 @@ def rotate_directions(directions: Tensor, global_orient: Tensor, inverse: bool =
     """Rotate (B, N, 3) directions (normals) by the (B, 3) root rotation, or its inverse."""
     rot = axis_angle_to_matrix(global_orient)
     return directions @ rot if inverse else directions @ rot.transpose(-1, -2)
+
+
+def canonical_to_world(
+    points: Tensor,
+    weights: Tensor,
+    pose: Tensor,
+    transl: Tensor,
+    rest_joints: Tensor,
+    parents: Sequence[int] | np.ndarray,
+    canonical_pose: Tensor,
+    normals: Tensor | None = None,
+) -> tuple[Tensor, Tensor | None]:
+    """Canonical space -> world space for a fit's pose: :func:`posed_space_transforms`
+    (bones relative to the canonical pose, root rotation removed), :func:`lbs`, then
+    :func:`apply_global` (the root rotation and translation put back).
+
+    Args:
+        points: (B, N, 3) canonical points, metres; weights: (B, N, J) or (N, J).
+        pose: (B, J*3) axis-angle, radians; transl: (B, 3) metres.
+        rest_joints: (J, 3) rest joints of the shape, metres.
+        canonical_pose: (J*3,) axis-angle of the canonical pose.
+        normals: optional (B, N, 3) unit canonical normals, carried with the same blend.
+
+    Returns:
+        world points (B, N, 3) and their unit normals (B, N, 3) (None without ``normals``).
+    """
+    t = posed_space_transforms(pose, rest_joints, parents, canonical_pose)
+    world = apply_global(lbs(points, weights, t), pose[:, :3], rest_joints[None, 0], transl)
+    if normals is None:
+        return world, None
+    return world, rotate_directions(lbs_normals(normals, weights, t), pose[:, :3])

@@ -55,17 +55,17 @@ def sample_avatar_surface(avatar, pose: np.ndarray, count: int, resolution: int 
     normals = face_normals(verts, faces, unit=True)[face]
     dev = avatar.device
     x = torch.as_tensor(points, dtype=torch.float32, device=dev)
-    n = avatar.net_chunk
-    w = torch.cat([avatar.forward_net(x[None, s:s + n])[0] for s in range(0, len(x), n)])
-    return SkinnedSamples(x, torch.as_tensor(normals, dtype=torch.float32, device=dev), w)
+    return SkinnedSamples(x, torch.as_tensor(normals, dtype=torch.float32, device=dev),
+                          avatar.skinning_weights(x))
 
 
 def pose_samples(samples: SkinnedSamples, pose: Tensor, transl: Tensor, rest_joints: Tensor,
                  parents: Sequence[int] | np.ndarray, canonical_pose: Tensor
                  ) -> tuple[Tensor, Tensor]:
-    """Skin canonical samples to poses and place them in the world, as
-    :meth:`scanimate.animate.avatar.Avatar.skin` does (root rotation removed, bones relative
-    to the canonical pose, then the global rotation and translation re-applied).
+    """Skin canonical samples to poses and place them in the world
+    (:func:`scanimate.body.lbs.canonical_to_world`, as
+    :meth:`scanimate.animate.avatar.Avatar.skin` does), differentiably in the pose and
+    translation.
 
     Args:
         pose: (B, 72) axis-angle, radians; transl: (B, 3) metres.
@@ -75,9 +75,5 @@ def pose_samples(samples: SkinnedSamples, pose: Tensor, transl: Tensor, rest_joi
     Returns:
         world points (B, S, 3) metres and their unit normals (B, S, 3).
     """
-    t = lbs.posed_space_transforms(pose, rest_joints, parents, canonical_pose)
-    x = samples.points[None]
-    posed = lbs.lbs(x, samples.weights, t)
-    world = lbs.apply_global(posed, pose[:, :3], rest_joints[None, 0], transl)
-    normals = lbs.lbs_normals(samples.normals[None], samples.weights, t)
-    return world, lbs.rotate_directions(normals, pose[:, :3])
+    return lbs.canonical_to_world(samples.points[None], samples.weights, pose, transl,
+                                  rest_joints, parents, canonical_pose, samples.normals[None])
