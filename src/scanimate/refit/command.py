@@ -39,11 +39,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(see scanimate.refit.refine.RefitConfig)")
 
 
-def _frame_ids(subject_dir: Path, choice: str, max_frames: int | None) -> list[str]:
-    from scanimate.data.dataset import SubjectDataset, select_frames
+def _frame_ids(ds, choice: str, max_frames: int | None) -> list[str]:
+    """The ids to refit of a :class:`~scanimate.data.dataset.SubjectDataset` (all splits)."""
+    from scanimate.data.dataset import select_frames
     from scanimate.errors import InputError
 
-    ds = SubjectDataset(subject_dir)
     if choice == "all":
         names = [s for s in ("train", "interp", "extrap") if ds.splits.get(s)]
     elif choice == "both":
@@ -52,7 +52,7 @@ def _frame_ids(subject_dir: Path, choice: str, max_frames: int | None) -> list[s
         names = [choice] if ds.splits.get(choice) else []
     ids = [fid for name in names for fid in select_frames(ds.splits[name], max_frames)]
     if not ids:
-        raise InputError(f"subject has no frames in split {choice!r} to refit", subject_dir)
+        raise InputError(f"subject has no frames in split {choice!r} to refit", ds.root)
     return ids
 
 
@@ -84,8 +84,8 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     avatar = Avatar(args.run, resolve_device(args.device), subject_dir=args.data)
     subject_dir = Path(args.data) if args.data else avatar.subject.root
-    ids = _frame_ids(subject_dir, args.split, args.frames)
     ds = SubjectDataset(subject_dir)
+    ids = _frame_ids(ds, args.split, args.frames)
     refitter = Refitter(avatar, config)
     bar = None
     if not args.quiet:
