@@ -145,10 +145,7 @@ def downstream(work: Path, log, retrain: bool = False) -> dict:
                       str(subject), "--frames", "4", "--force", "--quiet"])
             _cli(["eval", str(run_dir), "--data", str(subject), "--split", "both", "--json",
                   str(metrics), "--frames", "4", "--res", "128"])
-        splits = json.loads(metrics.read_text())
-        splits = splits.get("splits", splits)
-        out[name] = {s: round(float(splits[s]["methods"]["ours"]["s2m_mm"]), 3)
-                     for s in ("interp", "extrap") if s in splits}
+        out[name] = ours_s2m(metrics)
     if retrain:
         out["retrained_refit"] = retrained(work, fitted, log)
     for name in ("fitted", "fitted_refit", "retrained_refit", "true_refit"):
@@ -176,6 +173,11 @@ def retrained(work: Path, fitted: Path, log) -> dict:
               "--force", "--quiet"])
         _cli(["eval", str(run), "--data", str(held), "--split", "both", "--json",
               str(metrics), "--frames", "4", "--res", "128"])
+    return ours_s2m(metrics)
+
+
+def ours_s2m(metrics: Path) -> dict:
+    """"ours" D_s2m (mm) per split of a ``scanimate eval --json`` file."""
     splits = json.loads(metrics.read_text())
     splits = splits.get("splits", splits)
     return {s: round(float(splits[s]["methods"]["ours"]["s2m_mm"]), 3)
