@@ -64,7 +64,7 @@ def synthetic(work: Path, name: str) -> Path:
 
 def variant_scans(work: Path, row: str, source: Path) -> tuple[Path, tuple[float, np.ndarray]]:
     """The folder of scans a row fits and how its files relate to the synthetic world."""
-    from scanimate.data.meshio import read_mesh, write_mesh
+    from scanimate.data.meshio import read_mesh, scan_stem, write_mesh
     from scanimate.data.units import rotation_to_y_up
 
     if row in SYNTH:
@@ -72,7 +72,7 @@ def variant_scans(work: Path, row: str, source: Path) -> tuple[Path, tuple[float
     folder = work / "scans" / row
     a = rotation_to_y_up("z").T if row == "mm_zup" else np.eye(3)
     s = 1000.0 if row == "mm_zup" else 1.0
-    scans = sorted((source / "frames").glob("*.ply"))
+    scans = sorted(p for p in (source / "frames").iterdir() if scan_stem(p) is not None)
     if not folder.is_dir() or len(list(folder.glob("*.ply"))) != len(scans):
         if folder.exists():
             shutil.rmtree(folder)
@@ -82,7 +82,7 @@ def variant_scans(work: Path, row: str, source: Path) -> tuple[Path, tuple[float
         for k in order:
             mesh = read_mesh(scans[k])
             mesh.vertices = s * mesh.vertices @ a.T
-            write_mesh(folder / scans[k].name, mesh)
+            write_mesh(folder / f"{scan_stem(scans[k])}.ply", mesh)  # as a scanner would
     return folder, (s, a)
 
 

@@ -36,7 +36,8 @@ def test_demo_fit_step(tiny_subject, tmp_path):
     assert {k: sorted(v) for k, v in meta["split"].items()} == {
         k: sorted(v) for k, v in truth["split"].items()}
     assert sorted(p.stem for p in (fitted / "gt").glob("*.npz")) == sorted(
-        [p.stem for p in (tiny_subject / "frames").glob("*.ply")] + ["topology"])
+        [p.name.removesuffix(".mesh.npz") for p in (tiny_subject / "frames").glob("*.mesh.npz")]
+        + ["topology"])
     assert read_mesh(next((fitted / "gt").glob("walk_*.npz"))).n_faces > 1000
     fit = json.loads((tmp_path / "fit.json").read_text())
     assert fit["frames"] == 13 and fit["rejected"] == []

@@ -72,6 +72,28 @@ def test_plain_cape_folder(tmp_path):
     assert SubjectDataset(root, body_model="smpl").meta["body_model"] == "smpl"
 
 
+def test_compact_scans_pair_with_their_fits(make_subject):
+    """frames/<id>.mesh.npz (what synth and fit write) is a scan; <id>.npz stays its fit, and
+    a frame with both a PLY and a compact scan is refused."""
+    from scanimate.data.dataset import frame_paths
+
+    root = make_subject(n_frames=3)
+    scans = {frame.id: frame.scan for frame in SubjectDataset(root)}
+    plain = scans["walk_0001"]
+    for fid, scan in scans.items():
+        write_mesh(frame_paths(root, fid)[0], scan)
+        (root / "frames" / f"{fid}.ply").unlink()
+    ds = SubjectDataset(root)
+    assert ds.ids == ["walk_0000", "walk_0001", "walk_0002"]
+    assert ds[1].scan.n_faces == plain.n_faces
+    np.testing.assert_allclose(ds[1].scan.vertices, plain.vertices, atol=1e-6)
+    assert frame_paths(root, "walk_0001") == (root / "frames" / "walk_0001.mesh.npz",
+                                              root / "frames" / "walk_0001.npz")
+    write_mesh(root / "frames" / "walk_0001.ply", plain)
+    with pytest.raises(InputError, match="two scans for frame 'walk_0001'"):
+        SubjectDataset(root)
+
+
 def test_pickle_needs_opt_in(make_subject):
     root = make_subject(n_frames=2, with_json=False)
     npz = root / "frames" / "walk_0000.npz"

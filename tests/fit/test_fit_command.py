@@ -223,7 +223,7 @@ def test_textured_obj_colours_or_a_warning(tmp_path, capsys, small_body, with_im
         code, err = _run([str(scans), "--out", str(tmp_path / "o")], capsys)
     assert code == 0, err
     said = " ".join(str(w.message) for w in caught)
-    written = read_mesh(tmp_path / "o" / "frames" / "walk_0000.ply")
+    written = read_mesh(tmp_path / "o" / "frames" / "walk_0000.mesh.npz")
     if with_image:
         assert written.colors is not None
         assert np.allclose(written.colors.mean(0), np.array([20, 200, 40]) / 255, atol=0.02)

@@ -12,6 +12,7 @@ from scanimate.mesh.topology import (
     face_components,
     face_edges,
     remove_small_components,
+    sort_faces,
     unique_edges,
     unique_edges_torch,
 )
@@ -75,3 +76,22 @@ def test_nonmanifold_fin():
     assert sum(c > 2 for c in naive_edge_counts(fin).values()) == 1
     assert drop_nonmanifold_faces(fin).shape == (0, 3)  # every face on the fin edge goes
     assert drop_nonmanifold_faces(square).tolist() == square.tolist()
+
+
+@pytest.mark.parametrize("name", SHAPES)
+def test_sort_faces_keeps_every_oriented_triangle(name):
+    v, f = SHAPES[name]
+    rng = np.random.default_rng(3)
+    shuffled = np.roll(f[rng.permutation(len(f))], 1, axis=1)  # new order, corners rotated
+    out = sort_faces(shuffled)
+    assert out.shape == f.shape
+    assert (out[:, 0] == out.min(axis=1)).all()  # smallest index first
+    assert (np.diff(out[:, 0]) >= 0).all()  # in order of it
+
+    def oriented(faces):  # each triangle as its cyclic rotation starting at its minimum
+        start = np.argmin(faces, axis=1)
+        rot = np.take_along_axis(faces, (start[:, None] + np.arange(3)) % 3, axis=1)
+        return sorted(map(tuple, rot))
+
+    assert oriented(out) == oriented(f)  # the same triangles, each facing the same way
+    assert np.array_equal(sort_faces(out), out)

@@ -98,7 +98,7 @@ def test_skirt_subject_builds(small_body, tmp_path):
     assert (left > 0.1).all() and (right > 0.1).all()  # the front/back hem blends both legs
     out = synthesize_subject(tmp_path / "skirt", preset="tiny", garments="tshirt,skirt",
                              motions="kick:1", extrap_motions="")
-    scan = read_mesh(out / "frames" / "kick_0000.ply")
+    scan = read_mesh(out / "frames" / "kick_0000.mesh.npz")
     assert scan.n_faces > 1000
     meta = json.loads((out / "subject.json").read_text())
     assert meta["garments"] == ["tshirt", "skirt"]

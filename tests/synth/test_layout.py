@@ -41,13 +41,13 @@ def test_layout_complete(tiny_subject):
     assert rest.n_vertices == canonical.n_vertices and canonical.colors is not None
     assert read_mesh(tiny_subject / "minimal_body.ply").n_vertices == 1229
     for frame_id in ids:
-        scan = read_mesh(tiny_subject / "frames" / f"{frame_id}.ply")
+        scan = read_mesh(tiny_subject / "frames" / f"{frame_id}.mesh.npz")
         assert scan.colors is not None and scan.n_faces > 1000
         gt = read_mesh(tiny_subject / "gt" / f"{frame_id}.npz")
         assert np.array_equal(gt.faces, canonical.faces)
         assert np.abs(gt.colors - canonical.colors).max() <= 0.5 / 255 + 1e-7
         with np.load(tiny_subject / "gt" / f"{frame_id}.npz") as stored:  # faces shared
-            assert sorted(stored.files) == ["topology", "vertices"]
+            assert sorted(stored.files) == ["topology", "vertex_bytes"]
         with np.load(tiny_subject / "frames" / f"{frame_id}.npz") as fit:
             assert fit["pose"].shape == (72,) and fit["transl"].shape == (3,)
             assert np.allclose(fit["betas"], meta["betas"])
@@ -89,7 +89,7 @@ def test_millimetres_and_pose_noise(tiny_subject, tmp_path):
     mm = synthesize_subject(tmp_path / "mm", preset="tiny", seed=0, motions="walk:5",
                             extrap_motions="", units="mm", pose_noise=0.05)
     assert json.loads((mm / "subject.json").read_text())["units"] == "mm"
-    for rel in ("frames/walk_0000.ply", "gt/walk_0000.npz", "gt/canonical.ply",
+    for rel in ("frames/walk_0000.mesh.npz", "gt/walk_0000.npz", "gt/canonical.ply",
                 "minimal_body.ply"):
         metres = read_mesh(tiny_subject / rel)
         millis = read_mesh(mm / rel)

@@ -11,8 +11,8 @@ from scanimate.synth.scanner import ScannerConfig, cancel_duplicates, cluster
 
 
 def test_scans_have_holes_and_new_topology(tiny_subject):
-    a = read_mesh(tiny_subject / "frames" / "walk_0000.ply")
-    b = read_mesh(tiny_subject / "frames" / "walk_0001.ply")
+    a = read_mesh(tiny_subject / "frames" / "walk_0000.mesh.npz")
+    b = read_mesh(tiny_subject / "frames" / "walk_0001.mesh.npz")
     for scan in (a, b):
         assert len(boundary_edges(scan.faces)) > 0
         assert boundary_loop_count(scan.faces) >= 3  # soles, crotch, ...
@@ -32,7 +32,7 @@ def _sole_area(mesh, floor: float) -> float:
 
 def test_soles_are_holes(tiny_subject):
     for frame in ("arms_0000", "walk_0001"):
-        scan = read_mesh(tiny_subject / "frames" / f"{frame}.ply")
+        scan = read_mesh(tiny_subject / "frames" / f"{frame}.mesh.npz")
         gt = read_mesh(tiny_subject / "gt" / f"{frame}.npz")
         floor = gt.vertices[:, 1].min()
         assert _sole_area(gt, floor) > 0.005
@@ -41,7 +41,7 @@ def test_soles_are_holes(tiny_subject):
 
 def test_scan_within_noise_of_gt(tiny_subject):
     for frame in ("walk_0002", "arms_0001", "kick_0001"):
-        scan = read_mesh(tiny_subject / "frames" / f"{frame}.ply")
+        scan = read_mesh(tiny_subject / "frames" / f"{frame}.mesh.npz")
         gt = read_mesh(tiny_subject / "gt" / f"{frame}.npz")
         sq, _, _ = igl.point_mesh_squared_distance(scan.vertices, gt.vertices, gt.faces)
         dist = np.sqrt(sq)

@@ -139,7 +139,7 @@ def test_train_cli_writes_run_dir_and_refuses_overwrite(body_subject, tmp_path, 
             "skinning.body_points=300"]
     assert main(args) == 0
     assert (run / "config.yaml").is_file() and (run / "checkpoints" / "skinning.pt").is_file()
-    canon = sorted((run / "canonical").glob("*.ply"))
+    canon = sorted((run / "canonical").glob("*.mesh.npz"))
     assert len(canon) == 6 and len(list((run / "canonical").glob("*.keep.npz"))) == 6
     capsys.readouterr()
     assert main(args) == 2  # exists, no --resume/--force

@@ -4,7 +4,8 @@ Layout (CAPE-like, as written by ``scanimate synth``)::
 
     <subject>/subject.json        name, body_model, betas, units, fps, split {train, interp, extrap}
     <subject>/minimal_body.ply    rest-pose unclothed body of this subject (optional)
-    <subject>/frames/<id>.ply     raw scan in world space (or .obj, .glb, .gltf, .stl), colours
+    <subject>/frames/<id>.ply     raw scan in world space (or .obj, .glb, .gltf, .stl, or the
+                                  compact <id>.mesh.npz that synth and fit write), colours
     <subject>/frames/<id>.npz     pose (72,) axis-angle, transl (3,) metres, betas (K,)
     <subject>/gt/<id>.ply         clean posed clothed mesh (optional)
     <subject>/gt/canonical.ply    clean canonical clothed mesh, gt/weights.npy (V, 24) (optional)
@@ -37,7 +38,14 @@ from typing import Any
 
 import numpy as np
 
-from scanimate.data.meshio import ARRAYS_SUFFIX, MESH_SUFFIXES, READ_SUFFIXES, Mesh, read_mesh
+from scanimate.data.meshio import (
+    ARRAYS_SUFFIX,
+    MESH_SUFFIXES,
+    SCAN_ARRAYS_SUFFIX,
+    Mesh,
+    read_mesh,
+    scan_stem,
+)
 from scanimate.data.units import UNITS, detect_units, detect_up_axis, up_axis_is_clear
 from scanimate.errors import InputError
 from scanimate.utils.io import atomic_save_npz
@@ -46,7 +54,6 @@ SPLITS = ("train", "interp", "extrap")
 # Keep in sync with scanimate.body.loaders.BODY_NAMES (not imported: that pulls in torch).
 BODY_MODELS = ("anny24", "anny24-small", "smpl")
 POSE_SUFFIXES = (".npz", ".pkl")
-SCAN_SUFFIXES = READ_SUFFIXES  # frames/; the minimal body stays .ply / .obj
 GT_SUFFIXES = (ARRAYS_SUFFIX, *MESH_SUFFIXES)  # gt/<id>: compressed arrays, or .ply / .obj
 MM_DIAGONAL = 20.0  # a bounding-box diagonal above this many "metres" is a person in mm
 UNIT_NAMES = {"m": "metres", "cm": "centimetres", "mm": "millimetres"}
@@ -188,6 +195,14 @@ def read_fit(path: str | Path, allow_pickle: bool = False,
     return pose.reshape(NUM_POSE), transl.reshape(3), betas.reshape(-1)
 
 
+def frame_paths(root: str | Path, frame_id: str) -> tuple[Path, Path]:
+    """Where a writer of subjects (``synth``, ``fit``) puts frame ``frame_id``'s scan and body
+    fit: ``frames/<id>.mesh.npz`` (the compact mesh, :data:`SCAN_ARRAYS_SUFFIX`) and
+    ``frames/<id>.npz`` (:func:`write_fit`)."""
+    frames = Path(root) / "frames"
+    return frames / f"{frame_id}{SCAN_ARRAYS_SUFFIX}", frames / f"{frame_id}.npz"
+
+
 def write_fit(path: str | Path, pose: np.ndarray, transl: np.ndarray,
               betas: np.ndarray) -> None:
     """Write a body fit as :func:`read_fit` reads it: an ``.npz`` (atomically) with ``pose``
@@ -226,7 +241,8 @@ class SubjectDataset:
         self.frames_dir = frames_dir if frames_dir.is_dir() else self.root
         self._scans, self._poses = self._discover()
         if not self._scans:
-            msg = "no frames found (expected <id>.ply/.obj/.glb/.stl scans with <id>.npz fits)"
+            msg = ("no frames found (expected <id>.ply/.obj/.glb/.stl or <id>.mesh.npz scans "
+                   "with <id>.npz fits)")
             raise InputError(msg, self.frames_dir)
         self.all_ids = sorted(self._scans, key=lambda i: (*parse_frame_id(i), i))
         self.splits: dict[str, list[str]] = self._read_splits()
@@ -286,10 +302,10 @@ class SubjectDataset:
         scans, poses = {}, {}  # stem -> path
         skip = {"minimal_body", "subject"} if self.frames_dir == self.root else set()
         for path in sorted(self.frames_dir.iterdir()):
-            suffix, stem = path.suffix.lower(), path.stem
+            suffix, stem = path.suffix.lower(), scan_stem(path) or path.stem
             if stem.startswith(".") or stem in skip or not path.is_file():
                 continue
-            if suffix in SCAN_SUFFIXES:
+            if scan_stem(path) is not None:
                 if stem in scans:
                     raise InputError(f"two scans for frame {stem!r} ({scans[stem].name})", path)
                 scans[stem] = path

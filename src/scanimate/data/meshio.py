@@ -1,7 +1,8 @@
 """Triangle meshes on disk: PLY (ascii / binary) and OBJ, with optional vertex colours and normals.
 
 Reading also takes textured OBJ (MTL + image), GLB / glTF (vertex colours or a base-colour
-texture) and STL, as real scanners write them (see :func:`read_mesh`); writing is PLY / OBJ.
+texture) and STL, as real scanners write them (see :func:`read_mesh`); writing is PLY / OBJ, and
+both go for the project's own compact ``.npz`` (:data:`ARRAYS_SUFFIX`).
 Parsing goes through trimesh's format readers (never "processing": PLY / OBJ vertices are
 neither merged nor reordered), and every failure becomes a one-line :class:`InputError` naming
 the file; a problem the reader can get past (a missing texture image) is a one-line
@@ -29,18 +30,33 @@ MESH_SUFFIXES = (".ply", ".obj")
 READ_SUFFIXES = (".ply", ".obj", ".glb", ".gltf", ".stl")
 """Formats :func:`read_mesh` reads as scans."""
 ARRAYS_SUFFIX = ".npz"
-"""The project's compact mesh: ``vertices`` (V, 3) float32, ``faces`` (F, 3) int32 and,
-optionally, ``colors`` (V, 3) uint8 in one compressed ``.npz`` (the synthetic subjects' ground
-truth, ``gt/<id>.npz``). Meshes that share one topology (every frame of a subject's ground
-truth) may hold only ``vertices`` and ``topology``, the file name of a sibling ``.npz`` of this
-kind in the same folder whose faces and colours they take (:func:`referenced_files`).
-:func:`read_mesh` and :func:`write_mesh` take it; scan folders do not list it (a
-``frames/<id>.npz`` is a body fit)."""
+"""The project's compact mesh, one compressed ``.npz``: float32 positions, int32 faces and,
+optionally, uint8 colours, stored so that they compress well (see :func:`write_mesh`; the
+plain ``vertices`` (V, 3), ``faces`` (F, 3) and ``colors`` (V, 3) arrays of older files read
+too). The synthetic subjects' ground truth (``gt/<id>.npz``) and the scans that ``synth`` and
+``fit`` write (:data:`SCAN_ARRAYS_SUFFIX`) use it. Meshes that share one topology (every frame
+of a subject's ground truth) may hold only their vertices and ``topology``, the file name of a
+sibling ``.npz`` of this kind in the same folder whose faces and colours they take
+(:func:`referenced_files`). :func:`read_mesh` and :func:`write_mesh` take it."""
+SCAN_ARRAYS_SUFFIX = ".mesh.npz"
+"""The name ending of a compact mesh (:data:`ARRAYS_SUFFIX`) that scan folders list as a scan:
+``frames/<id>.mesh.npz`` (a plain ``frames/<id>.npz`` is the frame's body fit)."""
 _KINDS = {".ply": "PLY", ".obj": "OBJ", ".glb": "GLB", ".gltf": "glTF", ".stl": "STL"}
 
 
 class MeshWarning(UserWarning):
     """A mesh file read with something left out (e.g. its texture image is missing)."""
+
+
+def scan_stem(path: str | Path) -> str | None:
+    """The frame id that a scan folder gives ``path``: the stem of a file the reader takes as
+    a scan (:data:`READ_SUFFIXES`), the name less :data:`SCAN_ARRAYS_SUFFIX` for a compact
+    scan, None for any other file (a body fit's ``.npz`` included)."""
+    name = Path(path).name
+    if name.lower().endswith(SCAN_ARRAYS_SUFFIX):
+        return name[: -len(SCAN_ARRAYS_SUFFIX)] or None
+    suffix = Path(name).suffix.lower()
+    return Path(name).stem if suffix in READ_SUFFIXES else None
 
 # PLY scalar type -> bytes, for the header sanity check below.
 _PLY_SIZES = {
@@ -232,15 +248,80 @@ def read_mesh(path: str | Path) -> Mesh:
 
 
 def _load_arrays(path: Path) -> dict[str, np.ndarray]:
+    """The arrays of a compact mesh file, decoded to ``vertices`` (V, 3) float32, ``faces``
+    (F, 3) int64, ``colors`` (V, 3) uint8 and ``topology`` (a 0-d string), those it holds."""
     try:
         with np.load(path, allow_pickle=False) as data:
-            return {k: data[k] for k in ("vertices", "faces", "colors", "topology")
-                    if k in data.files}
+            raw = {k: data[k] for k in data.files if k in _ARRAY_KEYS}
     except FileNotFoundError as exc:
         raise InputError("mesh arrays file not found", path) from exc
     except Exception as exc:
         raise InputError(f"corrupt or unreadable mesh arrays ({type(exc).__name__})",
                          path) from exc
+    out = {k: raw[k] for k in ("vertices", "faces", "colors", "topology") if k in raw}
+    try:
+        if "vertex_bytes" in raw:
+            out["vertices"] = unpack_positions(raw["vertex_bytes"])
+        if "face_steps" in raw:
+            out["faces"] = unpack_faces(raw["face_steps"])
+        if "color_planes" in raw:
+            planes = raw["color_planes"]
+            if planes.dtype != np.uint8 or planes.ndim != 2 or planes.shape[0] != 3:
+                raise ValueError(f"color planes must be (3, V) uint8, got {planes.shape}")
+            out["colors"] = np.ascontiguousarray(planes.T)
+    except ValueError as exc:
+        raise InputError(f"malformed mesh arrays ({exc})", path) from exc
+    return out
+
+
+_ARRAY_KEYS = ("vertices", "faces", "colors", "topology", "vertex_bytes", "face_steps",
+               "color_planes")
+
+
+def pack_positions(vertices: np.ndarray) -> np.ndarray:
+    """(V, 3) positions -> (3, 4, V) uint8: the float32 bytes of x, y and z, each byte rank in
+    its own row ("byte shuffling"), which zlib compresses about a fifth better than the plain
+    floats. Exact for float32 (:func:`unpack_positions` inverts it)."""
+    planes = np.ascontiguousarray(np.asarray(vertices, dtype="<f4").reshape(-1, 3).T)
+    return np.ascontiguousarray(planes.view(np.uint8).reshape(3, -1, 4).transpose(0, 2, 1))
+
+
+def unpack_positions(packed: np.ndarray) -> np.ndarray:
+    """(3, 4, V) uint8 from :func:`pack_positions` -> (V, 3) float32.
+
+    Raises:
+        ValueError: not a (3, 4, V) uint8 array.
+    """
+    if packed.dtype != np.uint8 or packed.ndim != 3 or packed.shape[:2] != (3, 4):
+        raise ValueError(f"vertex bytes must be (3, 4, V) uint8, got {packed.shape}")
+    planes = np.ascontiguousarray(packed.transpose(0, 2, 1)).view("<f4")[..., 0]
+    return np.ascontiguousarray(planes.T, dtype=np.float32)
+
+
+def pack_faces(faces: np.ndarray) -> np.ndarray:
+    """(F, 3) vertex indices -> (3, F) int32 steps: each face's first index less the previous
+    face's first, and its second and third less its own first. Small numbers, which compress
+    well, when faces come in order of their first index
+    (:func:`scanimate.mesh.topology.sort_faces`); exact for any order (:func:`unpack_faces`
+    inverts it)."""
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    steps = np.empty((3, len(f)), dtype=np.int64)
+    steps[0] = np.diff(f[:, 0], prepend=0)
+    steps[1:] = (f[:, 1:] - f[:, :1]).T
+    return steps.astype(np.int32)
+
+
+def unpack_faces(steps: np.ndarray) -> np.ndarray:
+    """(3, F) int32 steps from :func:`pack_faces` -> (F, 3) int64 vertex indices.
+
+    Raises:
+        ValueError: not a (3, F) integer array.
+    """
+    if not np.issubdtype(steps.dtype, np.integer) or steps.ndim != 2 or steps.shape[0] != 3:
+        raise ValueError(f"face steps must be (3, F) integers, got {steps.shape}")
+    s = steps.astype(np.int64)
+    first = np.cumsum(s[0])
+    return np.stack([first, first + s[1], first + s[2]], axis=1)
 
 
 def _topology_path(path: Path, arrays: dict[str, np.ndarray]) -> Path | None:
@@ -769,8 +850,9 @@ def _merge_duplicates(mesh: Mesh) -> Mesh:
 def write_mesh(path: str | Path, mesh: Mesh, binary: bool = True,
                positions: str = "double", topology: str | None = None) -> None:
     """Write ``mesh`` to a ``.ply`` (binary little-endian by default, or ascii) or ``.obj``
-    file, or to the project's compact ``.npz`` (float32 positions, uint8 colours, no normals,
-    compressed: :data:`ARRAYS_SUFFIX`).
+    file, or to the project's compact ``.npz`` (:data:`ARRAYS_SUFFIX`: float32 positions as
+    :func:`pack_positions`, faces as :func:`pack_faces` in their given order, uint8 colours
+    one channel after the other, no normals, zlib-compressed; exact for float32 positions).
 
     Positions are written as doubles in PLY (exact round trip) unless ``positions="float"``
     (float32: half the bytes, rounding below a micrometre on a body), colours as uint8 RGB,
@@ -799,14 +881,14 @@ def write_mesh(path: str | Path, mesh: Mesh, binary: bool = True,
         with atomic_write(path, "w", newline="\n") as handle:
             _write_obj(handle, mesh)
     elif suffix == ARRAYS_SUFFIX:
-        arrays = {"vertices": mesh.vertices.astype(np.float32)}
+        arrays = {"vertex_bytes": pack_positions(mesh.vertices)}
         if topology is not None:
             _topology_path(path, {"topology": np.array(topology)})  # a plain sibling name
             arrays["topology"] = np.array(topology)
         else:
-            arrays["faces"] = mesh.faces.astype(np.int32)
+            arrays["face_steps"] = pack_faces(mesh.faces)
             if mesh.colors is not None:
-                arrays["colors"] = _colors_to_uint8(mesh.colors)
+                arrays["color_planes"] = np.ascontiguousarray(_colors_to_uint8(mesh.colors).T)
         atomic_save_npz(path, arrays)
     else:
         raise InputError(f"cannot write mesh format {suffix or '(none)'!r}; use .ply, .obj or "

@@ -51,7 +51,7 @@ def fit_figures(body: BodyModel, fitted: Path, synthetic: Path,
     scale, rot = _world(fitted)
     s, a = file_transform
     if ids is None:
-        ids = sorted(p.stem for p in (fitted / "frames").glob("*.npz"))
+        ids = sorted(SubjectDataset(fitted).all_ids)
     if not ids:
         raise InputError("no fitted frames", fitted)
     fits = [np.load(fitted / "frames" / f"{fid}.npz") for fid in ids]
@@ -82,8 +82,8 @@ def attach_ground_truth(synthetic: Path, fitted: Path) -> int:
     count = 0
     copied: set[Path] = set()
     truth = SubjectDataset(synthetic)
-    for npz in sorted((fitted / "frames").glob("*.npz")):
-        src = truth.gt_path(npz.stem)
+    for fid in SubjectDataset(fitted).all_ids:
+        src = truth.gt_path(fid)
         if src is not None:
             for path in (src, *referenced_files(src)):  # a shared topology too, once
                 if path not in copied:

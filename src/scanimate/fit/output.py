@@ -4,7 +4,8 @@
 
     <subject>/subject.json        body_model, betas, units "m", fps, split, fit (world, source)
     <subject>/minimal_body.ply    the fitted shape at rest (metres, y up)
-    <subject>/frames/<id>.ply     each accepted scan in metres, y up, vertex colours
+    <subject>/frames/<id>.mesh.npz  each accepted scan in metres, y up, vertex colours, as
+                                    compact arrays (float32, faces sorted)
     <subject>/frames/<id>.npz     its fit: pose (72,) radians, transl (3,) metres, betas (K,)
     <subject>/fit_report.json     per-frame residuals, rejected frames, timings
     <subject>/fit_report.html     the same with pictures of the fit over the scan
@@ -24,10 +25,11 @@ import torch
 
 from scanimate import __version__
 from scanimate.body.model import BodyModel
-from scanimate.data.dataset import write_fit
+from scanimate.data.dataset import frame_paths, write_fit
 from scanimate.data.meshio import Mesh, write_mesh
 from scanimate.errors import InputError
 from scanimate.fit.fitter import FitResult
+from scanimate.mesh.topology import sort_faces
 from scanimate.utils.io import (
     atomic_write_json,
     check_output_dir,
@@ -77,9 +79,10 @@ def write_subject(out: Path, result: FitResult, body: BodyModel, split: dict[str
         (tmp / "frames").mkdir()
         for fit in result.fits:
             frame = result.frames[fit.file.id]
-            write_mesh(tmp / "frames" / f"{fit.file.id}.ply", frame.mesh, positions="float")
-            write_fit(tmp / "frames" / f"{fit.file.id}.npz", fit.pose, fit.transl,
-                      result.betas)
+            scan_file, fit_file = frame_paths(tmp, fit.file.id)
+            mesh = frame.mesh
+            write_mesh(scan_file, Mesh(mesh.vertices, sort_faces(mesh.faces), mesh.colors))
+            write_fit(fit_file, fit.pose, fit.transl, result.betas)
         with torch.no_grad():
             rest = body.shape(torch.as_tensor(result.betas, dtype=torch.float64),
                               torch.float64)[0][0].numpy()

@@ -1,7 +1,8 @@
 """A folder of raw scans as the fitter reads it: naming, order, units, up axis, simplification.
 
 * Every file with a mesh suffix the reader knows (PLY, OBJ with or without MTL/texture,
-  GLB/glTF, STL) is a scan; its file-name stem is its frame id.
+  GLB/glTF, STL, and the project's compact ``<id>.mesh.npz``) is a scan; its file-name stem
+  (the name less ``.mesh.npz``) is its frame id.
 * Order: natural (``scan_2`` before ``scan_10``). A stem ending in ``_NNNN`` (or ``.NNNN``)
   belongs to the sequence named by what comes before; other stems form one sequence, ``scans``.
 * Units and the up axis are detected once, from the first scan (a person 1.0-2.2 m tall; the
@@ -20,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from scanimate.data.dataset import parse_frame_id
-from scanimate.data.meshio import READ_SUFFIXES, Mesh, read_mesh
+from scanimate.data.meshio import READ_SUFFIXES, SCAN_ARRAYS_SUFFIX, Mesh, read_mesh, scan_stem
 from scanimate.data.units import UNITS, detect_units, detect_up_axis, rotation_to_y_up
 from scanimate.errors import InputError
 from scanimate.mesh.normals import vertex_normals
@@ -58,18 +59,19 @@ def find_scans(folder: Path) -> list[ScanFile]:
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError("not a directory", folder)
-    paths = [p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in READ_SUFFIXES]
+    paths = [p for p in folder.iterdir() if p.is_file() and scan_stem(p) is not None]
     if not paths and (folder / "frames").is_dir():
         folder = folder / "frames"
-        paths = [p for p in folder.iterdir()
-                 if p.is_file() and p.suffix.lower() in READ_SUFFIXES]
+        paths = [p for p in folder.iterdir() if p.is_file() and scan_stem(p) is not None]
     if not paths:
-        raise InputError(f"no scans found (looked for {', '.join(READ_SUFFIXES)})", folder)
+        looked = ", ".join((*READ_SUFFIXES, SCAN_ARRAYS_SUFFIX))
+        raise InputError(f"no scans found (looked for {looked})", folder)
     stems: dict[str, Path] = {}
-    for p in paths:
-        if p.stem in stems:
-            raise InputError(f"two scans named {p.stem!r} ({stems[p.stem].name}, {p.name})", p)
-        stems[p.stem] = p
+    for p in sorted(paths):
+        stem = scan_stem(p)
+        if stem in stems:
+            raise InputError(f"two scans named {stem!r} ({stems[stem].name}, {p.name})", p)
+        stems[stem] = p
     out = []
     for stem, path in stems.items():
         seq, index = parse_frame_id(stem)

@@ -139,3 +139,13 @@ def drop_nonmanifold_faces(faces: np.ndarray, rounds: int = 2) -> np.ndarray:
             break
         faces = faces[~bad]
     return faces
+
+
+def sort_faces(faces: np.ndarray) -> np.ndarray:
+    """The same (F, 3) triangles in a canonical order: each rotated so that its smallest index
+    comes first (orientation kept), then sorted by their three indices. The surface is the
+    same; files of it compress much better (:func:`scanimate.data.meshio.pack_faces`)."""
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    start = np.argmin(f, axis=1)
+    rotated = np.take_along_axis(f, (start[:, None] + np.arange(3)) % 3, axis=1)
+    return rotated[np.lexsort((rotated[:, 2], rotated[:, 1], rotated[:, 0]))]

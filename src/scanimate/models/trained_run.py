@@ -9,7 +9,8 @@ Layout::
     RUN/canonical.json             canonical pose (72,) and canonical box (2, 3), metres
     RUN/checkpoints/skinning.pt    g^c, g^s and the latents, stage progress (resumable)
     RUN/checkpoints/geometry.pt    f (stage 3);  RUN/checkpoints/texture.pt  f^c (stage 4)
-    RUN/canonical/<id>.ply         canonicalised scans (all triangles, colours kept)
+    RUN/canonical/<id>.mesh.npz    canonicalised scans (all triangles, colours kept; compact
+                                   arrays, scanimate.data.meshio.ARRAYS_SUFFIX)
     RUN/canonical/<id>.keep.npz    keep: (F,) bool, triangles kept by the distortion filter
     RUN/<stage>.json               losses and timings of each stage
     RUN/logs/                      TensorBoard event files
@@ -29,6 +30,7 @@ import numpy as np
 import torch
 
 from scanimate.config import STAGES, RunConfig, from_yaml, to_yaml
+from scanimate.data.meshio import SCAN_ARRAYS_SUFFIX
 from scanimate.data.subject import Subject
 from scanimate.errors import InputError
 from scanimate.models.canonical import CanonicalSpace, canonical_pose, legs_bridged
@@ -111,9 +113,14 @@ class TrainedRun:
         return self.root / f"{stage}.json"
 
     def canonical_scan_paths(self, frame_id: str) -> tuple[Path, Path]:
-        """(mesh .ply, keep mask .keep.npz) of one canonicalised scan."""
-        return (self.canonical_dir / f"{frame_id}.ply",
-                self.canonical_dir / f"{frame_id}.keep.npz")
+        """(mesh, keep mask ``.keep.npz``) of one canonicalised scan. The mesh is compact
+        arrays, ``<id>.mesh.npz``; a run written before they were keeps ``<id>.ply``, which
+        is returned while it is the only one there."""
+        mesh = self.canonical_dir / f"{frame_id}{SCAN_ARRAYS_SUFFIX}"
+        legacy = self.canonical_dir / f"{frame_id}.ply"
+        if not mesh.is_file() and legacy.is_file():
+            mesh = legacy
+        return mesh, self.canonical_dir / f"{frame_id}.keep.npz"
 
     def stage_complete(self, stage: str) -> bool:
         path = self.checkpoint_path(stage)

@@ -16,7 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+from scanimate.data.dataset import frame_paths
 from scanimate.mesh.boundary import boundary_loop_count
+from scanimate.mesh.topology import sort_faces
 from scanimate.synth import layout as L
 from scanimate.synth.deform import DeformModel, posed_surface
 from scanimate.synth.scanner import ScannerConfig, scan
@@ -70,14 +72,14 @@ def render_frame(ctx: FrameContext, job: FrameJob) -> dict:
     rng = frame_rng(job.seed, job.seq, job.index, 0)
     verts, faces, cols = scan(gt, ctx.faces, ctx.colors, ctx.dense_faces, ctx.dense_matrix,
                               ctx.scanner, rng)
-    # float32 positions: every frame's scan and clean mesh, most of a subject's bytes; the
-    # clean mesh as compressed vertices, its faces and colours shared (meshio.ARRAYS_SUFFIX)
+    # every frame's scan and clean mesh are most of a subject's bytes: both as compact arrays
+    # (meshio.ARRAYS_SUFFIX), the clean mesh's faces and colours shared, the scan's faces in
+    # sorted order (which packs them to a fraction)
     L.write_mesh_scaled(ctx.out_dir / "gt" / f"{job.id}.npz", gt, ctx.faces, ctx.colors,
                         ctx.scale, topology=L.GT_TOPOLOGY)
-    L.write_mesh_scaled(ctx.out_dir / "frames" / f"{job.id}.ply", verts, faces, cols, ctx.scale,
-                        positions="float")
-    L.write_fit(ctx.out_dir / "frames" / f"{job.id}.npz", job.fit_pose, job.transl, ctx.betas,
-                ctx.scale)
+    scan_file, fit_file = frame_paths(ctx.out_dir, job.id)
+    L.write_mesh_scaled(scan_file, verts, sort_faces(faces), cols, ctx.scale)
+    L.write_fit(fit_file, job.fit_pose, job.transl, ctx.betas, ctx.scale)
     return {"id": job.id, "vertices": len(verts), "faces": len(faces),
             "holes": boundary_loop_count(faces)}
 

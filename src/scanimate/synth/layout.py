@@ -3,7 +3,8 @@
 
     <subject>/subject.json            metadata (see :func:`subject_metadata`)
     <subject>/minimal_body.ply        rest-pose unclothed body of this shape
-    <subject>/frames/<id>.ply         raw scan, world space, vertex colours
+    <subject>/frames/<id>.mesh.npz    raw scan, world space, vertex colours, as compact arrays
+                                      (scanimate.data.meshio.ARRAYS_SUFFIX)
     <subject>/frames/<id>.npz         body fit: pose (72,), transl (3,), betas (10,)
     <subject>/gt/<id>.npz             clean posed clothed mesh, world space: its vertices as
                                       compressed arrays, faces and colours from topology.npz
@@ -34,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from scanimate.data.dataset import frame_paths
 from scanimate.data.dataset import write_fit as write_fit_file
 from scanimate.data.meshio import Mesh, read_mesh, write_mesh
 from scanimate.utils.io import atomic_write_bytes, check_output_dir
@@ -150,7 +152,7 @@ def write_preview(
                                 size, yaw))
             labels.append(f"GT canonical ({side})")
     for k, frame in enumerate(pick_frames(list(ids), count)):
-        mesh = read_mesh(out_dir / "frames" / f"{frame}.ply")
+        mesh = read_mesh(frame_paths(out_dir, frame)[0])
         yaw = 0.5 if k % 2 == 0 else np.pi + 0.5
         tiles.append(render(mesh.vertices, mesh.faces, mesh.colors, size, yaw))
         holes = boundary_loop_count(mesh.faces)

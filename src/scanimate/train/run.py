@@ -126,10 +126,14 @@ def write_canonical_scans(run: TrainedRun, model: SkinningModel, scans: list[Pos
     canon = canonicalize_all(model, [s.to(device) for s in scans], run.cfg.skinning)
     for c in canon:
         mesh_path, keep_path = run.canonical_scan_paths(c.id)
+        if mesh_path.suffix == ".ply":  # an older run's: replaced by the compact file
+            mesh_path.unlink()
+            mesh_path, keep_path = run.canonical_scan_paths(c.id)
         colors = None if c.colors is None else c.colors.cpu().numpy()
-        # the canonical vertices are float32 tensors: float32 positions lose nothing
+        # float32 tensors: the compact arrays' float32 positions lose nothing; the faces keep
+        # the scan's order, which the keep mask follows
         write_mesh(mesh_path, Mesh(c.vertices.cpu().numpy().astype(np.float64),
-                                   c.faces.cpu().numpy(), colors), positions="float")
+                                   c.faces.cpu().numpy(), colors))
         atomic_save_npz(keep_path, keep=c.keep.cpu().numpy())
     return canon
 
