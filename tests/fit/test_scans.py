@@ -71,3 +71,21 @@ def test_simplify_and_floor(small_body, tmp_path):
     assert floor is not None and abs(floor - mesh.vertices[:, 1].min()) < 0.02
     body_only = mesh.vertices[: small_body.num_vertices]
     assert find_floor(body_only, n[: small_body.num_vertices]) is None
+
+
+def test_the_fitting_points_do_not_depend_on_the_files_face_order(small_body, tmp_path):
+    from scanimate.data.meshio import read_mesh
+    from scanimate.fit.scans import ScanFile, prepare_frame
+
+    poses, transl = true_poses(1)
+    write_scans(tmp_path, small_body, poses, transl)
+    mesh = read_mesh(tmp_path / "walk_0000.ply")
+    world, _ = resolve_world(mesh)
+    rng = np.random.default_rng(2)
+    shuffled = Mesh(mesh.vertices, np.roll(mesh.faces[rng.permutation(mesh.n_faces)], 1, axis=1),
+                    mesh.colors)
+    file = ScanFile(tmp_path / "walk_0000.ply", "walk_0000", "walk", 0)
+    a, b = (prepare_frame(file, m, world, mesh.n_faces, mesh.n_faces // 3, 2000, 0)
+            for m in (mesh, shuffled))
+    assert np.array_equal(a.points, b.points) and np.array_equal(a.normals, b.normals)
+    assert np.array_equal(a.mesh.faces, b.mesh.faces)

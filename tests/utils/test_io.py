@@ -1,6 +1,10 @@
-"""scanimate.utils.io.replace_directory: a finished folder takes the place of another."""
+"""scanimate.utils.io: a finished folder takes the place of another (replace_directory), and
+arrays saved at a chosen zlib level read back (atomic_save_npz)."""
 
-from scanimate.utils.io import replace_directory
+import numpy as np
+import pytest
+
+from scanimate.utils.io import atomic_save_npz, replace_directory
 
 
 def test_replace_directory_new_and_existing(tmp_path):
@@ -16,3 +20,19 @@ def test_replace_directory_new_and_existing(tmp_path):
     replace_directory(second, out)
     assert sorted(p.name for p in out.iterdir()) == ["b.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # nothing left aside
+
+
+def test_save_npz_at_a_zlib_level_reads_back_and_trades_size_for_time(tmp_path):
+    rng = np.random.default_rng(0)
+    arrays = {"steps": rng.integers(0, 4, 200_000).astype(np.int32),
+              "label": np.array("frame"), "empty": np.zeros((0, 3))}
+    for level in (1, 9):
+        atomic_save_npz(tmp_path / f"l{level}.npz", arrays, level=level)
+        with np.load(tmp_path / f"l{level}.npz") as back:
+            assert sorted(back.files) == sorted(arrays)
+            for key, value in arrays.items():
+                assert back[key].dtype == value.dtype and np.array_equal(back[key], value)
+    assert (tmp_path / "l9.npz").stat().st_size < (tmp_path / "l1.npz").stat().st_size
+    with pytest.raises(ValueError, match="1 to 9"):
+        atomic_save_npz(tmp_path / "bad.npz", arrays, level=0)
+    assert not (tmp_path / "bad.npz").exists()

@@ -38,6 +38,9 @@ too). The synthetic subjects' ground truth (``gt/<id>.npz``) and the scans that 
 of a subject's ground truth) may hold only their vertices and ``topology``, the file name of a
 sibling ``.npz`` of this kind in the same folder whose faces and colours they take
 (:func:`referenced_files`). :func:`read_mesh` and :func:`write_mesh` take it."""
+ARRAYS_ZLIB_LEVEL = 4
+"""zlib level of the compact mesh: close to numpy's default level in size and much faster to
+write (``scripts/bench_mesh_arrays.py`` measures both)."""
 SCAN_ARRAYS_SUFFIX = ".mesh.npz"
 """The name ending of a compact mesh (:data:`ARRAYS_SUFFIX`) that scan folders list as a scan:
 ``frames/<id>.mesh.npz`` (a plain ``frames/<id>.npz`` is the frame's body fit)."""
@@ -848,7 +851,8 @@ def _merge_duplicates(mesh: Mesh) -> Mesh:
 
 
 def write_mesh(path: str | Path, mesh: Mesh, binary: bool = True,
-               positions: str = "double", topology: str | None = None) -> None:
+               positions: str = "double", topology: str | None = None,
+               level: int | None = ARRAYS_ZLIB_LEVEL) -> None:
     """Write ``mesh`` to a ``.ply`` (binary little-endian by default, or ascii) or ``.obj``
     file, or to the project's compact ``.npz`` (:data:`ARRAYS_SUFFIX`: float32 positions as
     :func:`pack_positions`, faces as :func:`pack_faces` in their given order, uint8 colours
@@ -866,6 +870,7 @@ def write_mesh(path: str | Path, mesh: Mesh, binary: bool = True,
         topology: ``.npz`` only: the file name of a sibling ``.npz`` holding this mesh's faces
             and colours (a mesh of the same topology, written before); only the vertices are
             written here. The caller vouches that the topology matches.
+        level: ``.npz`` only: the zlib level, 1 to 9, or None for numpy's default.
 
     Raises:
         InputError: unsupported suffix.
@@ -889,7 +894,7 @@ def write_mesh(path: str | Path, mesh: Mesh, binary: bool = True,
             arrays["face_steps"] = pack_faces(mesh.faces)
             if mesh.colors is not None:
                 arrays["color_planes"] = np.ascontiguousarray(_colors_to_uint8(mesh.colors).T)
-        atomic_save_npz(path, arrays)
+        atomic_save_npz(path, arrays, level=level)
     else:
         raise InputError(f"cannot write mesh format {suffix or '(none)'!r}; use .ply, .obj or "
                          f".npz", path)

@@ -26,6 +26,7 @@ from scanimate.data.units import UNITS, detect_units, detect_up_axis, rotation_t
 from scanimate.errors import InputError
 from scanimate.mesh.normals import vertex_normals
 from scanimate.mesh.sampling import sample_surface
+from scanimate.mesh.topology import sort_faces
 
 UP_CHOICES = ("auto", "y", "z", "-y", "-z")
 UNIT_CHOICES = ("auto", "m", "cm", "mm")
@@ -204,9 +205,11 @@ def find_floor(points: np.ndarray, normals: np.ndarray, slab: float = 0.015,
 
 def prepare_frame(file: ScanFile, mesh: Mesh, world: WorldFrame, max_faces: int,
                   fit_faces: int, n_points: int, seed: int) -> Frame:
-    """Convert a read scan to the fitting world and sample its fitting points."""
+    """Convert a read scan to the fitting world and sample its fitting points. The faces are
+    put in sorted order first, so that the simplification, the samples and the fit do not
+    depend on the order a tool wrote them in."""
     verts = world.apply(mesh.vertices)
-    scan = simplify(Mesh(verts, mesh.faces, mesh.colors), max_faces)
+    scan = simplify(Mesh(verts, sort_faces(mesh.faces), mesh.colors), max_faces)
     small = simplify(scan, fit_faces)
     pts, face = sample_surface(small.vertices, small.faces, n_points, seed)
     vn = vertex_normals(small.vertices, small.faces)

@@ -13,6 +13,7 @@ import json
 import os
 import shutil
 import tempfile
+import zipfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any
@@ -112,6 +113,7 @@ def atomic_save_npz(
     /,
     *,
     compressed: bool = True,
+    level: int | None = None,
     **named: Any,
 ) -> None:
     """Save arrays to an ``.npz`` archive at ``path`` atomically.
@@ -123,9 +125,20 @@ def atomic_save_npz(
         arrays: name -> array; merged with the keyword arrays ``named``.
         compressed: use :func:`numpy.savez_compressed` (default) instead of
             :func:`numpy.savez`.
+        level: a compressed archive's zlib level, 1 (fastest) to 9 (smallest); None is
+            numpy's own. The archive reads the same with :func:`numpy.load` either way.
     """
     data = dict(arrays or {})
     data.update(named)
+    if compressed and level is not None:
+        if not 1 <= level <= 9:
+            raise ValueError(f"zlib level must be 1 to 9, got {level}")
+        with atomic_write(path, "wb") as handle, zipfile.ZipFile(
+                handle, "w", zipfile.ZIP_DEFLATED, allowZip64=True, compresslevel=level) as zf:
+            for name, value in data.items():
+                with zf.open(f"{name}.npy", "w", force_zip64=True) as member:
+                    np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+        return
     save = np.savez_compressed if compressed else np.savez
     with atomic_write(path, "wb") as handle:
         save(handle, **data)
