@@ -2,6 +2,7 @@
 
     python scripts/bench_fit.py [--rows default,skirt,pose_noise,mm_zup,shuffled]
         [--work out/bench_fit] [--json out/bench_fit/fit.json] [--downstream [--retrain]]
+        [--seeds 1,2]
 
 Rows (each fits the scans only; the true fits in the subject are never read by the fitter):
 
@@ -22,8 +23,12 @@ fits, and scores both with ``scanimate eval`` (D_s2m, mm, interp and extrap), th
 also in its held-out frames' poses refined with it (``scanimate refit --frames 4``), and,
 as a control, the true-fit run in its true poses refined with it (a refit that only moved the
 avatar onto the scan, not the pose onto the truth, would lower this one too);
-``--retrain`` adds a second round (every frame refitted, trained again, refitted). Synthetic
-subjects and fits are cached under ``--work``. Prints a table and writes JSON.
+``--retrain`` adds a second round (every frame refitted, trained again, refitted).
+``--seeds 1,2`` fits the default row again with those solver seeds (``scanimate fit ...
+seed=N``: the per-iteration scan points and every scan's point pool drawn anew) and reports
+each figure's mean, minimum and maximum over the draws (``default_seeds``), which says how
+much of a difference between two single fits the draws alone explain. Synthetic subjects and
+fits are cached under ``--work``. Prints a table and writes JSON.
 """
 
 from __future__ import annotations
@@ -43,6 +48,8 @@ SYNTH = {"default": ["--preset", "default", "--seed", "0"],
          "skirt": ["--preset", "default", "--seed", "12", "--garments", "tshirt,skirt"],
          "pose_noise": ["--preset", "default", "--seed", "0", "--pose-noise", "0.05"]}
 SPLIT = ["--extrap", "twist,kick", "--every", "5"]
+DRAWN = ("mpjpe_mm", "rotation_deg", "rest_vertex_mm")
+"""The figures whose spread over solver seeds ``--seeds`` reports."""
 
 
 def _cli(args: list[str]) -> None:
@@ -86,16 +93,18 @@ def variant_scans(work: Path, row: str, source: Path) -> tuple[Path, tuple[float
     return folder, (s, a)
 
 
-def fit_row(work: Path, row: str, log) -> dict:
+def fit_row(work: Path, row: str, log, seed: int = 0) -> dict:
+    """The figures of one row, fitted with the solver's ``seed`` (0: the default)."""
     from scanimate.body import load_body_model
     from scanimate.eval.fit_truth import fit_figures
 
     source = synthetic(work, "default" if row in ("mm_zup", "shuffled") else row)
     scans, transform = variant_scans(work, row, source)
-    out = work / "fits" / row
+    out = work / "fits" / (row if seed == 0 else f"{row}-seed{seed}")
     if not (out / "fit_report.json").is_file():
-        log(f"fitting {row} ...")
-        _cli(["fit", str(scans), "--out", str(out), "--quiet", "--force", *SPLIT])
+        log(f"fitting {row}{f' (seed {seed})' if seed else ''} ...")
+        _cli(["fit", str(scans), "--out", str(out), "--quiet", "--force", *SPLIT,
+              *([f"seed={seed}"] if seed else [])])
     rep = json.loads((out / "fit_report.json").read_text())
     body = load_body_model(json.loads((source / "subject.json").read_text())["body_model"])
     fig = fit_figures(body, out, source, transform)
@@ -192,8 +201,20 @@ def main() -> int:
     parser.add_argument("--downstream", action="store_true")
     parser.add_argument("--retrain", action="store_true",
                         help="with --downstream: also refit every frame, train again and score")
+    parser.add_argument("--seeds", default="",
+                        help="also fit the default row with these solver seeds (comma-separated,"
+                             " e.g. 1,2): the spread of its figures over the draws")
     args = parser.parse_args()
     rows = [r.strip() for r in args.rows.split(",") if r.strip()]
+    try:
+        seeds = [int(x) for x in args.seeds.split(",") if x.strip()]
+    except ValueError:
+        print("bench_fit: error: --seeds must be comma-separated integers", file=sys.stderr)
+        return 2
+    if seeds and ("default" not in rows or 0 in seeds):
+        print("bench_fit: error: --seeds needs the default row and seeds other than 0",
+              file=sys.stderr)
+        return 2
     unknown = set(rows) - set(ROWS)
     if unknown:
         print(f"bench_fit: error: unknown rows {sorted(unknown)}; rows: {', '.join(ROWS)}",
@@ -207,6 +228,14 @@ def main() -> int:
             result["variant_spread_mm"] = round(max(
                 abs(v["mpjpe_mm"] - base) for k, v in result["rows"].items()
                 if k in ("mm_zup", "shuffled", "pose_noise", "default")), 3)
+        if seeds:
+            draws = [result["rows"]["default"]] + [fit_row(args.work, "default", log, k)
+                                                   for k in seeds]
+            result["default_seeds"] = {"seeds": [0, *seeds], **{
+                key: {"values": [d[key] for d in draws],
+                      "mean": round(float(np.mean([d[key] for d in draws])), 3),
+                      "min": min(d[key] for d in draws), "max": max(d[key] for d in draws)}
+                for key in DRAWN}}
         if args.downstream:
             result["downstream_d_s2m_mm"] = downstream(args.work, log, args.retrain)
         return result
@@ -219,6 +248,11 @@ def main() -> int:
                          f"({r['rotation_twist_deg']:.1f} / {r['rotation_swing_deg']:.1f}) | "
                          f"{r['rest_vertex_mm']:.1f} | {r['seconds_first_frame']:.1f} | "
                          f"{r['seconds_per_frame']:.2f} | {r['refitted']} | {r['rejected']} |")
+        if "default_seeds" in result:
+            d = result["default_seeds"]
+            lines.append(f"\ndefault row over solver seeds {d['seeds']} (mean, min-max): " +
+                         "; ".join(f"{key} {d[key]['mean']:.2f} ({d[key]['min']:.2f}-"
+                                   f"{d[key]['max']:.2f})" for key in DRAWN))
         if "variant_spread_mm" in result:
             lines.append(f"\ninput variants: MPJPE within {result['variant_spread_mm']:.2f} mm "
                          "of the default row")

@@ -103,6 +103,8 @@ def test_scan_stem_names_the_frame_of_a_scan_file(name, stem):
      "malformed"),
     ({"vertices": np.zeros((3, 3)), "faces": np.array([[0, 1, 2]]),
       "color_planes": np.zeros((3, 2), np.uint8)}, "malformed"),
+    ({"vertices": np.full((3, 3), "1"), "faces": np.array([[0, 1, 2]])}, "malformed"),
+    ({"vertices": np.zeros((3, 3)), "faces": np.array([[0.0, 1.0, 2.0]])}, "malformed"),
 ])
 def test_broken_arrays_are_one_line_errors(tmp_path, arrays, message):
     np.savez(tmp_path / "bad.npz", **arrays)
@@ -151,3 +153,28 @@ def test_broken_shared_topologies_are_one_line_errors(tmp_path, topology, shared
         np.savez(tmp_path / topology, **shared)
     with pytest.raises(InputError, match=message):
         read_mesh(tmp_path / "self.npz")
+
+
+_DTYPES = st.sampled_from(["u1", "i4", "i8", "f4", "f8", "?", "<U3"])
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.dictionaries(
+    st.sampled_from(["vertices", "faces", "colors", "topology", "vertex_bytes", "face_steps",
+                     "color_planes"]),
+    st.tuples(_DTYPES, st.lists(st.integers(0, 5), min_size=0, max_size=3)), max_size=4),
+    st.integers(0, 2**32 - 1))
+def test_any_arrays_read_as_a_mesh_or_fail_with_one_line(tmp_path_factory, spec, seed):
+    rng = np.random.default_rng(seed)
+    arrays = {}
+    for key, (dtype, shape) in spec.items():
+        values = rng.integers(-3, 9, size=tuple(shape))
+        arrays[key] = values.astype(str) if dtype == "<U3" else values.astype(dtype)
+    path = tmp_path_factory.mktemp("fuzz") / "m.npz"
+    np.savez(path, **arrays)
+    try:
+        mesh = read_mesh(path)
+    except InputError as exc:
+        assert "\n" not in str(exc) and "m.npz" in str(exc)
+    else:
+        assert mesh.vertices.shape[1] == 3 and mesh.faces.shape[1] == 3

@@ -1,8 +1,8 @@
 """Triangle meshes on disk: PLY (ascii / binary) and OBJ, with optional vertex colours and normals.
 
 Reading also takes textured OBJ (MTL + image), GLB / glTF (vertex colours or a base-colour
-texture) and STL, as real scanners write them (see :func:`read_mesh`); writing is PLY / OBJ, and
-both go for the project's own compact ``.npz`` (:data:`ARRAYS_SUFFIX`).
+texture) and STL, as real scanners write them (see :func:`read_mesh`); writing is PLY / OBJ.
+Both also take the project's own compact ``.npz`` (:data:`ARRAYS_SUFFIX`).
 Parsing goes through trimesh's format readers (never "processing": PLY / OBJ vertices are
 neither merged nor reordered), and every failure becomes a one-line :class:`InputError` naming
 the file; a problem the reader can get past (a missing texture image) is a one-line
@@ -283,8 +283,8 @@ _ARRAY_KEYS = ("vertices", "faces", "colors", "topology", "vertex_bytes", "face_
 
 def pack_positions(vertices: np.ndarray) -> np.ndarray:
     """(V, 3) positions -> (3, 4, V) uint8: the float32 bytes of x, y and z, each byte rank in
-    its own row ("byte shuffling"), which zlib compresses about a fifth better than the plain
-    floats. Exact for float32 (:func:`unpack_positions` inverts it)."""
+    its own row ("byte shuffling"), which zlib compresses better than the plain floats. Exact
+    for float32 (:func:`unpack_positions` inverts it)."""
     planes = np.ascontiguousarray(np.asarray(vertices, dtype="<f4").reshape(-1, 3).T)
     return np.ascontiguousarray(planes.view(np.uint8).reshape(3, -1, 4).transpose(0, 2, 1))
 
@@ -370,6 +370,8 @@ def _read_arrays(path: Path) -> Mesh:
     if "vertices" not in arrays or "faces" not in arrays:
         raise InputError("mesh arrays need 'vertices' and 'faces'", path)
     v, f = arrays["vertices"], arrays["faces"]
+    if v.dtype.kind not in "fiu" or f.dtype.kind not in "iu":
+        raise InputError(f"malformed mesh arrays: vertices {v.dtype}, faces {f.dtype}", path)
     if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or (
             f.size and (f.min() < 0 or f.max() >= len(v))):
         raise InputError(f"malformed mesh arrays: vertices {v.shape}, faces {f.shape}", path)

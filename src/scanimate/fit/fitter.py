@@ -133,6 +133,12 @@ def parse_landmarks(path: Path, world: WorldFrame, ids: list[str]) -> dict[str, 
     return out
 
 
+POOL_SEED_STRIDE = 1_000_003
+"""Frame k's point pool is drawn with seed ``k + POOL_SEED_STRIDE * SolverConfig.seed``: the
+solver's seed (``scanimate fit ... seed=N``) redraws every pool too, so that fits with other
+seeds show how much the figures owe to the draws (``scripts/bench_fit.py --seeds``)."""
+
+
 @dataclass
 class _ReadJob:
     """One scan to read and prepare (:func:`_read_frame`, possibly in a worker process)."""
@@ -145,6 +151,8 @@ class _ReadJob:
     max_faces: int
     fit_faces: int
     pool_points: int
+    seed: int
+    """Seed of the scan's point pool: the frame's index, moved on by the solver's seed."""
 
 
 def _read_frame(job: _ReadJob) -> tuple[Frame, str | None]:
@@ -162,7 +170,7 @@ def _read_frame(job: _ReadJob) -> tuple[Frame, str | None]:
             raise InputError(f"this scan looks like {unit} but {job.first_name} like "
                              f"{job.world.units}; pass --units to say which", job.file.path)
     frame = prepare_frame(job.file, mesh, job.world, job.max_faces, job.fit_faces,
-                          job.pool_points, seed=job.index)
+                          job.pool_points, seed=job.seed)
     return frame, check_person(frame)
 
 
@@ -186,7 +194,8 @@ def fit_scans(
     rejected: list[dict] = []
     warnings: list[str] = []
     jobs = [_ReadJob(k, f, world, options.units == "auto" and k > 0, files[0].path.name,
-                     options.max_faces, options.fit_faces, options.pool_points)
+                     options.max_faces, options.fit_faces, options.pool_points,
+                     k + POOL_SEED_STRIDE * options.solver.seed)
             for k, f in enumerate(files)]
     workers = options.workers or default_workers()
     prepared = map_in_workers(_read_frame, jobs, workers)

@@ -75,6 +75,8 @@ class SolverConfig:
     kept) when the share of its scan points the body does not explain exceeds the sequence's
     lowest share so far by this much."""
     seed: int = 0
+    """Seed of the scan points drawn each iteration, and of each scan's point pool
+    (:data:`scanimate.fit.fitter.POOL_SEED_STRIDE`)."""
 
 
 @dataclass
