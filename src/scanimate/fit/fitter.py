@@ -1,9 +1,10 @@
 """Fitting a folder of scans end to end (without writing anything): :func:`fit_scans`.
 
 Reads the scans (:mod:`scanimate.fit.scans`), rejects those that are not a standing person,
-fits the first frame of each sequence from the hypotheses and tracks the others
-(:class:`scanimate.fit.solver.Solver`), refines all frames together, and rejects frames whose
-residual stays over a threshold. Returns a :class:`FitResult`.
+takes the shape as the mean of the shapes fitted alone to the first frames of the first
+sequences (:func:`mean_shape`), fits the first frame of each sequence from the hypotheses and
+tracks the others (:class:`scanimate.fit.solver.Solver`), refines all frames together, and
+rejects frames whose residual stays over a threshold. Returns a :class:`FitResult`.
 """
 
 from __future__ import annotations
@@ -174,6 +175,25 @@ def _read_frame(job: _ReadJob) -> tuple[Frame, str | None]:
     return frame, check_person(frame)
 
 
+def mean_shape(solver: Solver, order: list[ScanFile], targets: dict[str, Target],
+               count: int) -> tuple[torch.Tensor, list[str]]:
+    """(1, K) betas: the mean of the shapes fitted alone (:meth:`Solver.initialise`, shape
+    free) to the first frame of each of the first ``count`` (>= 1) sequences of ``order``;
+    and those frames' ids. One frame's shape follows its own scan's clothing and point draws;
+    the mean of a few is steadier (``scripts/bench_fit.py --seeds`` measures both)."""
+    shapes, ids, seqs = [], [], set()
+    for f in order:
+        if f.seq in seqs:
+            continue
+        seqs.add(f.seq)
+        state, _ = solver.initialise(targets[f.id], None, fit_shape=True)
+        shapes.append(state.betas.detach())
+        ids.append(f.id)
+        if len(ids) >= max(count, 1):
+            break
+    return torch.stack(shapes).mean(0), ids
+
+
 def fit_scans(
     folder: Path, body: BodyModel, options: FitOptions, device: torch.device | None = None,
     landmarks: Path | None = None, prior: PosePrior | None = None,
@@ -217,24 +237,25 @@ def fit_scans(
     targets = {fid: Target(E.ScanTarget.build(fr.points, fr.normals), fr.floor, marks.get(fid))
                for fid, fr in frames.items()}
 
-    # tracking, sequence by sequence
+    # the shape: fitted alone to the first frame of each of the first sequences, then averaged
     t1 = time.perf_counter()
-    betas: torch.Tensor | None = None
+    order = [f for f in files if f.id in frames]
+    betas, shape_ids = mean_shape(solver, order, targets, options.solver.shape_sequences)
+    log.info("shape: the mean of %d frames' own (%s)", len(shape_ids), ", ".join(shape_ids))
+
+    # tracking, sequence by sequence
     states: dict[str, FitState] = {}
     fits: dict[str, FrameFit] = {}
     previous: FitState | None = None
     before: FitState | None = None
     previous_seq = None
     history: list[float] = []
-    order = [f for f in files if f.id in frames]
     for n, f in enumerate(order):
         ts = time.perf_counter()
         target = targets[f.id]
         reinit = False
         if previous is None or f.seq != previous_seq:
-            state, terms = solver.initialise(target, betas, fit_shape=betas is None)
-            if betas is None:
-                betas = state.betas.detach().clone()
+            state, terms = solver.initialise(target, betas, fit_shape=False)
             history, before = [], None
         else:
             state, terms = solver.track(previous, target, before)

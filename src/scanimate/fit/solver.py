@@ -41,6 +41,9 @@ class SolverConfig:
     track_iterations: int = 35
     recover_iterations: int = 25
     refine_iterations: int = 20
+    shape_sequences: int = 5
+    """The shape is the mean of the shapes fitted alone to the first frame of each of the first
+    this many sequences (1: the first frame's shape only)."""
     refine_shape: bool = False
     """Whether the joint refinement also moves the shape. Off: the shape of the first frame's
     fit is kept (refining it with every frame made it worse on the benchmark, see the notes:
