@@ -241,7 +241,8 @@ def fit_scans(
     t1 = time.perf_counter()
     order = [f for f in files if f.id in frames]
     betas, shape_ids = mean_shape(solver, order, targets, options.solver.shape_sequences)
-    log.info("shape: the mean of %d frames' own (%s)", len(shape_ids), ", ".join(shape_ids))
+    log.info("shape: the mean of the shapes fitted to %d frames alone (%s)", len(shape_ids),
+             ", ".join(shape_ids))
 
     # tracking, sequence by sequence
     states: dict[str, FitState] = {}
