@@ -45,9 +45,9 @@ class SolverConfig:
     """The shape is the mean of the shapes fitted alone to the first frame of each of the first
     this many sequences (1: the first frame's shape only)."""
     refine_shape: bool = False
-    """Whether the joint refinement also moves the shape. Off: the shape of the first frame's
-    fit is kept (refining it with every frame made it worse on the benchmark, see the notes:
-    poorly fitted frames pull it)."""
+    """Whether the joint refinement also moves the shape. Off: the shape found before tracking
+    (``shape_sequences``) is kept (refining it with every frame made it worse on the
+    benchmark, see the notes: poorly fitted frames pull it)."""
     lr: float = 0.02
     sigma_body: float = 0.03
     sigma_scan: float = 0.03
