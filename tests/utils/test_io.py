@@ -1,10 +1,10 @@
-"""scanimate.utils.io: a finished folder takes the place of another (replace_directory), and
-arrays saved at a chosen zlib level read back (atomic_save_npz)."""
+"""scanimate.utils.io: a finished folder takes the place of another (replace_directory,
+staged_directory), and arrays saved at a chosen zlib level read back (atomic_save_npz)."""
 
 import numpy as np
 import pytest
 
-from scanimate.utils.io import atomic_save_npz, replace_directory
+from scanimate.utils.io import atomic_save_npz, replace_directory, staged_directory
 
 
 def test_replace_directory_new_and_existing(tmp_path):
@@ -36,3 +36,17 @@ def test_save_npz_at_a_zlib_level_reads_back_and_trades_size_for_time(tmp_path):
     with pytest.raises(ValueError, match="1 to 9"):
         atomic_save_npz(tmp_path / "bad.npz", arrays, level=0)
     assert not (tmp_path / "bad.npz").exists()
+
+
+def test_a_staged_folder_replaces_its_target_only_when_complete(tmp_path):
+    out = tmp_path / "deep" / "out"
+    with staged_directory(out) as tmp:
+        (tmp / "a.txt").write_text("first")
+        assert not out.exists() and tmp.parent == out.parent
+    assert (out / "a.txt").read_text() == "first"
+    with pytest.raises(RuntimeError, match="half way"):
+        with staged_directory(out) as tmp:
+            (tmp / "b.txt").write_text("second")
+            raise RuntimeError("half way")
+    assert sorted(p.name for p in out.iterdir()) == ["a.txt"]  # the old one, untouched
+    assert sorted(p.name for p in out.parent.iterdir()) == ["out"]  # no staging left

@@ -16,8 +16,6 @@ complete (so a failure leaves no partial subject and an old one, with ``--force`
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +31,7 @@ from scanimate.mesh.topology import sort_faces
 from scanimate.utils.io import (
     atomic_write_json,
     check_output_dir,
-    replace_directory,
+    staged_directory,
 )
 
 
@@ -73,14 +71,12 @@ def write_subject(out: Path, result: FitResult, body: BodyModel, split: dict[str
     from scanimate.render.raster import write_png
 
     check_output_dir(out, force)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    with staged_directory(out) as tmp:
         (tmp / "frames").mkdir()
         for fit in result.fits:
             frame = result.frames[fit.file.id]
             scan_file, fit_file = frame_paths(tmp, fit.file.id)
-            mesh = frame.mesh
+            mesh = frame.mesh  # faces sorted already, unless --max-faces decimated it
             write_mesh(scan_file, Mesh(mesh.vertices, sort_faces(mesh.faces), mesh.colors))
             write_fit(fit_file, fit.pose, fit.transl, result.betas)
         with torch.no_grad():
@@ -105,7 +101,3 @@ def write_subject(out: Path, result: FitResult, body: BodyModel, split: dict[str
         (tmp / "fit_report.html").write_text(html, encoding="utf-8")
         for name, image in pictures.items():
             write_png(tmp / name, image)
-        replace_directory(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise

@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,7 +23,7 @@ from scanimate.errors import InputError
 from scanimate.utils.io import (
     atomic_write_json,
     check_output_dir,
-    replace_directory,
+    staged_directory,
 )
 
 
@@ -68,9 +67,7 @@ def write_refit_subject(source: Path, out: Path, fits: list[RefinedFit], refit_i
     meta = json.loads((source / "subject.json").read_text())
     meta["name"] = target.name
     meta["refit"] = refit_info
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    with staged_directory(out) as tmp:
         for folder, dirs, files in os.walk(source):
             rel = Path(folder).relative_to(source)
             dirs[:] = [d for d in dirs if not d.startswith(".")]
@@ -86,7 +83,3 @@ def write_refit_subject(source: Path, out: Path, fits: list[RefinedFit], refit_i
             write_fit(folder / f"{fit.frame_id}.npz", fit.pose, fit.transl, fit.betas)
         atomic_write_json(tmp / "subject.json", meta)
         atomic_write_json(tmp / "refit_report.json", report)
-        replace_directory(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise

@@ -165,3 +165,19 @@ def replace_directory(complete: str | Path, out: str | Path) -> None:
     os.replace(out, old / out.name)
     os.replace(complete, out)
     shutil.rmtree(old, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def staged_directory(out: str | Path) -> Iterator[Path]:
+    """A new empty folder beside ``out`` to write a whole output folder into: when the block
+    ends, it takes ``out``'s place (:func:`replace_directory`); on any error it is deleted and
+    ``out`` is left as it was. Missing parents of ``out`` are created."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        yield tmp
+        replace_directory(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
