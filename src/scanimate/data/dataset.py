@@ -302,10 +302,11 @@ class SubjectDataset:
         scans, poses = {}, {}  # stem -> path
         skip = {"minimal_body", "subject"} if self.frames_dir == self.root else set()
         for path in sorted(self.frames_dir.iterdir()):
-            suffix, stem = path.suffix.lower(), scan_stem(path) or path.stem
+            scan = scan_stem(path)
+            suffix, stem = path.suffix.lower(), scan or path.stem
             if stem.startswith(".") or stem in skip or not path.is_file():
                 continue
-            if scan_stem(path) is not None:
+            if scan is not None:
                 if stem in scans:
                     raise InputError(f"two scans for frame {stem!r} ({scans[stem].name})", path)
                 scans[stem] = path
