@@ -2,7 +2,7 @@
 
     python scripts/bench_fit.py [--rows default,skirt,pose_noise,mm_zup,shuffled]
         [--work out/bench_fit] [--json out/bench_fit/fit.json] [--downstream [--retrain]]
-        [--seeds 1,2]
+        [--seeds 1,2] [--every 3] [--random 20 [--shuffle-names]]
 
 Rows (each fits the scans only; the true fits in the subject are never read by the fitter):
 
@@ -11,13 +11,19 @@ Rows (each fits the scans only; the true fits in the subject are never read by t
 * ``pose_noise``: the default subject written with ``--pose-noise 0.05`` (the noise is in the
   written fits, which the fitter ignores: the row checks that it does);
 * ``mm_zup``: the default subject's scans rewritten in millimetres with z up;
-* ``shuffled``: the default subject's scans copied in a random order (names kept).
+* ``shuffled``: the default subject's scans copied in a random order (names kept);
+* ``every<N>`` (``--every N``): every N-th scan of the default subject (all motions, in name
+  order), names kept: a sequence with N times larger steps;
+* ``random<N>`` (``--random N``): N scans drawn at random (seed 0) from every motion of the
+  default subject; with ``--shuffle-names`` each is written under another drawn scan's name,
+  so that neither the names nor their order say which scans are neighbours.
 
 Figures per row: MPJPE (mm, absolute, 24 joints), mean global joint rotation error (degrees;
 also split into the twist about each joint's bone and the swing left,
 :func:`scanimate.eval.fit_metrics.twist_and_swing_deg`), rest-body vertex error (mm),
 seconds for the first frame and per later frame (the fitter's own timings), and the rows'
-largest MPJPE difference from ``default`` (the input-variant figure).
+largest MPJPE difference from ``default`` (the input-variant figure), the count of accepted
+frames whose MPJPE is over 40 mm (``beyond_40mm``) and the fit report's rejections.
 ``--downstream`` also trains the fast preset on the fitted default subject and on the true
 fits, and scores both with ``scanimate eval`` (D_s2m, mm, interp and extrap), the fitted run
 also in its held-out frames' poses refined with it (``scanimate refit --frames 4``), and,
@@ -35,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -93,21 +100,70 @@ def variant_scans(work: Path, row: str, source: Path) -> tuple[Path, tuple[float
     return folder, (s, a)
 
 
-def fit_row(work: Path, row: str, log, seed: int = 0) -> dict:
+SPARSE = re.compile(r"^(every|random)(\d+)$")
+"""Rows made by ``--every N`` and ``--random N``: a subset of the default subject's scans."""
+
+
+def subset_scans(work: Path, row: str, source: Path, shuffle_names: bool) -> tuple[Path, Path]:
+    """The folder of a sparse row's scans (copies of some of ``source``'s, see the module
+    docstring) and a truth folder for :func:`fit_figures` (the subject's ``subject.json`` and
+    ``gt/poses.npz`` with each drawn scan's truth under the name it was written as)."""
+    from scanimate.data.meshio import read_mesh, scan_stem, write_mesh
+
+    kind, n = SPARSE.match(row).groups()
+    n = int(n)
+    name = f"{row}-shuffled" if shuffle_names and kind == "random" else row
+    folder, truth = work / "scans" / name, work / "scans" / f"{name}-truth"
+    scans = sorted((p for p in (source / "frames").iterdir() if scan_stem(p) is not None),
+                   key=lambda p: p.name)
+    if kind == "every":
+        picks = list(range(0, len(scans), n))
+    else:
+        picks = sorted(np.random.default_rng(0).choice(len(scans), min(n, len(scans)),
+                                                       replace=False).tolist())
+    names = [scan_stem(scans[k]) for k in picks]
+    if name != row:  # each scan under another drawn scan's name
+        names = [names[k] for k in np.random.default_rng(1).permutation(len(names))]
+    if not (truth / "gt" / "poses.npz").is_file():
+        for path in (folder, truth):
+            if path.exists():
+                shutil.rmtree(path)
+        folder.mkdir(parents=True)
+        (truth / "gt").mkdir(parents=True)
+        for k, new in zip(picks, names, strict=True):
+            write_mesh(folder / f"{new}.ply", read_mesh(scans[k]))  # as a scanner would
+        gt = dict(np.load(source / "gt" / "poses.npz"))
+        index = {str(i): j for j, i in enumerate(gt["ids"])}
+        rows = [index[scan_stem(scans[k])] for k in picks]
+        frames = len(gt["ids"])
+        out = {key: (v[rows] if v.ndim and len(v) == frames else v) for key, v in gt.items()}
+        out["ids"] = np.asarray(names)
+        np.savez(truth / "gt" / "poses.npz", **out)
+        shutil.copyfile(source / "subject.json", truth / "subject.json")
+    return folder, truth
+
+
+def fit_row(work: Path, row: str, log, seed: int = 0, shuffle_names: bool = False) -> dict:
     """The figures of one row, fitted with the solver's ``seed`` (0: the default)."""
     from scanimate.body import load_body_model
     from scanimate.eval.fit_truth import fit_figures
 
-    source = synthetic(work, "default" if row in ("mm_zup", "shuffled") else row)
-    scans, transform = variant_scans(work, row, source)
+    sparse = SPARSE.match(row) is not None
+    source = synthetic(work, "default" if row in ("mm_zup", "shuffled") or sparse else row)
+    if sparse:
+        scans, truth = subset_scans(work, row, source, shuffle_names)
+        transform, split = (1.0, np.eye(3)), []
+        row = scans.name
+    else:
+        (scans, transform), truth, split = variant_scans(work, row, source), source, SPLIT
     out = work / "fits" / (row if seed == 0 else f"{row}-seed{seed}")
     if not (out / "fit_report.json").is_file():
         log(f"fitting {row}{f' (seed {seed})' if seed else ''} ...")
-        _cli(["fit", str(scans), "--out", str(out), "--quiet", "--force", *SPLIT,
+        _cli(["fit", str(scans), "--out", str(out), "--quiet", "--force", *split,
               *([f"seed={seed}"] if seed else [])])
     rep = json.loads((out / "fit_report.json").read_text())
     body = load_body_model(json.loads((source / "subject.json").read_text())["body_model"])
-    fig = fit_figures(body, out, source, transform)
+    fig = fit_figures(body, out, truth, transform)
     per_frame = fig.pop("per_frame_mpjpe_mm")
     secs = [f["seconds"] for f in rep["frames"]]
     return {**{k: round(v, 3) for k, v in fig.items() if isinstance(v, float)},
@@ -119,6 +175,9 @@ def fit_row(work: Path, row: str, log, seed: int = 0) -> dict:
             "seconds_refine_per_frame": round(rep["seconds"]["refine"] / len(secs), 3),
             "seconds_per_frame": round(rep["seconds"]["per_frame"], 3),
             "units": rep["world"]["units"], "up": rep["world"]["up"],
+            "beyond_40mm": int(sum(m > 40.0 for m in per_frame)),
+            "rejected_reasons": {r["id"]: r["reason"] for r in rep["rejected"]},
+            "seconds_total": round(rep["seconds"]["total"], 1),
             "worst_frames": sorted(zip(per_frame, fig["ids"], strict=True))[-3:],
             "per_joint_rotation_deg": fig["per_joint_rotation_deg"],
             "per_joint_twist_deg": fig["per_joint_twist_deg"],
@@ -152,12 +211,17 @@ def downstream(work: Path, log, retrain: bool = False) -> dict:
                 log(f"refitting the held-out frames with the {run} run ...")
                 _cli(["refit", str(run_dir), "--data", str(refits[name][0]), "--out",
                       str(subject), "--frames", "4", "--force", "--quiet"])
+            # the fitted run also in per-method poses (refined with it); the rest as scored
             _cli(["eval", str(run_dir), "--data", str(subject), "--split", "both", "--json",
-                  str(metrics), "--frames", "4", "--res", "128"])
-        out[name] = ours_s2m(metrics)
+                  str(metrics), "--frames", "4", "--res", "128", "--poses",
+                  "both" if name == "fitted" else "shared"])
+        out[name] = ours_s2m(metrics, shared=True)
+        if name == "fitted" and ours_s2m(metrics, per_method=True):
+            out["fitted_per_method"] = ours_s2m(metrics, per_method=True)
     if retrain:
         out["retrained_refit"] = retrained(work, fitted, log)
-    for name in ("fitted", "fitted_refit", "retrained_refit", "true_refit"):
+    for name in ("fitted", "fitted_per_method", "fitted_refit", "retrained_refit",
+                 "true_refit"):
         if name in out:
             out[f"ratio_{name}"] = {s: round(out[name][s] / out["true"][s], 3)
                                     for s in out["true"]}
@@ -181,16 +245,27 @@ def retrained(work: Path, fitted: Path, log) -> dict:
         _cli(["refit", str(run), "--data", str(every), "--out", str(held), "--frames", "4",
               "--force", "--quiet"])
         _cli(["eval", str(run), "--data", str(held), "--split", "both", "--json",
-              str(metrics), "--frames", "4", "--res", "128"])
-    return ours_s2m(metrics)
+              str(metrics), "--frames", "4", "--res", "128", "--poses", "shared"])
+    return ours_s2m(metrics, shared=True)
 
 
-def ours_s2m(metrics: Path) -> dict:
-    """"ours" D_s2m (mm) per split of a ``scanimate eval --json`` file."""
+def ours_s2m(metrics: Path, shared: bool = False, per_method: bool = False) -> dict:
+    """"ours" D_s2m (mm) per split of a ``scanimate eval --json`` file: of its headline table,
+    of its shared-pose table (``shared``: the subject's poses) or of its per-method table
+    (``per_method``: empty when the file has none)."""
     splits = json.loads(metrics.read_text())
     splits = splits.get("splits", splits)
-    return {s: round(float(splits[s]["methods"]["ours"]["s2m_mm"]), 3)
-            for s in ("interp", "extrap") if s in splits}
+    out = {}
+    for s in ("interp", "extrap"):
+        if s not in splits:
+            continue
+        res = splits[s]
+        if shared:
+            res = res.get("shared_poses", res)
+        elif per_method and res.get("poses") != "per_method":
+            continue
+        out[s] = round(float(res["methods"]["ours"]["s2m_mm"]), 3)
+    return out
 
 
 def main() -> int:
@@ -204,8 +279,19 @@ def main() -> int:
     parser.add_argument("--seeds", default="",
                         help="also fit the default row with these solver seeds (comma-separated,"
                              " e.g. 1,2): the spread of its figures over the draws")
+    parser.add_argument("--every", type=int, default=0, metavar="N",
+                        help="also fit every N-th scan of the default subject (row everyN)")
+    parser.add_argument("--random", type=int, default=0, metavar="N",
+                        help="also fit N scans drawn at random from every motion (row randomN)")
+    parser.add_argument("--shuffle-names", action="store_true",
+                        help="with --random: write each drawn scan under another one's name")
     args = parser.parse_args()
     rows = [r.strip() for r in args.rows.split(",") if r.strip()]
+    if min(args.every, args.random) < 0:
+        print("bench_fit: error: --every and --random must be >= 0", file=sys.stderr)
+        return 2
+    sparse = [f"every{args.every}"] * (args.every > 0) + [f"random{args.random}"] * (
+        args.random > 0)
     try:
         seeds = [int(x) for x in args.seeds.split(",") if x.strip()]
     except ValueError:
@@ -223,6 +309,10 @@ def main() -> int:
 
     def measure(log) -> dict:
         result = {"rows": {r: fit_row(args.work, r, log) for r in rows}}
+        for r in sparse:
+            fig = fit_row(args.work, r, log, shuffle_names=args.shuffle_names)
+            result["rows"][f"{r}-shuffled" if args.shuffle_names and r.startswith("random")
+                           else r] = fig
         if "default" in result["rows"]:
             base = result["rows"]["default"]["mpjpe_mm"]
             result["variant_spread_mm"] = round(max(
@@ -242,12 +332,14 @@ def main() -> int:
 
     def table(result: dict) -> str:
         lines = ["| row | MPJPE mm | rotation deg (twist / swing) | rest vertex mm | s first "
-                 "| s/later frame | refitted | rejected |", "|---|---|---|---|---|---|---|---|"]
+                 "| s/later frame | refitted | rejected | > 40 mm | s total |",
+                 "|---|---|---|---|---|---|---|---|---|---|"]
         for name, r in result["rows"].items():
             lines.append(f"| {name} | {r['mpjpe_mm']:.1f} | {r['rotation_deg']:.1f} "
                          f"({r['rotation_twist_deg']:.1f} / {r['rotation_swing_deg']:.1f}) | "
                          f"{r['rest_vertex_mm']:.1f} | {r['seconds_first_frame']:.1f} | "
-                         f"{r['seconds_per_frame']:.2f} | {r['refitted']} | {r['rejected']} |")
+                         f"{r['seconds_per_frame']:.2f} | {r['refitted']} | {r['rejected']} | "
+                         f"{r['beyond_40mm']} | {r['seconds_total']:.0f} |")
         if "default_seeds" in result:
             d = result["default_seeds"]
             lines.append(f"\ndefault row over solver seeds {d['seeds']} (mean, min-max): " +
@@ -260,6 +352,7 @@ def main() -> int:
             d = result["downstream_d_s2m_mm"]
             lines.append(f"downstream D_s2m (mm), true fits {d['true']}; against them:")
             for name, label in (("fitted", "fitted"),
+                                ("fitted_per_method", "fitted, per-method poses (eval)"),
                                 ("fitted_refit", "fitted, held-out poses refit"),
                                 ("retrained_refit", "refit all, trained again, refit"),
                                 ("true_refit", "true fits refit (a control)")):

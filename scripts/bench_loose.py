@@ -93,7 +93,7 @@ def bench_subject(args, preset: str, log) -> dict:
         timings["synth"] = time.perf_counter() - t0
     meta = json.loads((subject / "subject.json").read_text())
     common = ["--preset", args.preset, "--quiet", *args.overrides]
-    evals = ["--res", str(args.res), "--split", "both"]
+    evals = ["--res", str(args.res), "--split", "both", "--poses", "shared"]  # the true fits
     if args.eval_frames:
         evals += ["--frames", str(args.eval_frames)]
 

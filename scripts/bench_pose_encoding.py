@@ -136,7 +136,7 @@ def train_and_score(args) -> dict:
         timings[f"geometry {sees}"] = time.perf_counter() - t0
         scores = run / "eval.json"
         eval_args = ["eval", str(run), "--json", str(scores), "--res", str(args.res),
-                     "--no-baselines"]
+                     "--no-baselines", "--poses", "shared"]
         if args.eval_frames:
             eval_args += ["--frames", str(args.eval_frames)]
         assert cli(eval_args) == 0, sees

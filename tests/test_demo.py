@@ -154,28 +154,38 @@ def test_tiny_demo(tmp_path, capsys):
     assert main(["export", str(out / "run"), "--out", str(tmp_path / "avatar.obj")]) == 2
 
 
-def test_demo_refit_step(tiny_subject, tmp_path_factory):
-    """The demo's refit step: the scored frames refitted with the trained avatar, refit.json
-    with their fit against the truth before and after, and the report's sentence on it."""
-    import argparse
+def test_demo_evaluate_step(tiny_subject, tmp_path_factory):
+    """The demo's evaluate step with per-method poses: metrics.json with both tables,
+    poses.json with the refinement's seconds and ours's refined poses against the truth
+    before and after, and the report's sentences on them."""
     import shutil
 
-    from scanimate.demo import _refit, _refit_summary
+    from scanimate.demo import _evaluate, _poses_summary
     from tests.view.tiny import tiny_run
 
     run = tiny_run(tiny_subject, tmp_path_factory.getbasetemp())
-    root = tmp_path_factory.mktemp("demo_refit")
+    root = tmp_path_factory.mktemp("demo_eval")
     fitted = root / "fitted"  # the true fits, as if `scanimate fit` had found them exactly
     shutil.copytree(tiny_subject, fitted)
     meta = json.loads((fitted / "subject.json").read_text())
     meta["fit"] = {"world": {"scale": 1.0, "rotation": np.eye(3).tolist()}}
     (fitted / "subject.json").write_text(json.dumps(meta))
-    _refit(tiny_subject, fitted, run, root / "refit", argparse.Namespace(eval_frames=1,
-                                                                          quiet=True))
-    info = json.loads((root / "refit.json").read_text())
+    out = root / "demo"
+    out.mkdir()
+    _evaluate(["eval", str(run), "--data", str(fitted), "--split", "both", "--poses", "both",
+               "--json", str(out / "metrics.json"), "--frames", "1", "--res", "32",
+               "--points", "1000", "--no-baselines", "--refit-setting", "iterations=20"],
+              tiny_subject, fitted, out)
+    metrics = json.loads((out / "metrics.json").read_text())["splits"]
+    assert all(res["poses"] == "per_method" and "shared_poses" in res
+               for res in metrics.values())
+    info = json.loads((out / "poses.json").read_text())
     split = json.loads((tiny_subject / "subject.json").read_text())["split"]
     assert info["ids"] == [split["interp"][0], split["extrap"][0]]
     assert info["mpjpe_mm"][0] < 1e-3 and np.isfinite(info["mpjpe_mm"][1])
-    assert len(info["scan_to_avatar_mm"]) == 2
-    text = _refit_summary(root)
-    assert "2 scored frames' poses were then refined" in text and "MPJPE 0.0 ->" in text
+    assert set(info["seconds_per_frame"]) == {"ours"} and len(info["scan_to_avatar_mm"]) == 2
+    text = _poses_summary(out)
+    assert "2 scored frames' poses refined against their scans" in text
+    assert "MPJPE 0.0 ->" in text
+    (out / "poses.json").unlink()
+    assert "shared poses" in _poses_summary(out)

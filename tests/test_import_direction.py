@@ -1,5 +1,12 @@
 """The package's layers: data flows one way, nothing lower imports higher, and inference never
-imports the training code. Every ``import`` is read from the source (function-level ones too)."""
+imports the training code. Every ``import`` is read from the source (function-level ones too).
+
+Command modules (``command.py``, ``*_command.py``) follow the same rule as the rest of their
+package: a command imports only packages ranked below its own. Its one way across is a
+dispatch relation listed in :data:`COMMAND_DISPATCH`: one command module, one higher module it
+may import, and the reason. So a mesh operation that a command needs lives in a low package
+(``mesh``, ``data``), never in ``eval``, and a new way across is a decision, written down here.
+"""
 
 import ast
 import subprocess
@@ -27,6 +34,13 @@ RANK = {
 
 TOP = {"cli.py", "demo.py", "__main__.py", "__init__.py"}
 """The command line itself, which dispatches to every stage."""
+
+COMMAND_DISPATCH = {
+    ("animate/command.py", "scanimate.export.gltf"):
+        "`animate --format glb` and `--sequence` write their meshes with the exporter's GLB "
+        "writer, the project's one glTF writer, rather than a second copy below animate",
+}
+"""(command module, the higher module it imports): why. The only imports across ranks."""
 
 
 def _is_command(path: Path) -> bool:
@@ -56,6 +70,13 @@ def _modules() -> list[Path]:
                   not in TOP)
 
 
+def _dispatches(path: Path, module: str) -> bool:
+    """Whether ``path`` is a command listed in :data:`COMMAND_DISPATCH` as importing
+    ``module``."""
+    return _is_command(path) and (path.relative_to(PACKAGE).as_posix(),
+                                  module) in COMMAND_DISPATCH
+
+
 def _violations(path: Path) -> list[str]:
     own = path.relative_to(PACKAGE).parts[0].removesuffix(".py")
     found = []
@@ -66,7 +87,7 @@ def _violations(path: Path) -> list[str]:
         where = f"{path.relative_to(PACKAGE)}:{line} imports {module}"
         if other == "train" and own != "train":
             found.append(where + " (only the trainer imports scanimate.train)")
-        elif not _is_command(path) and RANK[other] >= RANK[own]:
+        elif RANK[other] >= RANK[own] and not _dispatches(path, module):
             found.append(where + f" ({other} is not below {own})")
     return found
 
@@ -95,8 +116,37 @@ def test_checker_catches_an_upward_import(tmp_path, monkeypatch):
     assert any("bad.py:3" in f and "animate is not below models" in f for f in found)
 
 
-@pytest.mark.parametrize("module", ["scanimate.train.config", "scanimate.config"])
+def test_checker_catches_a_command_importing_across_ranks(tmp_path, monkeypatch):
+    """A command is held to its package's rank: render's command reaching into eval for a mesh
+    operation is caught; animate's listed import of the GLB writer passes, another export
+    module does not."""
+    fake = tmp_path / "scanimate"
+    (fake / "render").mkdir(parents=True)
+    (fake / "animate").mkdir()
+    render = fake / "render" / "command.py"
+    render.write_text("def f():\n    from scanimate.eval.metrics import closest_points\n"
+                      "from scanimate.mesh.distance import closest_points\n")
+    animate = fake / "animate" / "command.py"
+    animate.write_text("from scanimate.export.gltf import write_glb\n"
+                       "from scanimate.export.rig import rig\n")
+    monkeypatch.setattr(sys.modules[__name__], "PACKAGE", fake)
+    assert _violations(render) == [
+        "render/command.py:2 imports scanimate.eval.metrics (eval is not below render)"]
+    assert _violations(animate) == [
+        "animate/command.py:2 imports scanimate.export.rig (export is not below animate)"]
+
+
+def test_every_dispatch_relation_is_used():
+    """A listed relation that no command makes any more is removed from the list."""
+    made = {(p.relative_to(PACKAGE).as_posix(), m) for p in _modules() if _is_command(p)
+            for _, m in _imports(p)}
+    assert set(COMMAND_DISPATCH) <= made, set(COMMAND_DISPATCH) - made
+
+
+@pytest.mark.parametrize("module", ["scanimate.config", "scanimate.body.skeleton",
+                                    "scanimate.data.dataset", "scanimate.data.motion"])
 def test_config_imports_no_torch_or_igl(module):
+    """The settings, the skeleton's constants and the subject reader load without torch."""
     code = (f"import sys, {module}; bad = [m for m in sys.modules if m.split('.')[0] in "
             "('torch', 'igl', 'trimesh', 'skimage')]; print(bad); assert not bad")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

@@ -1,34 +1,49 @@
-"""The run configuration: typed dataclasses for every stage, YAML presets in
-``scanimate/configs/``, ``key=value`` overrides (omegaconf).
+"""The settings of every command as typed dataclasses: a training run's (:class:`RunConfig`,
+YAML presets in ``scanimate/configs/``), the body fit's (:class:`FitConfig`) and the refit's
+(:class:`RefitConfig`); one ``key=value`` override parser for all (:func:`parse_overrides`,
+omegaconf), and the constants the data and the body share (:data:`BODY_MODELS`).
 
 This module imports neither torch nor any geometry library, so a run's settings can be read,
-checked and written anywhere. Every number that METHOD.md states is a default here; the presets
-only list what they change.
+checked and written anywhere. Every number that docs/method.md states is a default here; the
+presets only list what they change.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import Field, asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
+from typing import TypeVar, get_type_hints
 
-from omegaconf import OmegaConf
-from omegaconf.errors import OmegaConfBaseException
+import yaml
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
 
 from scanimate.errors import ConfigError
 
+Settings = TypeVar("Settings")
+"""A settings dataclass: :class:`RunConfig`, :class:`FitConfig`, :class:`RefitConfig`."""
+
 PRESET_DIR = Path(__file__).resolve().parent / "configs"
 STAGES = ("skinning", "geometry", "texture")
+BODY_MODELS = ("anny24", "anny24-small", "smpl")
+"""The body models a subject can name (``subject.json`` "body_model", ``scanimate fit
+--body``; :func:`scanimate.body.loaders.load_body_model` loads them)."""
+FIT_CONFIG_FILE = "fit_config.yaml"
+"""The :class:`FitConfig` a fitted subject was fitted with (in the subject folder)."""
+REFIT_CONFIG_FILE = "refit_config.yaml"
+"""The :class:`RefitConfig` a refitted subject was refitted with (in the subject folder)."""
 LEGACY_KEYS = ("preset", "skinning.net.forward_box_margin", "geometry.box_margin")
 """Keys that runs written by earlier versions carry and this one no longer reads: dropped when
 such a run's ``config.yaml`` is read (its canonical boxes come from its checkpoints)."""
-LEGACY_DEFAULTS = {"geometry.pose_map_sees": "ancestors"}
+LEGACY_DEFAULTS = {"geometry.pose_map_sees": "ancestors", "poses.enabled": "never"}
 """Keys whose default differs from what runs written before the key existed did: filled in
 when such a run's ``config.yaml`` lacks them, so its configuration says what it ran."""
 
 
 @dataclass
 class CanonicalConfig:
-    """The canonical space all canonical quantities live in (METHOD.md section 1)."""
+    """The canonical space all canonical quantities live in (docs/method.md#canonical-pose)."""
 
     hip_degrees: float = 25.0
     """Canonical (Vitruvian) pose: each hip turned outwards by this angle about +z."""
@@ -75,11 +90,12 @@ class SkinningNetConfig:
     MLP(x, z)), a learned correction of the weights of the nearest posed body vertex (E_S's
     target), the MLP's last layer starting at zero."""
     leaky_slope: float = 0.2
-    """Negative slope of the LeakyReLU after every hidden layer of both nets (METHOD.md names
-    the activation, not its slope; the authors' code uses PyTorch's default, 0.01)."""
+    """Negative slope of the LeakyReLU after every hidden layer of both nets
+    (docs/method.md#skinning-nets: the paper names the activation, not its slope; the
+    authors' code uses PyTorch's default, 0.01)."""
     latent_init_std: float | None = None
     """Std of the normal the latent table starts from; None: 1 / sqrt(latent_dim), the
-    authors' N(0, 1/sqrt(64)) (METHOD.md section 2, impl)."""
+    authors' N(0, 1/sqrt(64)) (docs/method.md#skinning-nets, impl)."""
 
 
 @dataclass
@@ -189,14 +205,14 @@ class SkinningConfig:
     """Canonicalisation (impl): fixed-point steps w <- g^c(invLBS(x; w)) after g^s, so the
     canonical scans satisfy the position cycle; 0 = g^s alone (paper)."""
     clip_norm: float = 1.0
-    """Total gradient norm clipped to this (0 = off). METHOD.md is silent; without it a few
-    near-singular inverse-LBS points in E_C'' can throw the nets off in one step, and E_B does
-    not recover."""
+    """Total gradient norm clipped to this (0 = off). The paper is silent
+    (docs/method.md#skinning-losses); without it a few near-singular inverse-LBS points in
+    E_C'' can throw the nets off in one step, and E_B does not recover."""
     sparsity_power: float = 0.8
     """Exponent p of E_Sp = mean over points of sum_j |w_j|^p."""
     distortion_stretch: float = 4.0
     """Canonicalisation drops a triangle when a canonical edge is longer than this many times
-    its posed length (METHOD.md section 3, paper)."""
+    its posed length (docs/method.md#distorted-triangles, paper)."""
     distortion_shrink: float = 0.1
     """... or shorter than this many times it (impl)."""
 
@@ -241,7 +257,7 @@ class GeometryConfig:
     the minimal canonical body's signed distance plus a learned correction that starts at 0
     (:mod:`scanimate.mesh.distance`), so the hands, feet and face start exact."""
     replace_hands_feet: bool = False
-    """METHOD.md section 3, optional (impl): the canonical scans' hands and feet, which
+    """docs/method.md#hands-and-feet, optional (impl): the canonical scans' hands and feet, which
     scanners capture badly, are swapped for the minimal body's before sampling."""
 
 
@@ -260,6 +276,31 @@ class TextureConfig:
     lr_milestones: tuple[float, ...] = (0.5, 0.75)
     lr_gamma: float = 0.1
 
+
+@dataclass
+class PoseRefineConfig:
+    """Per-frame pose and translation corrections of the training frames, learned with the
+    surface in the geometry stage (docs/method.md#poses-refined-in-training). Not in the
+    paper, whose poses are fixed."""
+
+    enabled: str = "auto"
+    """"auto": refine when the subject's fits came from ``scanimate fit`` (its
+    ``subject.json`` says so), not for given fits; "always" / "never" force it."""
+    start: float = 0.2
+    """Share of the geometry stage's iterations before the poses move (the surface first
+    takes a shape from the fitted poses)."""
+    lr: float = 0.02
+    """Adam's step for the pose corrections (radians)."""
+    lr_transl: float = 0.003
+    """Adam's step for the translation corrections (metres)."""
+    stay: float = 0.01
+    """Pull of each correction towards the fit: this weight times the squared correction
+    (radians^2, and metres^2 x 100 for the translation), summed over the frame."""
+    smooth: float = 0.01
+    """Pull between neighbouring frames of a sequence: this weight times the squared
+    difference of their corrections (same units as ``stay``)."""
+    neighbour_gap: int = 4
+    """Frames of one sequence whose frame numbers differ by at most this are neighbours."""
 
 
 @dataclass
@@ -289,6 +330,115 @@ class RunConfig:
     skinning: SkinningConfig = field(default_factory=SkinningConfig)
     geometry: GeometryConfig = field(default_factory=GeometryConfig)
     texture: TextureConfig = field(default_factory=TextureConfig)
+    poses: PoseRefineConfig = field(default_factory=PoseRefineConfig)
+
+
+@dataclass
+class FitConfig:
+    """Settings of the body fit's solver, :class:`scanimate.fit.solver.Solver` (``scanimate
+    fit``'s ``key=value`` overrides; distances in metres)."""
+
+    body_points: int = 2000
+    scan_points: int = 1500
+    """Scan points drawn afresh each iteration for the scan-to-body term."""
+    init_iterations: int = 50
+    init_refine_iterations: int = 150
+    track_iterations: int = 35
+    recover_iterations: int = 25
+    refine_iterations: int = 20
+    shape_sequences: int = 5
+    """The shape is the mean of the shapes fitted alone to the first frame of each of the first
+    this many sequences (1: the first frame's shape only)."""
+    refine_shape: bool = False
+    """Whether the joint refinement also moves the shape. Off: the shape found before tracking
+    (``shape_sequences``) is kept (refining it with every frame made it worse on the
+    benchmark, see the notes: poorly fitted frames pull it)."""
+    lr: float = 0.02
+    sigma_body: float = 0.03
+    sigma_scan: float = 0.03
+    outside_weight: float = 10.0
+    anneal: float = 4.0
+    """The first frame's robust scales start this many times wider (see Solver.optimise)."""
+    w_body: float = 1.0
+    w_scan: float = 1.0
+    w_limits: float = 1.0
+    w_pose_prior: float = 0.02
+    w_neutral: float = 0.0
+    """Weight of a pull towards no rotation on the joints a clothed scan hardly constrains
+    (:data:`scanimate.fit.solver.NEUTRAL_JOINTS`: wrists, hands, toes), per squared radian (0:
+    none, the default). Free, those joints soak up the arms' twist; pulled (3 is a good value),
+    the arms' rotations come out better but the fit of some sequences worse (see the notes of
+    the fitting issue); landmarks still move them."""
+    w_shape: float = 0.0005
+    w_smooth_pose: float = 0.5
+    w_smooth_transl: float = 20.0
+    w_floor: float = 50.0
+    w_landmarks: float = 200.0
+    momentum: float = 0.7
+    """Share of the previous frame-to-frame change of pose and translation added to the start
+    of a tracked frame."""
+    track_anneal: float = 2.0
+    lost_share: float = 0.02
+    """A tracked frame is re-fitted from :meth:`scanimate.fit.solver.Solver.limb_hypotheses`
+    (the better of the two kept) when the share of its scan points the body does not explain
+    exceeds the sequence's lowest share so far by this much."""
+    seed: int = 0
+    """Seed of the scan points drawn each iteration, and of each scan's point pool
+    (:data:`scanimate.fit.fitter.POOL_SEED_STRIDE`)."""
+    step: float = 0.04
+    """A scan whose symmetric mean nearest-point distance to the previous scan
+    (:func:`scanimate.fit.checks.scan_step`, m) is over this is not a small step: it is fitted
+    from the starting hypotheses, as a first frame is, and not smoothed against its
+    predecessor (sparse or unordered scans)."""
+    check_feet: float = 0.04
+    """A fit whose lowest point lies more than this (m) above or below the scan's lowest
+    points (its floor when it has one) is re-fitted, and rejected if still so."""
+    check_far: float = 0.05
+    """A scan point farther than this (m) from the fitted body is unexplained."""
+    check_far_share: float = 0.04
+    """A fit whose share of unexplained scan points exceeds the folder's median by this much is
+    re-fitted, and rejected if still so."""
+    check_region_share: float = 0.4
+    """The same, of the scan points nearest one body region (an arm, a leg, the torso)."""
+    check_jump: float = 0.06
+    """A frame whose root-relative joints lie on average this far (m) from both neighbouring
+    frames' (scans a small step apart), which agree with each other, is re-fitted, and rejected
+    if still so."""
+    check_refit: bool = True
+    """Whether a frame failing a check is re-fitted from the starting hypotheses before it is
+    rejected (off: rejected at once)."""
+
+
+@dataclass
+class RefitConfig:
+    """Settings of :class:`scanimate.fit.surface_refine.SurfaceRefiner`: ``scanimate
+    refit``'s ``key=value`` overrides, and ``scanimate eval``'s per-method poses (distances in
+    metres)."""
+
+    avatar_points: int = 3000
+    """Points drawn on the avatar's canonical surface (held for the whole optimisation)."""
+    scan_points: int = 3000
+    """Scan points drawn afresh each iteration for the scan-to-avatar term."""
+    scan_pool: int = 30000
+    """Scan vertices kept (spread at random) as the scan's target points."""
+    iterations: int = 300
+    lr: float = 0.015
+    """Adam's step for the pose (radians)."""
+    lr_transl: float = 0.01
+    """Adam's step for the translation (metres)."""
+    lr_final: float = 0.05
+    """Share of both steps left at the last iteration (cosine decay; 1: constant)."""
+    sigma: float = 0.005
+    w_prior: float = 0.02
+    w_limits: float = 1.0
+    w_stay: float = 0.01
+    resolution: int = 96
+    """Cells per axis (about) of the canonical surface's extraction."""
+    seed: int = 0
+
+    def to_json(self) -> dict:
+        """The settings as a JSON-ready dict (what the refit's ``refit.json`` records)."""
+        return asdict(self)
 
 
 def presets() -> list[str]:
@@ -296,34 +446,108 @@ def presets() -> list[str]:
     return sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
 
 
-def _merge(*parts) -> RunConfig:
+def _field_at(schema: type, key: str) -> tuple[type | None, Field | None]:
+    """For a dotted ``key`` below the dataclass ``schema``: the dataclass that holds its last
+    part (None where the path leaves the dataclasses) and that part's field (None: unknown)."""
+    node = schema
+    *parents, leaf = key.split(".")
+    for part in parents:
+        if part not in {f.name for f in fields(node)}:
+            return None, None
+        inner = get_type_hints(node)[part]
+        if not is_dataclass(inner):
+            return None, None
+        node = inner
+    return node, {f.name: f for f in fields(node)}.get(leaf)
+
+
+def _config_error(exc: OmegaConfBaseException, schema: type, what: str) -> ConfigError:
+    """One line for an OmegaConf error on ``schema``: an unknown key with the known ones at its
+    level, or a value of the wrong type with the type the key takes."""
+    msg = str(exc).splitlines()[0]
+    key = getattr(exc, "full_key", None) or ""
+    holder, known = _field_at(schema, key) if key else (None, None)
+    if isinstance(exc, ConfigKeyError) and holder is not None and known is None:
+        parent = key.rpartition(".")[0]
+        where = f" of {parent}" if parent else ""
+        names = ", ".join(f.name for f in fields(holder))
+        return ConfigError(f"unknown {what} setting {key!r}; settings{where}: {names}")
+    if known is not None:
+        return ConfigError(f"{what} setting {key} needs a value of type {known.type}: {msg}")
+    where = f" {key}:" if key else ""
+    return ConfigError(f"bad {what} setting{where} {msg}")
+
+
+def _merge(schema: type[Settings], parts: list, what: str) -> Settings:
+    """The defaults of the dataclass ``schema`` <- each of ``parts`` (OmegaConf nodes)."""
     try:
-        merged = OmegaConf.merge(OmegaConf.structured(RunConfig), *parts)
+        merged = OmegaConf.merge(OmegaConf.structured(schema), *parts)
+        return OmegaConf.to_object(merged)
     except OmegaConfBaseException as exc:
-        msg = str(exc).splitlines()[0]
-        key = getattr(exc, "full_key", None)
-        where = f" {key}:" if key else ""
-        raise ConfigError(f"bad configuration override{where} {msg}") from exc
-    return OmegaConf.to_object(merged)
+        raise _config_error(exc, schema, what) from exc
 
 
-def load_config(preset: str = "fast", overrides: list[str] | None = None) -> RunConfig:
-    """Defaults <- preset YAML <- ``key=value`` overrides; unknown keys are errors."""
+def _dotlist(overrides: Sequence[str], what: str):
+    """``key=value`` items as an OmegaConf node (values read as YAML: ``true``, ``1e-3``,
+    ``null``, ``[1, 2]``)."""
+    for item in overrides:
+        key, eq, _ = item.partition("=")
+        if not eq or not key.strip():
+            raise ConfigError(f"{what} override {item!r} is not key=value")
+    try:
+        return OmegaConf.from_dotlist(list(overrides))
+    except (OmegaConfBaseException, yaml.YAMLError) as exc:
+        raise ConfigError(f"bad {what} override: {str(exc).splitlines()[0]}") from exc
+
+
+def parse_overrides(schema: type[Settings], overrides: Sequence[str] = (),
+                    what: str = "training") -> Settings:
+    """The defaults of the settings dataclass ``schema`` (:class:`FitConfig`,
+    :class:`RefitConfig`, ...) with ``key=value`` overrides (dotted keys into nested ones).
+
+    Raises:
+        ConfigError: an item without ``=``, an unknown key (the message lists the known keys
+            at its level) or a value that is not of the key's type; ``what`` names the
+            settings in the message.
+    """
+    return _merge(schema, [_dotlist(overrides, what)], what)
+
+
+def load_config(preset: str = "fast", overrides: Sequence[str] | None = None) -> RunConfig:
+    """Defaults <- preset YAML <- ``key=value`` overrides (as :func:`parse_overrides`)."""
     path = PRESET_DIR / f"{preset}.yaml"
     if not path.is_file():
         raise ConfigError(f"unknown preset {preset!r}; choose from {', '.join(presets())}")
     try:
         parts = [OmegaConf.load(path)]
-        if overrides:
-            parts.append(OmegaConf.from_dotlist(list(overrides)))
-    except OmegaConfBaseException as exc:
-        raise ConfigError(f"bad configuration override {str(exc).splitlines()[0]}") from exc
-    return _merge(*parts)
+    except (OmegaConfBaseException, yaml.YAMLError) as exc:
+        raise ConfigError(f"bad preset: {str(exc).splitlines()[0]}", path) from exc
+    if overrides:
+        parts.append(_dotlist(overrides, "training"))
+    return _merge(RunConfig, parts, "training")
 
 
-def to_yaml(cfg: RunConfig) -> str:
-    """The resolved configuration as YAML (what a run directory's ``config.yaml`` holds)."""
+def to_yaml(cfg: object) -> str:
+    """Resolved settings (an instance of :class:`RunConfig`, :class:`FitConfig`, ...) as YAML:
+    what a run's ``config.yaml``, a fitted subject's :data:`FIT_CONFIG_FILE` and a refitted
+    one's :data:`REFIT_CONFIG_FILE` hold."""
     return OmegaConf.to_yaml(OmegaConf.structured(cfg))
+
+
+def settings_from_yaml(schema: type[Settings], text: str, what: str) -> Settings:
+    """Read settings :func:`to_yaml` wrote (or any YAML subset of them: keys left out keep
+    their defaults).
+
+    Raises:
+        ConfigError: as :func:`parse_overrides`, or text that is no YAML mapping.
+    """
+    try:
+        node = OmegaConf.create(text or "{}")
+    except (OmegaConfBaseException, yaml.YAMLError) as exc:
+        raise ConfigError(f"bad {what} settings: {str(exc).splitlines()[0]}") from exc
+    if not isinstance(node, DictConfig):
+        raise ConfigError(f"bad {what} settings: not a mapping of keys to values")
+    return _merge(schema, [node], what)
 
 
 def _parent_node(data: dict, key: str, create: bool = False) -> tuple[dict | None, str]:
@@ -349,4 +573,4 @@ def from_yaml(text: str) -> RunConfig:
     for key, value in LEGACY_DEFAULTS.items():
         node, leaf = _parent_node(data, key, create=True)
         node.setdefault(leaf, value)
-    return _merge(OmegaConf.create(data))
+    return _merge(RunConfig, [OmegaConf.create(data)], "training")

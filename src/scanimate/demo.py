@@ -1,10 +1,11 @@
 """``scanimate demo``: the README's main job on the built-in default subject.
 
 synthesise the subject -> fit the body to its raw scans (``scanimate fit``; the true fits are
-not read) -> train every stage (fast preset) on the fitted bodies -> refine the scored
-held-out frames' poses with the trained avatar (``scanimate refit``) -> animate the shipped CMU
+not read) -> train every stage (fast preset) on the fitted bodies -> animate the shipped CMU
 clip -> render the video and a turntable -> evaluate both splits against ground truth and
-baselines -> write ``report.md`` and ``report.html``. Each step prints its wall time. Steps
+baselines, each method in the held-out frames' poses refined for its own surface (the headline)
+and all in the fit's poses (``scanimate eval --poses both``) -> write ``report.md`` and
+``report.html``. Each step prints its wall time. Steps
 whose output is already complete are reused (``--force`` starts over).
 """
 
@@ -17,8 +18,22 @@ import subprocess
 import time
 from pathlib import Path
 
+from scanimate.data.subject_dir import SPLITS, SubjectDir, parse_frame_id
 from scanimate.errors import InputError
 from scanimate.utils.io import atomic_write_text
+from scanimate.utils.report import (
+    Html,
+    Image,
+    Paragraph,
+    Report,
+    Section,
+    Table,
+    Video,
+    machine_line,
+    parse_markdown,
+    to_html,
+    to_markdown,
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -37,9 +52,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="train on the synthetic subject's true body fits instead of the "
                              "bodies `scanimate fit` finds in its scans")
     parser.add_argument("--no-refit", action="store_true",
-                        help="score the held-out frames with the poses `scanimate fit` found "
-                             "(default: refine them with the trained avatar first, `scanimate "
-                             "refit`)")
+                        help="score every method in the poses `scanimate fit` found only "
+                             "(default: also each method in poses refined for its own surface, "
+                             "the headline table; with --true-fits the true poses are used)")
     parser.add_argument("--fit-setting", action="append", default=[], metavar="KEY=VALUE",
                         help="a `scanimate fit` solver setting (repeatable), e.g. "
                              "track_iterations=20")
@@ -82,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     timer = Timer()
     t_all = time.perf_counter()
 
-    if not (subject / "subject.json").is_file():
+    if not SubjectDir(subject).has_meta():
         if subject.exists():
             shutil.rmtree(subject)
         timer.run("synthesise", _cli, ["synth", "--out", str(subject), "--preset", args.preset,
@@ -91,11 +106,11 @@ def run(args: argparse.Namespace) -> int:
         data = subject
     else:  # fit the body to the raw scans, as a user without body fits does
         data = out / "fitted"
-        if not (data / "fit_report.json").is_file():
+        report = SubjectDir(data).fit_report_path
+        if not report.is_file():
             timer.run("fit", _fit, subject, data, args)
         else:
-            timer.seconds["fit"] = json.loads((data / "fit_report.json").read_text())[
-                "seconds"]["total"]
+            timer.seconds["fit"] = json.loads(report.read_text())["seconds"]["total"]
     train_args = ["train", str(data), "--out", str(run_dir), "--preset", args.train_preset,
                   *quiet, f"seed={args.seed}", *args.overrides]
     if (run_dir / "config.yaml").is_file():
@@ -107,12 +122,12 @@ def run(args: argparse.Namespace) -> int:
             info = json.loads(path.read_text())
             sec = sum(info["times"].values()) if "times" in info else info["seconds"]
             timer.seconds[f"train/{name}"] = float(sec)
-    scored = data  # the subject whose poses the held-out frames are scored in
-    if not args.true_fits and not args.no_refit:
-        scored = out / "refit"
-        timer.run("refit", _refit, subject, data, run_dir, scored, args)
-    else:  # no figures of an earlier demo's refit in this report
-        (out / "refit.json").unlink(missing_ok=True)
+    _training_poses(subject, data, run_dir, out)
+    # each method in poses refined for its own surface, and all in the fit's; with the true
+    # fits, or --no-refit, the fit's poses only
+    per_method = not args.true_fits and not args.no_refit
+    (out / "refit.json").unlink(missing_ok=True)  # an earlier demo's separate refit step
+    (out / "poses.json").unlink(missing_ok=True)
     if anim.exists():
         shutil.rmtree(anim)
     timer.run("animate", _cli, ["animate", str(run_dir), "--motion", args.motion, "--out",
@@ -123,14 +138,15 @@ def run(args: argparse.Namespace) -> int:
     timer.run("render turntable", _cli, ["render", "turntable",
                                          str(sorted(anim.glob("frame_*.ply"))[0]), "--out",
                                          str(out / "turntable.png")])
-    timer.run("evaluate", _cli, ["eval", str(run_dir), "--data", str(scored), "--split", "both",
-                                 "--json", str(out / "metrics.json"), "--picture", str(out),
-                                 "--video", str(out),
-                                 "--frames", str(args.eval_frames), "--res", str(args.res)])
+    timer.run("evaluate", _evaluate, [
+        "eval", str(run_dir), "--data", str(data), "--split", "both", "--poses",
+        "both" if per_method else "shared", "--json", str(out / "metrics.json"), "--picture",
+        str(out), "--video", str(out), "--frames", str(args.eval_frames), "--res",
+        str(args.res)], subject, data, out)
     viewer = out / "viewer"
     timer.run("viewer", _cli, ["view", str(run_dir), "--out", str(viewer), "--no-serve",
                                "--animation", str(anim), "--metrics", str(out / "metrics.json"),
-                               "--data", str(scored), "--res", str(args.res),
+                               "--data", str(data), "--res", str(args.res),
                                "--eval-frames", "2"])
     timer.run("viewer screenshots", _viewer_screenshots, viewer)
     timer.seconds["total"] = time.perf_counter() - t_all
@@ -147,57 +163,125 @@ def _fit(subject: Path, fitted: Path, args: argparse.Namespace) -> None:
     from scanimate.eval.fit_truth import attach_ground_truth, fit_figures
     from scanimate.utils.io import atomic_write_json
 
-    meta = json.loads((subject / "subject.json").read_text())
-    extrap = sorted({fid.rsplit("_", 1)[0] for fid in meta["split"]["extrap"]})
-    _cli(["fit", str(subject / "frames"), "--out", str(fitted), "--body", meta["body_model"],
-          "--extrap", ",".join(extrap), "--every", "5", "--fps", str(meta.get("fps", 30.0)),
+    source = SubjectDir(subject)
+    meta = source.meta
+    extrap = sorted({parse_frame_id(fid)[0] for fid in source.splits()["extrap"]})
+    _cli(["fit", str(source.frames_dir), "--out", str(fitted), "--body", meta.body_model,
+          "--extrap", ",".join(extrap), "--every", "5", "--fps", str(meta.fps or 30.0),
           "--force", *(["--quiet"] if args.quiet else []), *args.fit_setting])
     attach_ground_truth(subject, fitted)
-    figures = fit_figures(load_body_model(meta["body_model"]), fitted, subject)
-    report = json.loads((fitted / "fit_report.json").read_text())
+    figures = fit_figures(load_body_model(meta.body_model), fitted, subject)
+    report = json.loads(SubjectDir(fitted).fit_report_path.read_text())
     figures["seconds"] = report["seconds"]
     figures["rejected"] = report["rejected"]
     figures["refitted"] = report["summary"]["refitted"]
     atomic_write_json(fitted.parent / "fit.json", figures)
 
 
-def _refit(subject: Path, fitted: Path, run_dir: Path, refit: Path,
-           args: argparse.Namespace) -> None:
-    """``scanimate refit`` of the frames the evaluation scores (their poses refined with the
-    trained avatar), and ``refit.json``: those frames' fit against the truth before and
-    after."""
+def _evaluate(argv: list[str], subject: Path, data: Path, out: Path) -> None:
+    """``scanimate eval`` (``argv``) of the scored frames, and with per-method poses
+    ``poses.json``: the seconds per frame of each method's pose refinement and, where ``data``
+    is a fitted copy of the synthetic ``subject``, ours's refined poses against the truth next
+    to the fit's (:func:`scanimate.eval.fit_truth.fit_figures`)."""
+    import numpy as np
+
     from scanimate.body import load_body_model
     from scanimate.eval.fit_truth import fit_figures
     from scanimate.utils.io import atomic_write_json
 
-    _cli(["refit", str(run_dir), "--data", str(fitted), "--out", str(refit), "--frames",
-          str(args.eval_frames), "--force", *(["--quiet"] if args.quiet else [])])
-    meta = json.loads((refit / "subject.json").read_text())
-    ids = list(meta["refit"]["frames"])
-    body = load_body_model(meta["body_model"])
-    before = fit_figures(body, fitted, subject, ids=ids)
-    after = fit_figures(body, refit, subject, ids=ids)
-    report = json.loads((refit / "refit_report.json").read_text())["summary"]
-    keys = ("mpjpe_mm", "rotation_deg")
-    atomic_write_json(refit.parent / "refit.json", {
-        "frames": len(ids), "ids": ids, "seconds": report["seconds"],
-        "scan_to_avatar_mm": report["scan_to_avatar_mm"],
-        **{k: [before[k], after[k]] for k in keys}})
+    _cli(argv)
+    splits = json.loads((out / "metrics.json").read_text())["splits"]
+    refined = {s: res["pose_refinement"] for s, res in splits.items()
+               if "pose_refinement" in res}
+    if not refined:
+        return
+    seconds = {}
+    for split in refined.values():
+        for name, info in split.items():
+            if "per_frame" in info:
+                seconds.setdefault(name, []).extend(f["seconds"] for f in
+                                                    info["per_frame"].values())
+    ours = {fid: f for split in refined.values()
+            for fid, f in split.get("ours", {}).get("per_frame", {}).items()}
+    info: dict = {"frames": len(ours), "ids": list(ours),
+                  "seconds_per_frame": {k: sum(v) / len(v) for k, v in seconds.items()},
+                  "scan_to_avatar_mm": [sum(f["before_mm"] for f in ours.values()) / len(ours),
+                                        sum(f["after_mm"] for f in ours.values()) / len(ours)]
+                  if ours else None}
+    if ours and data != subject and SubjectDir(subject).read_gt_poses() is not None:
+        body = load_body_model(SubjectDir(data).meta.body_model)
+        ids = list(ours)
+        before = fit_figures(body, data, subject, ids=ids)
+        after = fit_figures(body, data, subject, ids=ids, poses={
+            fid: (np.asarray(f["pose"]), np.asarray(f["transl"])) for fid, f in ours.items()})
+        info |= {k: [before[k], after[k]] for k in ("mpjpe_mm", "rotation_deg")}
+    atomic_write_json(out / "poses.json", info)
 
 
-def _refit_summary(out: Path) -> str:
-    """One sentence on the refined poses of the scored frames (from ``refit.json``)."""
-    path = out / "refit.json"
+def _training_poses(subject: Path, data: Path, run_dir: Path, out: Path) -> None:
+    """``training_poses.json``: the training frames' poses as the run refined them
+    (``RUN/poses.npz``) and as fitted, both against the synthetic truth (MPJPE, rotation);
+    nothing when the run kept its fits or ``data`` is not a fitted copy of ``subject``."""
+    import numpy as np
+
+    from scanimate.body import load_body_model
+    from scanimate.eval.fit_truth import fit_figures
+    from scanimate.models.frame_poses import FramePoses
+    from scanimate.utils.io import atomic_write_json
+
+    path = out / "training_poses.json"
+    path.unlink(missing_ok=True)
+    poses_file = run_dir / "poses.npz"
+    if data == subject or not poses_file.is_file() or SubjectDir(subject).read_gt_poses() is None:
+        return
+    refined = FramePoses.load(poses_file)
+    body = load_body_model(SubjectDir(data).meta.body_model)
+    before = fit_figures(body, data, subject, ids=refined.ids)
+    after = fit_figures(body, data, subject, ids=refined.ids, poses={
+        fid: (np.asarray(p), np.asarray(t))
+        for fid, p, t in zip(refined.ids, refined.pose, refined.transl, strict=True)})
+    info = {"frames": len(refined.ids)}
+    for key in ("mpjpe_mm", "rotation_deg"):
+        info[key] = [before[key], after[key]]
+    info["frames_over_40mm"] = [int(np.sum(np.asarray(r["per_frame_mpjpe_mm"]) > 40))
+                                for r in (before, after)]
+    atomic_write_json(path, info)
+
+
+def _training_poses_summary(out: Path) -> str:
+    """A sentence on the training poses refined in training (from ``training_poses.json``)."""
+    path = out / "training_poses.json"
     if not path.is_file():
         return ""
     r = json.loads(path.read_text())
-    return (f" The {r['frames']} scored frames' poses were then refined with the trained "
-            f"avatar (`scanimate refit`, {r['seconds']:.0f} s): MPJPE "
-            f"{r['mpjpe_mm'][0]:.1f} -> {r['mpjpe_mm'][1]:.1f} mm and rotation error "
-            f"{r['rotation_deg'][0]:.1f} -> {r['rotation_deg'][1]:.1f} degrees against the "
-            f"truth, the scans' median distance to the avatar {r['scan_to_avatar_mm'][0]:.2f}"
-            f" -> {r['scan_to_avatar_mm'][1]:.2f} mm; every method below is scored in the "
-            f"refined poses.")
+    return (f" Training refined the {r['frames']} training frames' poses with the avatar: "
+            f"against the truth, MPJPE {r['mpjpe_mm'][0]:.1f} -> {r['mpjpe_mm'][1]:.1f} mm, "
+            f"rotation error {r['rotation_deg'][0]:.1f} -> {r['rotation_deg'][1]:.1f} degrees "
+            f"(fit -> refined).")
+
+
+def _poses_summary(out: Path) -> str:
+    """Sentences on the scored frames' per-method poses (from ``poses.json``)."""
+    path = out / "poses.json"
+    if not path.is_file():
+        return (" Every method below is scored in the poses of the subject it was trained on "
+                "(shared poses).")
+    r = json.loads(path.read_text())
+    from scanimate.eval.surface import method_label
+
+    timed = ", ".join(f"{method_label(k)} {v:.1f} s" for k, v in
+                      r["seconds_per_frame"].items())
+    text = (f" The first table below scores each method in the {r['frames']} scored frames' "
+            f"poses refined against their scans for its own surface (seconds per frame: "
+            f"{timed}; the naked body stays in the fit, the body fitted to the scan); the "
+            f"second scores every method in the fit's poses.")
+    if "mpjpe_mm" in r:
+        text += (f" Our avatar's refined poses against the truth: MPJPE {r['mpjpe_mm'][0]:.1f} -> "
+                 f"{r['mpjpe_mm'][1]:.1f} mm, rotation error {r['rotation_deg'][0]:.1f} -> "
+                 f"{r['rotation_deg'][1]:.1f} degrees; the scans' median distance to the "
+                 f"avatar {r['scan_to_avatar_mm'][0]:.2f} -> {r['scan_to_avatar_mm'][1]:.2f} "
+                 f"mm.")
+    return text
 
 
 def _viewer_screenshots(viewer: Path) -> None:
@@ -234,84 +318,83 @@ def _fit_summary(out: Path) -> str:
 
 
 def write_report(out: Path, seconds: dict[str, float], args: argparse.Namespace) -> None:
-    """report.md and report.html: metrics with baselines, pictures, video, timings."""
+    """report.md and report.html: the one report of :func:`build_report`, rendered to each."""
+    report = build_report(out, seconds, args)
+    atomic_write_text(out / "report.md", to_markdown(report))
+    atomic_write_text(out / "report.html", to_html(report))
+
+
+def _run_device(run_dir: Path) -> str:
+    """The ``device`` setting the run was trained with ("auto" when there is no run)."""
+    from scanimate.config import from_yaml
+
+    path = run_dir / "config.yaml"
+    return from_yaml(path.read_text()).device if path.is_file() else "auto"
+
+
+def build_report(out: Path, seconds: dict[str, float], args: argparse.Namespace) -> Report:
+    """The demo's report from the files in ``out``: the subject and the body fits, surface
+    and colour errors with baselines (and the per-frame plots, HTML only), the animation and
+    its videos, the viewer, the pictures, the wall time of each step and the machine.
+
+    Args:
+        out: the demo's output folder; seconds: step name -> wall seconds.
+        args: the demo's arguments (presets, seed, motion and its frames).
+    """
     from scanimate.eval.color import format_color_table
     from scanimate.eval.surface import format_report
+    from scanimate.view.report_html import per_frame_plots
 
     metrics = json.loads((out / "metrics.json").read_text())
     splits = metrics.get("splits", metrics)
-    table = format_report(splits)
-    colors = format_color_table(splits) or "(no texture field or no GT colours)"
-    subject = json.loads((out / "subject" / "subject.json").read_text())
+    colors = format_color_table(splits)
+    subject = SubjectDir(out / "subject")
     motion = json.loads((out / "animation" / "motion.json").read_text())
-    pictures = sorted(p.name for p in out.glob("*.png"))
-    times = "\n".join(f"| {k} | {v:.1f} |" for k, v in seconds.items())
-    shots = sorted((out / "viewer" / "screenshots").glob("*.png"))
-    viewer_md = "".join(f"\n![viewer: {p.stem}](viewer/screenshots/{p.name})" for p in shots)
-    intro = (f"Subject: synthetic `{subject['name']}` ({args.preset} preset, seed {args.seed}), "
-             f"garments {', '.join(subject.get('garments', []))}, "
-             f"{sum(len(v) for v in subject['split'].values())} scans (train "
-             f"{len(subject['split']['train'])}, interp {len(subject['split']['interp'])}, "
-             f"extrap {len(subject['split']['extrap'])}). Training preset: "
-             f"`{args.train_preset}`. {_fit_summary(out)}{_refit_summary(out)}")
-    md = f"""# scanimate demo report
-
-{intro}
-
-## Surface error against ground truth (lower is better)
-
-D_s2m and Chamfer in mm, D_n = mean (1 - cos) of normals. "ours" = the trained avatar (local
-pose encoding); baselines computed by the same code on the same frames. The global-encoding
-baseline needs a second training run and is left out of the demo (see `scanimate eval
---baseline-run`).
-
-{table}
-
-## Colour error against ground truth (mean absolute RGB difference, colours in [0, 1])
-
-{colors}
-
-## Animation
-
-`{args.motion}` frames {args.motion_frames} every {args.stride}: {motion['frames']} meshes at
-{motion['fps']:g} fps, {motion['seconds_per_frame']:.2f} s per frame at {motion['resolution']}^3
--> `animation.mp4`, meshes in `animation/`. Held-out scans side by side (GT | prediction |
-error): `interp.mp4`, `extrap.mp4`.
-
-## Viewer
-
-The rigged avatar (every motion as an animation): `viewer/avatar.glb`. The web viewer:
-`viewer/index.html`, served with `scanimate view {out / 'viewer'}`.
-{viewer_md}
-## Pictures
-
-{chr(10).join(f'![{p}]({p})' for p in pictures)}
-
-## Wall time per step (s, 2 CPU cores)
-
-| step | seconds |
-|---|---|
-{times}
-"""
-    atomic_write_text(out / "report.md", md)
-    from scanimate.view.report_html import write_report_html
-
-    viewer = None
-    if (out / "viewer" / "index.html").is_file():
-        viewer = {"index": "viewer/index.html", "glb": "viewer/avatar.glb",
-                  "serve": f"scanimate view {out / 'viewer'}",
-                  "screenshots": [(f"viewer/screenshots/{p.name}", p.stem) for p in
-                                  sorted((out / "viewer" / "screenshots").glob("*.png"))]}
-    videos = [(name, caption) for name, caption in (
+    split = {name: [] for name in SPLITS} | (subject.meta.split or {})  # scans not needed
+    intro = Paragraph(
+        f"Subject: synthetic `{subject.meta.name}` ({args.preset} preset, seed {args.seed}), "
+        f"garments {', '.join(subject.meta.extra.get('garments', []))}, "
+        f"{sum(len(v) for v in split.values())} scans (train {len(split['train'])}, interp "
+        f"{len(split['interp'])}, extrap {len(split['extrap'])}). Training preset: "
+        f"`{args.train_preset}`. {_fit_summary(out)}{_training_poses_summary(out)}"
+        f"{_poses_summary(out)}")
+    surface = Section("Surface error against ground truth (lower is better)", [
+        Paragraph('D_s2m and Chamfer in mm, D_n = mean (1 - cos) of normals. "ours" = the '
+                  "trained avatar (local pose encoding); baselines computed by the same code on "
+                  "the same frames. The global-encoding baseline needs a second training run "
+                  "and is left out of the demo (see `scanimate eval --baseline-run`).",
+                  note=True),
+        *parse_markdown(format_report(splits)), Html(per_frame_plots(splits))])
+    colour = Section("Colour error against ground truth", [
+        Paragraph("Mean absolute RGB difference, colours in [0, 1].", note=True),
+        *(parse_markdown(colors) if colors else
+          [Paragraph("(no texture field or no GT colours)")])])
+    videos = [Video(name, caption) for name, caption in (
         ("animation.mp4", f"{args.motion}: the avatar animated"),
         ("interp.mp4", "held-out interpolation frames: GT | prediction | error"),
         ("extrap.mp4", "held-out extrapolation frames: GT | prediction | error"))
         if (out / name).is_file()]
-    extra = [p for p in ("subject/preview.png", "fitted/fit_overlay.png") if (out / p).is_file()]
-    write_report_html(
-        out / "report.html", "scanimate demo report",
-        intro.replace("\n", " "), table, colors, splits,
-        f"{args.motion} frames {args.motion_frames} every {args.stride}: {motion['frames']} "
+    animation = Section("Animation", [Paragraph(
+        f"`{args.motion}` frames {args.motion_frames} every {args.stride}: {motion['frames']} "
         f"meshes at {motion['fps']:g} fps, {motion['seconds_per_frame']:.2f} s per frame at "
-        f"{motion['resolution']}^3.",
-        [(p, p) for p in pictures + extra], videos, viewer, seconds)
+        f"{motion['resolution']}^3, in `animation/`."), *videos])
+    sections = [surface, colour, animation]
+    if (out / "viewer" / "index.html").is_file():
+        shots = sorted((out / "viewer" / "screenshots").glob("*.png"))
+        sections.append(Section("Interactive viewer", [
+            Paragraph("The rigged avatar, every motion as an animation (GLB: Blender, game "
+                      "engines, the web): [viewer/avatar.glb](viewer/avatar.glb). The web "
+                      "viewer: [viewer/index.html](viewer/index.html); browsers run no modules "
+                      "from file:// pages, so it needs a local web server: "
+                      f"`scanimate view {out / 'viewer'}` (or serve this folder: the frame "
+                      "below shows it)."),
+            Html('<iframe src="viewer/index.html" title="viewer" loading="lazy"></iframe>'),
+            *(Image(f"viewer/screenshots/{p.name}", f"viewer: {p.stem}", width=300)
+              for p in shots)]))
+    pictures = sorted(p.name for p in out.glob("*.png")) + [
+        p for p in ("subject/preview.png", "fitted/fit_overlay.png") if (out / p).is_file()]
+    sections.append(Section("Pictures", [Image(p, p) for p in pictures]))
+    sections.append(Section("Wall time per step (s)", [Table(
+        ["step", "seconds"], [[k, f"{v:.1f}"] for k, v in seconds.items()], [False, True])]))
+    return Report("scanimate demo report", machine_line(_run_device(out / "run")), [intro],
+                  sections)

@@ -75,20 +75,21 @@ def test_plain_cape_folder(tmp_path):
 def test_compact_scans_pair_with_their_fits(make_subject):
     """frames/<id>.mesh.npz (what synth and fit write) is a scan; <id>.npz stays its fit, and
     a frame with both a PLY and a compact scan is refused."""
-    from scanimate.data.dataset import frame_paths
+    from scanimate.data.subject_dir import SubjectDir
 
     root = make_subject(n_frames=3)
     scans = {frame.id: frame.scan for frame in SubjectDataset(root)}
     plain = scans["walk_0001"]
     for fid, scan in scans.items():
-        write_mesh(frame_paths(root, fid)[0], scan)
+        write_mesh(SubjectDir(root).scan_path(fid), scan)
         (root / "frames" / f"{fid}.ply").unlink()
     ds = SubjectDataset(root)
     assert ds.ids == ["walk_0000", "walk_0001", "walk_0002"]
     assert ds[1].scan.n_faces == plain.n_faces
     np.testing.assert_allclose(ds[1].scan.vertices, plain.vertices, atol=1e-6)
-    assert frame_paths(root, "walk_0001") == (root / "frames" / "walk_0001.mesh.npz",
-                                              root / "frames" / "walk_0001.npz")
+    subject = SubjectDir(root)
+    assert subject.scan_path("walk_0001") == root / "frames" / "walk_0001.mesh.npz"
+    assert subject.fit_path("walk_0001") == root / "frames" / "walk_0001.npz"
     write_mesh(root / "frames" / "walk_0001.ply", plain)
     with pytest.raises(InputError, match="two scans for frame 'walk_0001'"):
         SubjectDataset(root)
@@ -145,19 +146,9 @@ def test_frame_check_hook(make_subject, monkeypatch):
     assert sum("far from fit" in m for m in messages) == 2
 
 
-def test_parse_frame_id_and_body_names():
+def test_parse_frame_id():
     assert parse_frame_id("jump_high_0012") == ("jump_high", 12)
     assert parse_frame_id("odd") == ("odd", 0)
-    # read scanimate.body.loaders.BODY_NAMES without importing it (that imports torch: slow)
-    import ast
-    import importlib.util
-
-    source = open(importlib.util.find_spec("scanimate.body").submodule_search_locations[0]
-                  + "/loaders.py").read()
-    names = next(ast.literal_eval(node.value) for node in ast.parse(source).body
-                 if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") ==
-                 "BODY_NAMES")
-    assert tuple(names) == dataset_module.BODY_MODELS
 
 
 # ----------------------------------------------------------------------------- bad inputs

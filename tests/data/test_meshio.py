@@ -156,6 +156,35 @@ def test_write_unsupported_suffix(tmp_path):
         write_mesh(tmp_path / "m.stl", sphere_mesh())
 
 
+@pytest.mark.parametrize("name", ["m.fbx", "m.ply.bak", "noext", "m.3ds"])
+def test_dispatch_refuses_unknown_suffixes_in_one_line(tmp_path, name):
+    path = tmp_path / name
+    write_mesh(tmp_path / "m.ply", sphere_mesh())
+    path.write_bytes((tmp_path / "m.ply").read_bytes())  # a valid PLY under another name
+    with pytest.raises(InputError, match="unsupported mesh format") as info:
+        read_mesh(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: ") and "\n" not in message
+    assert all(suffix in message for suffix in meshio.READ_SUFFIXES)
+    with pytest.raises(InputError, match="cannot write mesh format") as info:
+        write_mesh(path, sphere_mesh())
+    assert str(info.value).startswith(f"{path}: ") and "\n" not in str(info.value)
+
+
+def test_dispatch_goes_by_suffix_in_any_case(tmp_path):
+    mesh = sphere_mesh(normals=False)
+    write_mesh(tmp_path / "m.PLY", mesh)
+    assert (tmp_path / "m.PLY").read_bytes().startswith(b"ply")
+    np.testing.assert_allclose(read_mesh(tmp_path / "m.PLY").vertices, mesh.vertices)
+    write_mesh(tmp_path / "m.Obj", mesh)
+    assert b"\nf " in (tmp_path / "m.Obj").read_bytes()
+    # the suffix, not the content, picks the reader: an OBJ's text read as a PLY
+    (tmp_path / "obj.ply").write_bytes((tmp_path / "m.Obj").read_bytes())
+    with pytest.raises(InputError, match="corrupt or unreadable PLY file"):
+        read_mesh(tmp_path / "obj.ply")
+    assert sorted(meshio._READERS) == sorted(meshio.READ_SUFFIXES)
+
+
 def test_atomic_write_failure_leaves_destination(tmp_path, monkeypatch):
     dest = tmp_path / "scan.ply"
     write_mesh(dest, sphere_mesh(colors=False))
@@ -165,7 +194,7 @@ def test_atomic_write_failure_leaves_destination(tmp_path, monkeypatch):
         handle.write(b"ply\nformat binary_little_endian 1.0\n")
         raise RuntimeError("disk on fire")
 
-    monkeypatch.setattr(meshio, "_write_ply", half_then_crash)
+    monkeypatch.setattr(meshio.ply, "_write_ply", half_then_crash)
     with pytest.raises(RuntimeError, match="disk on fire"):
         write_mesh(dest, sphere_mesh())
     assert dest.read_bytes() == before

@@ -60,3 +60,22 @@ def test_gt_weights_floor_returns_the_gt_weights_at_gt_vertices():
     out = gt_weights_fn(verts, w)(verts[None])
     assert out.shape == (1, 50, 24)
     assert torch.allclose(out[0], torch.as_tensor(w, dtype=torch.float32))
+
+
+def test_table_names_the_baseline_for_what_it_is():
+    """The no-learning column is the nearest-body-vertex weights, whatever the run is called;
+    the learned column carries the run's name."""
+    from scanimate.eval.skinning import BASELINE_LABEL, format_table
+
+    stats = {"mean_mm": 1.5, "p95_mm": 4.0, "kept_area": 0.9}
+    figures = {"forward_weight_l1": {"learned": 0.1, "baseline": 0.3},
+               "canonicalisation": {"learned": stats, "baseline": {**stats, "mean_mm": 2.5}}}
+    lines = format_table({"learned": figures, "other run": figures}).splitlines()
+    header = [c.strip() for c in lines[0].strip("|").split("|")]
+    assert header == ["figure", "learned", "nearest body vertex", "other run"]
+    assert BASELINE_LABEL == "nearest body vertex"
+    forward = [c.strip() for c in lines[2].strip("|").split("|")]
+    assert forward == ["forward weight L1 (GT canonical surface)", "0.100", "0.300", "0.100"]
+    assert not any("learned baseline" in line for line in lines)
+    mean = next(line for line in lines if line.startswith("| canonicalisation error mean"))
+    assert "| 1.500 | 2.500 | 1.500 |" in mean

@@ -14,17 +14,16 @@ from scanimate.body import load_body_model
 from scanimate.cli import main as cli_main
 from scanimate.data.dataset import SubjectDataset
 from scanimate.data.meshio import Mesh, write_mesh
-from scanimate.errors import ScanimateError
+from scanimate.errors import ConfigError, ScanimateError
 from scanimate.eval import command
+from scanimate.eval.baselines import REGISTRY, Baseline, NakedBody, RiggedScan
 from scanimate.eval.surface import (
     METRICS,
-    RiggedScan,
     TriMesh,
     error_picture,
     evaluate_split,
     format_report,
     frame_metrics,
-    naked_body_mesh,
     reference_mesh,
 )
 
@@ -131,10 +130,51 @@ def test_rigged_scan_reposed_to_its_own_frame_is_the_scan(trained):
     frame = SubjectDataset(subject, split="train")[0]
     rig = RiggedScan(avatar.subject.body, frame, avatar.space.pose)
     assert 0.5 < rig.kept_area_fraction <= 1.0
-    posed = rig.pose(frame.pose, frame.transl, frame.betas)
+    posed = rig.posed_mesh(frame, frame.pose, frame.transl)
     np.testing.assert_allclose(posed.vertices, frame.scan.vertices[rig.source_index], atol=1e-4)
-    body = naked_body_mesh(avatar.subject.body, frame)
+    assert rig.info() == {"frame": frame.id, "kept_area_fraction": rig.kept_area_fraction}
+    body = NakedBody(avatar.subject.body).posed_mesh(frame, frame.pose, frame.transl)
     assert body.vertices.shape == (len(avatar.subject.body.v_template), 3)
+
+
+class GroundTruthCopy(Baseline):
+    """A baseline that returns each frame's reference surface, moved by the translation it is
+    given less the frame's own: perfect when scored in the frame's fit."""
+
+    name = "gt_copy"
+    label = "GT copy"
+
+    def __init__(self, subject_dir):
+        self.subject_dir = subject_dir
+
+    @classmethod
+    def build(cls, inputs):
+        return cls(inputs.subject_dir)
+
+    def posed_mesh(self, frame, pose, transl):
+        reference, _ = reference_mesh(frame)
+        shift = np.asarray(transl) - frame.transl
+        return TriMesh(reference.vertices + shift, reference.faces)
+
+    def info(self):
+        return {"subject": self.subject_dir.name}
+
+
+def test_the_scorer_builds_and_scores_every_registered_baseline_asked_for(trained,
+                                                                          monkeypatch):
+    subject, avatar = trained[0], trained[1]
+    monkeypatch.setitem(REGISTRY, GroundTruthCopy.name, GroundTruthCopy)
+    res = evaluate_split(avatar, subject, "extrap", resolution=16, num_points=500,
+                         baselines=("gt_copy", "naked_body"))
+    assert list(res["methods"]) == ["ours", "naked_body", "gt_copy"]  # the registry's order
+    assert res["methods"]["gt_copy"]["s2m_mm"] < 1e-6
+    assert res["methods"]["naked_body"]["s2m_mm"] > 5.0
+    assert res["gt_copy"] == {"subject": subject.name} and "rigged_scan" not in res
+    rows = [line for line in format_report({"extrap": res}).splitlines()
+            if line.startswith("| ")]
+    assert [r.split(" | ")[0] for r in rows[1:]] == ["| ours", "| naked body", "| GT copy"]
+    with pytest.raises(ConfigError, match="unknown baseline.*nope"):
+        evaluate_split(avatar, subject, "extrap", baselines=("nope",))
 
 
 def test_report_table_and_picture(interp_results, trained, tmp_path):
@@ -168,13 +208,29 @@ def test_command_writes_json_and_pictures(trained, tmp_path, capsys):
     out = tmp_path / "eval.json"
     argv = [str(runs["local"]), "--data", str(subject), "--json", str(out), "--res", "32",
             "--points", "500", "--frames", "1", "--picture", str(tmp_path / "pics"),
-            "--baseline-run", str(runs["global"]), "--device", "cpu"]
+            "--baseline-run", str(runs["global"]), "--device", "cpu",
+            "--refit-setting", "iterations=10", "--refit-setting", "avatar_points=500"]
     assert _main(argv) == 0
     printed = capsys.readouterr().out
     assert "| ours |" in printed and "| global pose encoding |" in printed
+    # the default --poses both: the per-method table first, then the shared one, titled
+    from scanimate.eval.surface import TABLE_TITLES
+
+    assert printed.index(TABLE_TITLES["per_method"]) < printed.index(TABLE_TITLES["shared"])
+    assert printed.count("| rigged scan |") == 2
     saved = json.loads(out.read_text())
     assert list(saved["splits"]) == ["interp", "extrap"]
-    assert saved["splits"]["interp"]["frames"] == ["seq_0003"]  # --frames 1
+    assert saved["poses"] == "both" and saved["refit_config"]["iterations"] == 10
+    interp = saved["splits"]["interp"]
+    assert interp["frames"] == ["seq_0003"]  # --frames 1
+    assert interp["poses"] == "per_method" and interp["title"] == TABLE_TITLES["per_method"]
+    assert interp["shared_poses"]["title"] == TABLE_TITLES["shared"]
+    assert set(interp["shared_poses"]["methods"]) == set(interp["methods"])
+    refined = interp["pose_refinement"]
+    assert set(refined) == {"ours", "global_encoding", "rigged_scan", "naked_body"}
+    assert all(len(refined[m]["per_frame"]["seq_0003"]["pose"]) == 72
+               for m in ("ours", "global_encoding", "rigged_scan"))
+    assert "per_frame" not in refined["naked_body"]
     assert (tmp_path / "pics" / "interp.png").is_file()
     assert (tmp_path / "pics" / "extrap.png").is_file()
 
@@ -184,5 +240,8 @@ def test_command_bad_input_exits_2(trained, tmp_path, capsys):
     assert _main([str(tmp_path / "missing"), "--data", str(subject)]) == 2
     assert _main([str(runs["local"]), "--data", str(subject), "--split", "nope"]) == 2
     assert _main([str(runs["local"]), "--data", str(tmp_path / "nodata")]) == 2
+    assert _main([str(runs["local"]), "--data", str(subject), "--refit-setting",
+                  "iterations=-1"]) == 2
+    assert _main([str(runs["local"]), "--data", str(subject), "--refit-setting", "nope=1"]) == 2
     err = capsys.readouterr().out.strip().splitlines()
-    assert len(err) == 3 and all(line.startswith("scanimate: error:") for line in err)
+    assert len(err) == 5 and all(line.startswith("scanimate: error:") for line in err)

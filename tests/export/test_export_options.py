@@ -10,10 +10,10 @@ import trimesh
 
 from scanimate.body import JOINT_NAMES, lbs
 from scanimate.cli import main
+from scanimate.data.meshio.gltf import read_glb
 from scanimate.export import gltf
 from scanimate.export.animation import RigAnimation, axis_transform
 from scanimate.export.atlas import bake_atlas, sample_atlas
-from scanimate.export.glb import read_glb
 from tests.export.test_gltf import _skin_pose
 
 

@@ -8,8 +8,9 @@ import torch
 import trimesh
 
 from scanimate.body import JOINT_NAMES, lbs
+from scanimate.data.meshio.gltf import read_glb
 from scanimate.export import gltf
-from scanimate.export.glb import node_matrix, read_glb
+from scanimate.export.glb import node_matrix
 
 
 def _trimesh_colors(path) -> np.ndarray:

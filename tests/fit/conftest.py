@@ -10,9 +10,9 @@ import pytest
 import torch
 
 from scanimate.body import load_body_model
+from scanimate.config import FitConfig
 from scanimate.data.meshio import Mesh, write_mesh
 from scanimate.data.units import rotation_to_y_up
-from scanimate.fit.solver import SolverConfig
 
 QUICK = {"init_iterations": 25, "init_refine_iterations": 60, "track_iterations": 20,
          "recover_iterations": 10, "refine_iterations": 15, "body_points": 800,
@@ -20,8 +20,8 @@ QUICK = {"init_iterations": 25, "init_refine_iterations": 60, "track_iterations"
 """Solver settings small enough for tests (a fit of a few frames in seconds)."""
 
 
-def quick_solver(**changes) -> SolverConfig:
-    return SolverConfig(**{**QUICK, **changes})
+def quick_solver(**changes) -> FitConfig:
+    return FitConfig(**{**QUICK, **changes})
 
 
 def quick_overrides() -> list[str]:

@@ -4,14 +4,16 @@ nothing written)."""
 from __future__ import annotations
 
 import json
+from dataclasses import fields
 
 import numpy as np
 import pytest
 
 from scanimate.cli import main
+from scanimate.config import FitConfig, settings_from_yaml
 from scanimate.data.dataset import SubjectDataset
 from scanimate.eval.fit_metrics import fit_errors
-from tests.fit.conftest import quick_overrides, true_poses, write_scans
+from tests.fit.conftest import quick_overrides, quick_solver, true_poses, write_scans
 
 FRAMES = 4
 
@@ -59,6 +61,10 @@ def test_fit_writes_a_subject_that_training_reads(fitted, scans, small_body):
     assert report["summary"]["frames"] == FRAMES and report["rejected"] == []
     assert all(f["outside_mm"] < 5 for f in report["frames"])
     assert "<table>" in (subject / "fit_report.html").read_text()
+    # the solver settings it was fitted with, the overrides included, read back
+    assert meta["fit"]["config"] == "fit_config.yaml"
+    saved = settings_from_yaml(FitConfig, (subject / "fit_config.yaml").read_text(), "fit")
+    assert saved == quick_solver() and saved != FitConfig()
     err = _errors(small_body, subject, poses, transl)
     assert err["mpjpe_mm"] < 30 and err["rest_vertex_mm"] < 15, err
     # the per-joint figures average to the whole ones
@@ -140,6 +146,17 @@ def test_bad_inputs_one_line_and_nothing_written(tmp_path, scans, capsys, small_
     code, err = _run([str(root / "plain"), "--out", str(tmp_path / "o2"), "--landmarks",
                       str(marks)], capsys)
     assert code == 2 and "unknown joint 'left_elbo'" in err and not (tmp_path / "o2").exists()
+    # solver settings: an unknown key lists the known ones, a wrong type names the type
+    errors = []
+    for setting in ("outside_weigth=5", "refine_shape=perhaps"):
+        code = main(["fit", str(root / "plain"), "--out", str(tmp_path / "o4"), "--quiet",
+                     setting])
+        errors.append(capsys.readouterr().err.strip())
+        assert code == 2 and "\n" not in errors[-1], errors[-1]
+    assert "unknown fit setting 'outside_weigth'" in errors[0]
+    assert errors[0].split("settings: ", 1)[1].split(", ") == [f.name for f in fields(FitConfig)]
+    assert "fit setting refine_shape needs a value of type bool" in errors[1]
+    assert not (tmp_path / "o4").exists()
 
 
 def test_mixed_units_and_non_person(tmp_path, capsys, small_body):

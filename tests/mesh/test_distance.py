@@ -4,7 +4,7 @@ import pytest
 import torch
 import trimesh
 
-from scanimate.mesh.distance import MeshDistance, barycentric
+from scanimate.mesh.distance import MeshDistance, barycentric, closest_points
 
 
 def torus_mesh() -> trimesh.Trimesh:
@@ -77,3 +77,49 @@ def test_rejects_bad_meshes():
         MeshDistance(np.zeros((3, 3)), np.zeros((0, 3), dtype=int))
     with pytest.raises(ValueError):
         MeshDistance(np.zeros((3, 2)), np.array([[0, 1, 2]]))
+
+
+def test_closest_points_contract_on_a_sphere():
+    """Unsigned distances in the inputs' units, the face each closest point lies on, the points
+    themselves; the same as libigl's one-off query."""
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=0.3)
+    v, f = np.asarray(sphere.vertices), np.asarray(sphere.faces)
+    rng = np.random.default_rng(3)
+    directions = rng.standard_normal((500, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    radii = rng.uniform(0.05, 0.6, 500)
+    points = directions * radii[:, None]
+    dist, face, closest = closest_points(points, v, f)
+    assert dist.shape == (500,) and face.shape == (500,) and closest.shape == (500, 3)
+    assert dist.dtype == np.float64 and face.dtype == np.int64 and closest.dtype == np.float64
+    # inside and outside alike, about |r - 0.3| (the facets lie within 1 mm of the sphere)
+    np.testing.assert_allclose(dist, np.abs(radii - 0.3), atol=1e-3)
+    np.testing.assert_allclose(np.linalg.norm(points - closest, axis=1), dist, atol=1e-12)
+    bary = barycentric(closest, v[f[face]])
+    assert (bary > -1e-9).all()  # each closest point is on the face it names
+    sq, ref_face, _ = igl.point_mesh_squared_distance(points, v, f)
+    np.testing.assert_allclose(dist, np.sqrt(sq), atol=1e-12)
+    assert (face == ref_face).mean() > 0.99  # ties on shared edges may name either face
+    empty = closest_points(np.zeros((0, 3)), v, f)
+    assert [a.shape for a in empty] == [(0,), (0,), (0, 3)]
+
+
+def test_closest_points_rejects_bad_input():
+    v, f = np.eye(3), np.array([[0, 1, 2]])
+    with pytest.raises(ValueError, match="points must be"):
+        closest_points(np.zeros((4, 2)), v, f)
+    with pytest.raises(ValueError, match="out of range"):
+        closest_points(np.zeros((4, 3)), v, np.array([[0, 1, 3]]))
+    with pytest.raises(ValueError, match="faces"):
+        closest_points(np.zeros((4, 3)), v, np.zeros((0, 3), dtype=int))
+
+
+def test_importing_the_module_does_not_import_torch():
+    import subprocess
+    import sys
+
+    code = ("import sys, scanimate.mesh.distance, scanimate.eval.metrics; "
+            "print('torch' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "False"

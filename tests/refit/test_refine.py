@@ -5,9 +5,11 @@ import numpy as np
 import pytest
 import torch
 
+from scanimate.animate.refine import sample_avatar_surface
+from scanimate.config import RefitConfig
 from scanimate.data.meshio import Mesh
-from scanimate.refit.refine import RefitConfig, Refitter
-from scanimate.refit.surface import pose_samples, sample_avatar_surface
+from scanimate.fit.surface_refine import pose_samples
+from scanimate.refit.refine import Refitter
 from tests.analytic import (
     ELBOW,
     analytic_avatar,

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from scanimate.cli import main
+from scanimate.config import RefitConfig, parse_overrides, settings_from_yaml
 from scanimate.data.dataset import SubjectDataset
 from tests.view.tiny import tiny_run
 
@@ -32,6 +33,10 @@ def test_the_refitted_subject(refitted):
     assert meta["refit"]["frames"] == chosen and meta["refit"]["split"] == "both"
     report = json.loads((out / "refit_report.json").read_text())
     assert report["summary"]["frames"] == 2 and set(report["frames"]) == set(chosen)
+    # the settings of the refit, the overrides included, read back
+    saved = settings_from_yaml(RefitConfig, (out / "refit_config.yaml").read_text(), "refit")
+    assert saved == parse_overrides(RefitConfig, FAST) and saved.iterations == 8
+    assert meta["refit"]["config"] == saved.to_json()
     for fid in src.ids:
         a, b = src[fid], new[fid]
         np.testing.assert_array_equal(a.scan.vertices, b.scan.vertices)

@@ -149,6 +149,23 @@ def test_video_command(sequences, tmp_path, render_cli):
     assert read_video_info(out2) == (5, 10.0)
 
 
+def test_video_of_a_frames_folder_lists_its_compact_scans(body, tmp_path, render_cli):
+    """A subject's ``frames/`` as synth and fit write it: ``<id>.mesh.npz`` scans next to the
+    ``<id>.npz`` body fits, which are not meshes and are left out."""
+    from scanimate.render.command import list_meshes
+
+    frames = tmp_path / "frames"
+    v = body(np.zeros(72)).vertices[0].numpy()
+    for k in range(3):
+        write_mesh(frames / f"seq_{k:04d}.mesh.npz", Mesh(v + [0.01 * k, 0.0, 0.0], body.faces))
+        np.savez(frames / f"seq_{k:04d}.npz", pose=np.zeros(72), transl=np.zeros(3))
+    assert [p.name for p in list_meshes(frames)] == [f"seq_{k:04d}.mesh.npz" for k in range(3)]
+    out = tmp_path / "frames.mp4"
+    assert render_cli(["render", "video", str(frames), "--out", str(out),
+                       "--size", "32", "40"]) == 0
+    assert read_video_info(out) == (3, 30.0)
+
+
 def test_compare_and_turntable_commands(sequences, tmp_path, render_cli, capsys):
     out = tmp_path / "c.mp4"
     assert render_cli(["render", "compare", str(sequences / "gt"), str(sequences / "pred"),

@@ -10,7 +10,7 @@ import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
-from scanimate.train.config import load_config
+from scanimate.config import load_config
 from scanimate.train.skinning import train_stage
 from tests.runs import skinning_setup
 

@@ -15,8 +15,8 @@ import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
+from scanimate.config import load_config
 from scanimate.train import distributed as D
-from scanimate.train.config import load_config
 from scanimate.train.geometry import (
     canonical_samples,
     geometry_losses,

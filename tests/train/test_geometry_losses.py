@@ -1,5 +1,5 @@
-"""The geometry losses (METHOD.md section 4) on analytic signed distances, where every term is
-known: f = |x| - r exactly gives E_LS = 0 (value and normal) and E_IGR = 0; f = k (|x| - r)
+"""The geometry losses (docs/method.md#geometry-losses) on analytic signed distances, where every
+term is known: f = |x| - r exactly gives E_LS = 0 (value and normal) and E_IGR = 0; f = k (|x| - r)
 gives a normal term |k - 1| and an eikonal term (k - 1)^2; E_O is exp(-alpha |f|) by hand."""
 
 import math

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from scanimate.cli import main
-from scanimate.train.config import load_config
+from scanimate.config import load_config
 from scanimate.train.skinning import train_stage
 from tests.runs import skinning_setup
 

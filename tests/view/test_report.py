@@ -15,16 +15,12 @@ import pytest
 from scanimate.demo import write_report
 from scanimate.render.raster import write_png
 from scanimate.render.video import write_video
-from scanimate.view.report_html import Series, markdown_table_to_html, svg_line_plot
+from scanimate.view.report_html import Series, svg_line_plot
 from tests.view.browser import Browser, local_server, require_chromium
 from tests.view.tiny import tiny_metrics, tiny_run, tiny_site
 
 
-def test_markdown_tables_and_plot():
-    text = "| a | b |\n|---|---:|\n| x<y | 1.5 |\n\ninterp: 1 frame(s)"
-    out = markdown_table_to_html(text)
-    assert "<th>a</th>" in out and '<td class="num">1.5</td>' in out and "x&lt;y" in out
-    assert "<p>interp: 1 frame(s)</p>" in out and "|---" not in out
+def test_line_plot():
     svg = svg_line_plot([Series("ours", "#f00", [(0, 1.0), (1, 2.0)]),
                          Series("base", "#00f", [(0, 3.0), (1, None)])], "t", "x", "y")
     assert svg.count("<polyline") == 1 and svg.count("<circle") == 3  # a gap stays a gap

@@ -13,8 +13,8 @@ import pytest
 
 from scanimate.body import JOINT_NAMES, load_body_model
 from scanimate.cli import main
+from scanimate.data.meshio.gltf import read_glb
 from scanimate.export.animation import RigAnimation
-from scanimate.export.glb import read_glb
 from scanimate.export.gltf import read_rigged_glb, write_glb, write_rigged_glb
 from scanimate.view.errors import read_metrics
 from scanimate.view.serve import make_server

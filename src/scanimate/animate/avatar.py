@@ -1,6 +1,6 @@
 """A trained avatar: extract the canonical surface for a pose, skin it with g^c, place it.
 
-For a pose theta (METHOD.md section 6): set the pose encoding for theta, extract the zero level
+For a pose theta (docs/method.md#animation): set the pose encoding for theta, extract the zero level
 set of f in the canonical box (coarse-to-fine marching cubes), forward-skin the vertices with
 g^c and T(theta) (root rotation removed), then re-apply the global rotation and translation.
 """

@@ -53,13 +53,12 @@ def parse_range(text: str | None, n: int) -> tuple[int, int]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from scanimate.animate.avatar import Avatar
     from scanimate.data.motion import load_motion, resample
     from scanimate.export.gltf import write_animated_glb
     from scanimate.utils.device import resolve_device
     from scanimate.utils.io import atomic_write_json
+    from scanimate.utils.progress import progress_bar
 
     if args.stride < 1:
         raise ConfigError("--stride must be >= 1")
@@ -81,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     evals, sequence = [], []
-    bar = tqdm(total=len(motion), desc="animate", disable=args.quiet, mininterval=1.0)
+    bar = progress_bar(total=len(motion), desc="animate", disable=args.quiet, mininterval=1.0)
     overlap = {"auto": None, "on": True, "off": False}[args.overlap]
     meshes = avatar.stream_meshes(list(motion.poses), list(motion.trans), resolution=args.res,
                                   batch=batch, overlap=overlap)

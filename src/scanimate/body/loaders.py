@@ -10,11 +10,11 @@ import numpy as np
 
 from scanimate.body.model import BodyModel
 from scanimate.body.skeleton import NUM_JOINTS, PARENTS
+from scanimate.config import BODY_MODELS
 from scanimate.errors import InputError
 
 ASSET_DIR = Path(__file__).parent / "assets"
 ANNY24_FILES = {"full": "anny24.npz", "small": "anny24_small.npz"}
-BODY_NAMES = ("anny24", "anny24-small", "smpl")
 
 
 @lru_cache(maxsize=4)
@@ -118,4 +118,4 @@ def load_body_model(name: str = "anny24", path: str | Path | None = None,
         if path is None:
             raise InputError("body model 'smpl' needs the path of your SMPL model file")
         return load_smpl(path, allow_pickle=allow_pickle)
-    raise InputError(f"unknown body model {name!r}; choose from {', '.join(BODY_NAMES)}")
+    raise InputError(f"unknown body model {name!r}; choose from {', '.join(BODY_MODELS)}")

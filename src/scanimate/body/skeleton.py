@@ -40,6 +40,8 @@ JOINT_NAMES: tuple[str, ...] = (
 )
 
 NUM_JOINTS = 24
+NUM_POSE = 3 * NUM_JOINTS
+"""Values of an axis-angle pose: 3 per joint, joint 0 the global orientation."""
 
 PARENTS: np.ndarray = np.array(
     [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21],
@@ -57,7 +59,8 @@ VITRUVIAN_HIP_DEGREES = 25.0
 
 
 def vitruvian_pose(hip_degrees: float = VITRUVIAN_HIP_DEGREES) -> np.ndarray:
-    """The canonical pose of METHOD.md: arms as at rest, both hips turned outwards.
+    """The canonical pose of docs/method.md#canonical-pose: arms as at rest, both hips turned
+    outwards.
 
     Each hip rotates ``hip_degrees`` about the forward (+z) axis so the legs spread apart:
     the left leg (+x side) by +angle, the right leg by -angle.

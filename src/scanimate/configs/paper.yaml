@@ -1,5 +1,6 @@
-# METHOD.md settings (meant for a GPU). Most equal the config defaults and are listed to make
-# the preset readable on its own; where METHOD.md can be read two ways, the reading is stated.
+# The paper's settings (docs/method.md; meant for a GPU). Most equal the config defaults and are
+# listed to make the preset readable on its own; where the description can be read two ways,
+# the reading is stated.
 skinning:
   net:
     widths: [256, 256, 256]
@@ -16,14 +17,15 @@ geometry:
   # Local pose map M, the authors' direction (their get_posemap('both', n_traverse=4)):
   # column k holds joint k and its ancestors up to 4 levels, so a point weighted to joint i
   # sees i and the joints below it, up to 4 levels (a knee point: knee, ankle, foot). This is
-  # METHOD.md's "each joint gets the weight of itself and its ancestors", taken literally; its
-  # "a point only sees the joints that move it" describes the other direction, "ancestors".
+  # the first reading of docs/method.md#local-pose-encoding (each joint collects its own
+  # weight and its ancestors'); "a point sees only the joints that move it" is the other
+  # direction, "ancestors".
   pose_encoding: local
   pose_map_sees: descendants
   pose_map_levels: 4
   net:
-    # SDF widths: METHOD.md's 343 is 512 minus the paper's 169-wide input, so that the input
-    # concatenated to the 343-wide activation feeds the 5th layer 512 wide. Our input is
+    # SDF widths (docs/method.md#geometry): the paper's 343 is 512 minus its 169-wide input, so that
+    # the input concatenated to the 343-wide activation feeds the 5th layer 512 wide. Our input is
     # 3 + 6 * 8 (encoded point) + 92 (pose) = 143 wide, so skip_reduce keeps the rule, not the
     # number: the 4th layer is 512 - 143 = 369 wide. The alternative reading (343 as written,
     # a 486-wide concatenation) is skip_reduce: false.
@@ -38,3 +40,6 @@ geometry:
 texture:
   iterations: 5000
   surface_points: 5000
+poses:
+  # the paper trains on fixed body fits
+  enabled: never

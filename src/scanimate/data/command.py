@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 
 from scanimate.data.dataset import DataWarning, SubjectDataset
+from scanimate.data.subset import few_frames_warning
 from scanimate.data.units import UNITS, detect_units, detect_up_axis
 
 DETECT_SCANS = 3
@@ -49,9 +50,9 @@ def summarise(dataset: SubjectDataset) -> list[tuple[str, str]]:
         found = _counted(converted) if len(set(converted)) > 1 else converted[0]
         units = f"{found} -> m ({len(converted)} of {len(stats)} scans converted)"
     return [
-        ("subject", str(dataset.meta["name"])),
+        ("subject", dataset.info.name),
         ("directory", str(dataset.root)),
-        ("body model", str(dataset.meta["body_model"])),
+        ("body model", dataset.info.body_model),
         ("frames", frames),
         ("vertices/scan", f"mean {verts.mean():.0f}, min {verts.min()}, max {verts.max()}"),
         ("faces/scan", f"mean {faces.mean():.0f}, min {faces.min()}, max {faces.max()}"),
@@ -100,6 +101,9 @@ def run(args: argparse.Namespace) -> int:
     dataset = SubjectDataset(args.dir, split=args.split, allow_pickle=args.allow_pickle)
     for message in dataset.validate():
         warnings.warn(message, DataWarning, stacklevel=2)
+    few = few_frames_warning(len(dataset.splits["train"]))  # the data-size bench's table
+    if few is not None:
+        warnings.warn(f"{args.dir}: {few}", DataWarning, stacklevel=2)
     rows = summarise(dataset)
     width = max(len(label) for label, _ in rows)
     for label, value in rows:

@@ -1,35 +1,21 @@
-"""A subject directory: raw scans, their body fits, splits and optional ground truth.
-
-Layout (CAPE-like, as written by ``scanimate synth``)::
-
-    <subject>/subject.json        name, body_model, betas, units, fps, split {train, interp, extrap}
-    <subject>/minimal_body.ply    rest-pose unclothed body of this subject (optional)
-    <subject>/frames/<id>.ply     raw scan in world space (or .obj, .glb, .gltf, .stl, or the
-                                  compact <id>.mesh.npz that synth and fit write), colours
-    <subject>/frames/<id>.npz     pose (72,) axis-angle, transl (3,) metres, betas (K,)
-    <subject>/gt/<id>.ply         clean posed clothed mesh (optional)
-    <subject>/gt/canonical.ply    clean canonical clothed mesh, gt/weights.npy (V, 24) (optional)
-    <subject>/gt/rest.ply         the same mesh in the rest pose (optional)
-
-``<id>`` is ``<seq>_<frame:04d>``. A folder without ``subject.json`` (plain CAPE scans + fits,
-in ``frames/`` or the folder itself) has every frame in "train". CAPE's ``trans`` is read as
-``transl``; ``.pkl`` fits need ``allow_pickle=True``. Problems are one-line InputErrors.
+"""A subject's frames in metres: :class:`SubjectDataset` reads the scans, body fits, splits and
+optional ground truth of a subject folder through :class:`scanimate.data.subject_dir.SubjectDir`
+(which describes the layout and ``subject.json``). CAPE's ``trans`` is read as ``transl``;
+``.pkl`` fits need ``allow_pickle=True``. Problems are one-line InputErrors.
 
 Units: ``subject.json`` ``units`` is "m", "cm", "mm" or "auto" (also when absent or without
 ``subject.json``). Scans and fit translations share the scan file's unit and are both scaled
-to metres by one factor (:data:`scanimate.data.units.UNITS`). "auto" detects the unit once,
-from the first scan (:func:`~scanimate.data.units.detect_units`), and every frame must agree
-with it (else a one-line InputError naming the frame). "m" trusts metres unless a scan's
-bounding-box diagonal is over :data:`MM_DIAGONAL`; that scan is then centimetres or
+to metres by one factor, by the one policy of :func:`scanimate.data.units.to_metres`. "auto"
+detects the unit once, from the first scan, and every frame must agree with it (else a
+one-line InputError naming the frame). "m" trusts metres unless a scan's bounding-box
+diagonal is over :data:`~scanimate.data.units.MM_DIAGONAL`; that scan is then centimetres or
 millimetres as detected (millimetres when detection still says metres). The scans' up axis is
 checked once per subject (a warning when it is clearly not +y); nothing is rotated.
 """
 
 from __future__ import annotations
 
-import json
 import pickle
-import re
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -38,28 +24,14 @@ from typing import Any
 
 import numpy as np
 
-from scanimate.data.meshio import (
-    ARRAYS_SUFFIX,
-    MESH_SUFFIXES,
-    SCAN_ARRAYS_SUFFIX,
-    Mesh,
-    read_mesh,
-    scan_stem,
-)
-from scanimate.data.units import UNITS, detect_units, detect_up_axis, up_axis_is_clear
+from scanimate.body.skeleton import NUM_POSE
+from scanimate.data.meshio import Mesh, read_mesh
+from scanimate.data.subject_dir import SubjectDir, SubjectMeta, parse_frame_id
+from scanimate.data.units import UNITS, detect_up_axis, to_metres, up_axis_is_clear
 from scanimate.errors import InputError
 from scanimate.utils.io import atomic_save_npz
 
-SPLITS = ("train", "interp", "extrap")
-# Keep in sync with scanimate.body.loaders.BODY_NAMES (not imported: that pulls in torch).
-BODY_MODELS = ("anny24", "anny24-small", "smpl")
-POSE_SUFFIXES = (".npz", ".pkl")
-GT_SUFFIXES = (ARRAYS_SUFFIX, *MESH_SUFFIXES)  # gt/<id>: compressed arrays, or .ply / .obj
-MM_DIAGONAL = 20.0  # a bounding-box diagonal above this many "metres" is a person in mm
 UNIT_NAMES = {"m": "metres", "cm": "centimetres", "mm": "millimetres"}
-DECLARED_UNITS = (*UNITS, "auto")  # values of subject.json "units"
-NUM_POSE = 72  # 24 joints x 3 axis-angle values
-_ID_RE = re.compile(r"^(?P<seq>.+)[_.](?P<index>\d+)$")
 
 
 class DataWarning(UserWarning):
@@ -119,12 +91,6 @@ def select_frames(ids: Sequence, max_frames: int | None) -> list[str]:
         return list(ids)
     picks = np.round(np.linspace(0, len(ids) - 1, max_frames)).astype(int)
     return [ids[i] for i in picks]
-
-
-def parse_frame_id(frame_id: str) -> tuple[str, int]:
-    """``"walk_0012"`` (or CAPE's ``"walk.000012"``) -> ``("walk", 12)``; else ``(id, 0)``."""
-    match = _ID_RE.match(frame_id)
-    return (match["seq"], int(match["index"])) if match else (frame_id, 0)
 
 
 def check_scan(mesh: Mesh, path: Path) -> None:
@@ -195,14 +161,6 @@ def read_fit(path: str | Path, allow_pickle: bool = False,
     return pose.reshape(NUM_POSE), transl.reshape(3), betas.reshape(-1)
 
 
-def frame_paths(root: str | Path, frame_id: str) -> tuple[Path, Path]:
-    """Where a writer of subjects (``synth``, ``fit``) puts frame ``frame_id``'s scan and body
-    fit: ``frames/<id>.mesh.npz`` (the compact mesh, :data:`SCAN_ARRAYS_SUFFIX`) and
-    ``frames/<id>.npz`` (:func:`write_fit`)."""
-    frames = Path(root) / "frames"
-    return frames / f"{frame_id}{SCAN_ARRAYS_SUFFIX}", frames / f"{frame_id}.npz"
-
-
 def write_fit(path: str | Path, pose: np.ndarray, transl: np.ndarray,
               betas: np.ndarray) -> None:
     """Write a body fit as :func:`read_fit` reads it: an ``.npz`` (atomically) with ``pose``
@@ -214,7 +172,11 @@ def write_fit(path: str | Path, pose: np.ndarray, transl: np.ndarray,
 
 
 class SubjectDataset:
-    """Frames of one subject, loaded on demand.
+    """Frames of one subject, loaded on demand, in metres.
+
+    Attributes ``dir`` (its :class:`~scanimate.data.subject_dir.SubjectDir`), ``info`` (its
+    ``subject.json``, :class:`~scanimate.data.subject_dir.SubjectMeta`, defaults filled in) and
+    ``meta`` (the same as a JSON object).
 
     Args:
         root: the subject directory.
@@ -229,23 +191,28 @@ class SubjectDataset:
 
     def __init__(self, root: str | Path, split: str | None = None, allow_pickle: bool = False,
                  lazy: bool = True, body_model: str | None = None) -> None:
-        self.root = Path(root)
-        if not self.root.exists():
-            raise InputError("subject directory not found", self.root)
-        if not self.root.is_dir():
-            raise InputError("not a directory (expected a subject directory)", self.root)
+        self.dir = SubjectDir.open(root)
+        self.root = self.dir.root
         self.allow_pickle = allow_pickle
-        self.meta_path = self.root / "subject.json"
-        self.meta: dict[str, Any] = self._read_meta(body_model)
-        frames_dir = self.root / "frames"
-        self.frames_dir = frames_dir if frames_dir.is_dir() else self.root
-        self._scans, self._poses = self._discover()
-        if not self._scans:
+        self.meta_path = self.dir.meta_path
+        self.info: SubjectMeta = (self.dir.meta if body_model is None
+                                  else self.dir.read_meta(body_model))
+        self.meta: dict[str, Any] = self.info.to_json()  # the same as a JSON object
+        if self.info.units in ("cm", "mm"):
+            unit = self.info.units
+            msg = (f"{self.meta_path}: units are {unit!r}; scans and translations are "
+                   "converted to metres")
+            warnings.warn(msg, DataWarning, stacklevel=2)
+        files = self.dir.frame_files()
+        self.frames_dir = self.dir.frames_dir
+        if not files:
             msg = ("no frames found (expected <id>.ply/.obj/.glb/.stl or <id>.mesh.npz scans "
                    "with <id>.npz fits)")
-            raise InputError(msg, self.frames_dir)
-        self.all_ids = sorted(self._scans, key=lambda i: (*parse_frame_id(i), i))
-        self.splits: dict[str, list[str]] = self._read_splits()
+            raise InputError(msg, self.frames_dir if self.frames_dir.is_dir() else self.root)
+        self._scans = {fid: f.scan for fid, f in files.items()}
+        self._poses = {fid: f.fit for fid, f in files.items()}
+        self.all_ids = list(files)
+        self.splits: dict[str, list[str]] = self.dir.splits()
         self.split = split
         if split is None:
             self.ids = list(self.all_ids)
@@ -262,81 +229,6 @@ class SubjectDataset:
 
     def _meta_ref(self) -> Path:
         return self.meta_path if self.meta_path.is_file() else self.root
-
-    def _read_meta(self, body_model: str | None) -> dict[str, Any]:
-        meta: dict[str, Any] = {}
-        path = self.meta_path
-        if path.is_file():
-            try:
-                meta = json.loads(path.read_text(encoding="utf-8"))
-            except json.JSONDecodeError as exc:
-                where = f"line {exc.lineno} column {exc.colno}"
-                raise InputError(f"not valid JSON ({exc.msg} at {where})", path) from exc
-            except (OSError, UnicodeDecodeError) as exc:
-                raise InputError(f"cannot read subject.json ({exc})", path) from exc
-            if not isinstance(meta, dict):
-                raise InputError("subject.json must hold a JSON object", path)
-        meta.setdefault("name", self.root.resolve().name)
-        if body_model is not None:
-            meta["body_model"] = body_model
-        meta.setdefault("body_model", "anny24")
-        meta.setdefault("units", "auto")
-        if meta["body_model"] not in BODY_MODELS:
-            known = ", ".join(BODY_MODELS)
-            raise InputError(f"unknown body_model {meta['body_model']!r}; use {known}", path)
-        if meta["units"] not in DECLARED_UNITS:
-            known = ", ".join(repr(u) for u in DECLARED_UNITS)
-            raise InputError(f"units must be one of {known}, got {meta['units']!r}", path)
-        if "betas" in meta:
-            betas = _finite_array(meta, ("betas",), path)
-            if betas is None or betas.ndim != 1:
-                raise InputError("'betas' must be a list of numbers", path)
-            meta["betas"] = betas.tolist()
-        if meta["units"] in ("cm", "mm"):
-            unit = meta["units"]
-            msg = f"{path}: units are {unit!r}; scans and translations are converted to metres"
-            warnings.warn(msg, DataWarning, stacklevel=3)
-        return meta
-
-    def _discover(self) -> tuple[dict[str, Path], dict[str, Path]]:
-        scans, poses = {}, {}  # stem -> path
-        skip = {"minimal_body", "subject"} if self.frames_dir == self.root else set()
-        for path in sorted(self.frames_dir.iterdir()):
-            scan = scan_stem(path)
-            suffix, stem = path.suffix.lower(), scan or path.stem
-            if stem.startswith(".") or stem in skip or not path.is_file():
-                continue
-            if scan is not None:
-                if stem in scans:
-                    raise InputError(f"two scans for frame {stem!r} ({scans[stem].name})", path)
-                scans[stem] = path
-            elif suffix in POSE_SUFFIXES and (stem not in poses or suffix == ".npz"):
-                poses[stem] = path  # prefer .npz over .pkl
-        for stem, path in scans.items():
-            if stem not in poses:
-                raise InputError(f"scan has no pose file ({stem}.npz)", path)
-        for stem, path in poses.items():
-            if stem not in scans:
-                raise InputError(f"pose file has no scan ({stem}.ply)", path)
-        return scans, poses
-
-    def _read_splits(self) -> dict[str, list[str]]:
-        raw = self.meta.get("split")
-        if raw is None:
-            return {"train": list(self.all_ids), "interp": [], "extrap": []}
-        if not isinstance(raw, dict):
-            raise InputError("'split' must map split names to lists of frame ids", self.meta_path)
-        splits = {name: [] for name in SPLITS}
-        for name, ids in raw.items():
-            if not isinstance(ids, list) or not all(isinstance(i, str) for i in ids):
-                raise InputError(f"split {name!r} must be a list of frame ids", self.meta_path)
-            missing = [i for i in ids if i not in self._scans]
-            if missing:
-                shown = ", ".join(missing[:3]) + (", ..." if len(missing) > 3 else "")
-                msg = f"split {name!r} lists {len(missing)} frame(s) that do not exist: {shown}"
-                raise InputError(msg, self.meta_path)
-            splits[str(name)] = list(ids)
-        return splits
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -360,8 +252,7 @@ class SubjectDataset:
     def gt_path(self, frame_id: str) -> Path | None:
         """The clean posed mesh of ``frame_id`` (``gt/<id>.npz``, ``.ply`` or ``.obj``), or
         None."""
-        paths = (self.root / "gt" / f"{frame_id}{suffix}" for suffix in GT_SUFFIXES)
-        return next((path for path in paths if path.is_file()), None)
+        return self.dir.find_gt_frame(frame_id)
 
     @property
     def units(self) -> str:
@@ -383,7 +274,7 @@ class SubjectDataset:
         up = detect_up_axis(mesh.vertices, mesh.faces)
         up = up if up_axis_is_clear(mesh.vertices, mesh.faces) else None
         declared = self.meta["units"]
-        unit = _guess_units(mesh.vertices, up) if declared == "auto" else declared
+        unit = to_metres(mesh, "auto", up)[1] if declared == "auto" else declared
         self._probe = (unit, up)
         name = self.meta["name"]
         if up not in (None, "y"):
@@ -398,33 +289,26 @@ class SubjectDataset:
 
     def _to_metres(self, mesh: Mesh, path: Path, frame_id: str | None = None
                    ) -> tuple[Mesh, str]:
-        """``mesh`` in metres and its unit as found: declared in subject.json, detected for
-        the subject ("auto"; a frame that disagrees is an InputError), or detected per mesh
-        when declared "m" but implausibly large. ``frame_id`` marks a frame (else an extra)."""
-        declared = self.meta["units"]
+        """``mesh`` in metres and its unit as found (:func:`~scanimate.data.units.to_metres`):
+        declared in subject.json, detected for the subject ("auto"; a frame that disagrees is
+        an InputError, an extra mesh takes the subject's unit), or detected per mesh when
+        declared (or found) "m" but implausibly large. ``frame_id`` marks a frame (else an
+        extra)."""
+        declared, up = self.meta["units"], None
         if frame_id is not None or declared == "auto":
             subject_unit, up = self._subject_probe(frame_id, mesh)
-        if declared == "auto":
-            unit = subject_unit
-            if frame_id is not None:
-                found = _guess_units(mesh.vertices, up)
-                if found != unit:
-                    first = self._scans[self.all_ids[0]].name
-                    raise InputError(f"frame {frame_id!r} looks like {UNIT_NAMES[found]} but "
-                                     f"{first} like {UNIT_NAMES[unit]}: mixed units across "
-                                     "frames (set subject.json 'units' or convert)", path)
-        elif declared == "m":
-            unit = "m"
-            diagonal = mesh.diagonal()
-            if diagonal > MM_DIAGONAL:
-                unit = _guess_units(mesh.vertices, None)
-                unit = "mm" if unit == "m" else unit  # the old rule where detection disagrees
-                msg = (f"{path}: looks like {UNIT_NAMES[unit]} "
-                       f"(bounding-box diagonal {diagonal:.0f})")
-                warnings.warn(msg + "; converted to metres", DataWarning, stacklevel=4)
-        else:
-            unit = declared
-        return (mesh if unit == "m" else mesh.scaled(UNITS[unit])), unit
+        asked = subject_unit if declared == "auto" and frame_id is None else declared
+        metres, unit = to_metres(mesh, asked, up if asked == "auto" else None)
+        if asked == "auto" and unit != subject_unit:
+            first = self._scans[self.all_ids[0]].name
+            raise InputError(f"frame {frame_id!r} looks like {UNIT_NAMES[unit]} but "
+                             f"{first} like {UNIT_NAMES[subject_unit]}: mixed units across "
+                             "frames (set subject.json 'units' or convert)", path)
+        if asked == "m" and unit != "m":
+            msg = (f"{path}: looks like {UNIT_NAMES[unit]} "
+                   f"(bounding-box diagonal {mesh.diagonal():.0f})")
+            warnings.warn(msg + "; converted to metres", DataWarning, stacklevel=4)
+        return metres, unit
 
     def _load(self, frame_id: str) -> Frame:
         scan_path, pose_path = self._scans[frame_id], self._poses[frame_id]
@@ -443,8 +327,7 @@ class SubjectDataset:
 
     def minimal_body(self) -> Mesh | None:
         """The subject's rest-pose unclothed body (metres), or None if there is none."""
-        paths = (self.root / f"minimal_body{suffix}" for suffix in MESH_SUFFIXES)
-        path = next((path for path in paths if path.is_file()), None)
+        path = self.dir.find_minimal_body()
         return None if path is None else self._read_extra(path)
 
     def _read_extra(self, path: Path) -> Mesh:
@@ -455,11 +338,11 @@ class SubjectDataset:
     def gt_canonical(self) -> tuple[Mesh, np.ndarray | None] | None:
         """``gt/canonical.ply`` (metres) and ``gt/weights.npy`` (V, 24) float32 skinning
         weights; None without the mesh, weights None without the .npy."""
-        path = self.root / "gt" / "canonical.ply"
+        path = self.dir.gt_canonical_path
         if not path.is_file():
             return None
         mesh = self._read_extra(path)
-        wpath = self.root / "gt" / "weights.npy"
+        wpath = self.dir.gt_weights_path
         if not wpath.is_file():
             return mesh, None
         try:
@@ -475,7 +358,7 @@ class SubjectDataset:
     def gt_rest(self) -> Mesh | None:
         """``gt/rest.ply`` (metres), the clean clothed mesh in the rest pose that
         ``gt/canonical.ply`` was skinned from (same vertices), or None."""
-        path = self.root / "gt" / "rest.ply"
+        path = self.dir.gt_rest_path
         return self._read_extra(path) if path.is_file() else None
 
     def validate(self, checks: Iterable[Callable[[Frame], Iterable[str] | None]] = ()
@@ -503,7 +386,7 @@ class SubjectDataset:
         with_gt = [i for i in self.ids if self.gt_path(i) is not None]
         if with_gt and len(with_gt) < len(self.ids):
             n = len(self.ids) - len(with_gt)
-            messages.append(f"{self.root / 'gt'}: {n} frame(s) have no GT mesh")
+            messages.append(f"{self.dir.gt_dir}: {n} frame(s) have no GT mesh")
         return messages
 
     def scan_stats(self, frame_id: str) -> ScanStats:
@@ -515,11 +398,3 @@ class SubjectDataset:
     def stats(self) -> list[ScanStats]:
         """:class:`ScanStats` of every frame of this dataset, in order."""
         return [self.scan_stats(i) for i in self.ids]
-
-
-def _guess_units(vertices: np.ndarray, up: str | None) -> str:
-    """:func:`detect_units` of a checked scan (height along ``up``, else its largest extent)."""
-    try:
-        return detect_units(vertices, up=up)[0]
-    except ValueError:  # flat along ``up``
-        return detect_units(vertices)[0]

@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from scanimate.body.skeleton import NUM_POSE
 from scanimate.errors import InputError
 
 if TYPE_CHECKING:
@@ -40,7 +41,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-NUM_POSE = 72
 DEFAULT_FPS = 30.0
 ASSET_DIR = Path(__file__).parent / "assets"
 BUILTIN_MOTIONS: dict[str, str] = {"cmu_01_01": "cmu/01_01.bvh", "cmu_01_03": "cmu/01_03.bvh"}

@@ -34,9 +34,10 @@ after dropping a ``namespace:`` prefix and case (``mixamorig:Hips``, ``mixamorig
 stay unmapped; any other missing joint is an error. Without a map, :func:`choose_joint_map`
 tries the shipped maps (:data:`SHIPPED_JOINT_MAPS`) and takes the one that fits the file's
 joint names. Without ``axes`` (or with ``"auto"``) the up axis is detected from the rest
-skeleton (:func:`detect_up_axis`: feet -> head snapped to the nearest signed axis) and rotated
-onto +y; the units are guessed from the hip height (:func:`detect_units`) and only reported,
-since the leg-length scale already converts them.
+skeleton (:func:`detect_bvh_up_axis`: feet -> head snapped to the nearest signed axis) and
+rotated onto +y; the units are guessed from the hip height
+(:func:`scanimate.data.units.detect_bvh_units`) and only reported, since the leg-length scale
+already converts them.
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ from scipy.spatial.transform import Rotation
 
 from scanimate.body.skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS
 from scanimate.data.bvh import BVHData, rest_positions, world_pose
+from scanimate.data.units import detect_bvh_units
 from scanimate.errors import InputError
 
 ASSETS = Path(__file__).parent / "assets"
@@ -61,14 +63,6 @@ SHIPPED_JOINT_MAPS: dict[str, Path] = {
     "mixamo": ASSETS / "mixamo_joint_map.json",
     "biped": ASSETS / "biped_joint_map.json",
 }
-# metres per file unit of the units we can name; the hip height of a standing adult is
-# about NOMINAL_HIP_HEIGHT metres
-UNITS: dict[str, float] = {
-    "m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "cgspeed (1/0.45 inch)": 0.0254 / 0.45,
-}
-NOMINAL_HIP_HEIGHT = 0.9
-UNIT_TOLERANCE = 1.6  # a guess this far (as a factor) from every named unit is "unknown"
-
 AIM_CHILD: dict[str, str] = {
     "left_hip": "left_knee", "right_hip": "right_knee",
     "left_knee": "left_ankle", "right_knee": "right_ankle",
@@ -252,7 +246,7 @@ def _rest_points(bvh: BVHData) -> np.ndarray:
     return np.concatenate([rest, np.reshape(ends, (-1, 3))])
 
 
-def detect_up_axis(bvh_rest: np.ndarray, idx: dict[int, int]) -> tuple[np.ndarray, str]:
+def detect_bvh_up_axis(bvh_rest: np.ndarray, idx: dict[int, int]) -> tuple[np.ndarray, str]:
     """The rotation taking the BVH's up axis onto +y, and its name ("y", "z", "-x", ...).
 
     Up is the rest direction from the ankles (else knees, else pelvis) to the head (else neck,
@@ -276,24 +270,6 @@ def detect_up_axis(bvh_rest: np.ndarray, idx: dict[int, int]) -> tuple[np.ndarra
     direction[axis] = sign
     axes = np.round(rotation_between(direction, np.array([0.0, 1.0, 0.0])))
     return axes, ("" if sign > 0 else "-") + "xyz"[axis]
-
-
-def detect_units(points: np.ndarray, hip: np.ndarray) -> tuple[str, float]:
-    """The file's units guessed from its hip height, and that height (file units).
-
-    Args:
-        points: (N, 3) rest joints and end sites, body axes (y up).
-        hip: (3,) rest hip midpoint (or pelvis), body axes.
-
-    Returns:
-        A key of :data:`UNITS`, or "unknown"; the hip height above the lowest rest point.
-    """
-    height = float(hip[1] - points[:, 1].min())
-    if not height > EPS:
-        return "unknown", height
-    guess = NOMINAL_HIP_HEIGHT / height
-    name, metres = min(UNITS.items(), key=lambda kv: abs(np.log(guess / kv[1])))
-    return (name if abs(np.log(guess / metres)) <= np.log(UNIT_TOLERANCE) else "unknown"), height
 
 
 # ------------------------------------------------------------------------------ geometry
@@ -469,7 +445,7 @@ def retarget_bvh(
         jmap = load_joint_map(joint_map)
         idx = resolve_joints(jmap, bvh, src)
     rest = np.asarray(rest_joints, dtype=np.float64).reshape(NUM_JOINTS, 3)
-    axes, up = (jmap.axes, "map") if jmap.axes is not None else detect_up_axis(
+    axes, up = (jmap.axes, "map") if jmap.axes is not None else detect_bvh_up_axis(
         rest_positions(bvh), idx)
     rot, pos = world_pose(bvh)
     rot = axes @ rot @ axes.T
@@ -485,8 +461,8 @@ def retarget_bvh(
     body_anchor = rest[anchor].mean(axis=0) - rest[0]
     transl = bvh_anchor - rest[0] - world[:, 0] @ body_anchor
     if report is not None:
-        units, height = detect_units(_rest_points(bvh) @ axes.T,
-                                     bvh_rest[[idx[j] for j in anchor]].mean(axis=0))
+        units, height = detect_bvh_units(_rest_points(bvh) @ axes.T,
+                                         bvh_rest[[idx[j] for j in anchor]].mean(axis=0))
         report.update(map=jmap.name, map_source=jmap.source, chosen=joint_map is None,
                       joints=len(idx), up=up, units=units, hip_height=height, scale=scale)
     return poses, transl, scale

@@ -1,4 +1,10 @@
-"""A subject as the stages read it: its body model, shape, and the frames of one split."""
+"""A subject as the stages read it: its body model, shape, and the frames of one split.
+
+:class:`Subject` is the loaded view of a subject folder; the folder itself (layout,
+``subject.json``, files) is :class:`scanimate.data.subject_dir.SubjectDir`, which
+:meth:`Subject.load` reads it through (via :class:`~scanimate.data.dataset.SubjectDataset`,
+which converts the frames to metres).
+"""
 
 from __future__ import annotations
 
@@ -44,8 +50,7 @@ class Subject:
         from scanimate.data.fitcheck import fit_check
 
         ds = SubjectDataset(root, split=split)
-        name = ds.meta.get("body_model", "anny24")
-        body = load_body_model(name, path=body_path or None)
+        body = load_body_model(ds.info.body_model, path=body_path or None)
         if not len(ds):
             raise InputError(f"no frames in split {split!r}", root)
         if not all_frames:

@@ -1,9 +1,13 @@
 """``scanimate eval RUN_DIR [--data SUBJECT_DIR] [--split interp|extrap|both] [--json FILE]
-[--baseline-run GLOBAL_RUN_DIR] [--res 128] [--picture DIR] [--frames N]``.
+[--baseline-run GLOBAL_RUN_DIR] [--res 128] [--picture DIR] [--frames N]
+[--poses per-method|shared|both] [--refit-setting KEY=VALUE]``.
 
 Poses the trained avatar for every held-out frame of the split(s) and prints D_s2m, D_n and
 Chamfer against the GT posed meshes (or the raw scans where there is no GT), next to the
-naked-body, rigged-scan and (with ``--baseline-run``) global-pose-encoding baselines.
+naked-body, rigged-scan and (with ``--baseline-run``) global-pose-encoding baselines. With
+``--poses both`` (the default) two tables: first the headline, each method in the frame's pose
+refined for its own surface against the frame's scan (:mod:`scanimate.eval.surface`), then
+every method in the data subject's poses (the fit's).
 """
 
 from __future__ import annotations
@@ -39,6 +43,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="scan of the rigged-scan baseline (default: first train frame)")
     parser.add_argument("--no-baselines", action="store_true",
                         help="skip the naked-body and rigged-scan baselines")
+    parser.add_argument("--poses", default="both", choices=("per-method", "shared", "both"),
+                        help="score each method in poses refined for its own surface "
+                             "(per-method), every method in the subject's fits (shared), or "
+                             "both tables, the per-method one first (default)")
+    parser.add_argument("--refit-setting", action="append", default=[], metavar="KEY=VALUE",
+                        help="a setting of the per-method pose refinement (repeatable), e.g. "
+                             "iterations=100 (see scanimate.config.RefitConfig)")
     parser.add_argument("--device", default="auto", help="auto, cpu or cuda[:N]")
 
 
@@ -54,6 +65,18 @@ def _check_args(args: argparse.Namespace) -> None:
     for name, path in (("run", args.run), ("baseline run", args.baseline_run)):
         if path is not None and not Path(path).is_dir():
             raise InputError(f"{name} directory not found", path)
+
+
+def _refit_config(args: argparse.Namespace):
+    """The :class:`~scanimate.config.RefitConfig` of ``--refit-setting`` (checked)."""
+    from scanimate.config import RefitConfig, parse_overrides
+
+    config = parse_overrides(RefitConfig, list(args.refit_setting or []), "refit")
+    if config.iterations < 0 or min(config.avatar_points, config.scan_points,
+                                    config.scan_pool) < 100 or config.resolution < 16:
+        raise ConfigError("--refit-setting: iterations must be >= 0, the point counts >= 100 "
+                          "and resolution >= 16")
+    return config
 
 
 def _splits(subject_dir: Path, choice: str) -> list[str]:
@@ -79,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
     from scanimate.utils.io import atomic_write_json
 
     _check_args(args)
+    refit = _refit_config(args)
     device = resolve_device(args.device)
     avatar = Avatar(args.run, device, subject_dir=args.data)
     subject_dir = Path(args.data) if args.data else avatar.subject.root
@@ -97,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
             avatar, subject_dir, split, resolution=args.res, num_points=args.points,
             seed=args.seed, baselines=() if args.no_baselines else BASELINES,
             global_avatar=baseline, rig_frame=args.rig_frame, max_frames=args.frames,
-            picture=picture, ours_meshes=meshes[split])
+            picture=picture, ours_meshes=meshes[split], poses=args.poses, refit=refit)
         results[split]["color"] = color_errors(avatar, subject_dir, split,
                                                resolution=args.res, max_frames=args.frames,
                                                posed_meshes=meshes[split],
@@ -111,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_json(args.json, {
             "run": str(args.run), "data": str(subject_dir),
             "baseline_run": None if args.baseline_run is None else str(args.baseline_run),
-            "splits": results})
+            "poses": args.poses, "refit_config": refit.to_json(), "splits": results})
         print(f"json: {args.json}")
     for res in results.values():
         if "picture" in res:

@@ -21,7 +21,7 @@ def declared_canonical_pose(ds: SubjectDataset) -> np.ndarray | None:
     """(72,) the canonical pose ``gt/canonical.ply`` is in, as ``subject.json`` names it (the
     Vitruvian pose at its ``hip_degrees``; the default one when unnamed), or None for a pose
     this version cannot rebuild."""
-    declared = ds.meta.get("canonical_pose") or {"name": "vitruvian"}
+    declared = ds.info.canonical_pose or {"name": "vitruvian"}
     if not isinstance(declared, dict) or declared.get("name") != "vitruvian":
         return None
     return vitruvian_pose(float(declared.get("hip_degrees", VITRUVIAN_HIP_DEGREES)))

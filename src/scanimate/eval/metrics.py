@@ -1,4 +1,7 @@
-"""Surface metrics of METHOD.md 7: point-to-surface distance, normal error, Chamfer distance.
+"""Surface metrics of docs/method.md#evaluation: point-to-surface distance, normal error,
+Chamfer distance.
+
+The closest points come from :func:`scanimate.mesh.distance.closest_points`.
 
 Units: every function takes and returns **metres** (the project's unit); only the report
 helpers (:func:`surface_report`, :class:`SurfaceReport`) convert distances to millimetres.
@@ -10,31 +13,13 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-import igl
 import numpy as np
 
+from scanimate.mesh.distance import as_points, as_triangle_mesh, closest_points
 from scanimate.mesh.normals import face_normals
 from scanimate.mesh.sampling import sample_surface
 
 MM_PER_M = 1000.0
-
-
-def _as_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(V, 3) float64 C-contiguous vertices and (F, 3) int64 faces, as libigl wants them."""
-    v = np.ascontiguousarray(vertices, dtype=np.float64)
-    f = np.ascontiguousarray(faces, dtype=np.int64)
-    if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
-        raise ValueError(f"expected (V, 3) vertices and (F>0, 3) faces, got {v.shape}, {f.shape}")
-    if f.min() < 0 or f.max() >= len(v):
-        raise ValueError("face indices out of range")
-    return v, f
-
-
-def _as_points(points: np.ndarray, name: str = "points") -> np.ndarray:
-    p = np.ascontiguousarray(points, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise ValueError(f"{name} must be (N, 3), got {p.shape}")
-    return p
 
 
 def _surface_samples(
@@ -42,23 +27,9 @@ def _surface_samples(
 ) -> tuple[np.ndarray, np.ndarray]:
     """``n`` area-weighted points (n, 3) of :func:`scanimate.mesh.sampling.sample_surface` and
     the unit normals (n, 3) of the faces they lie on."""
-    v, f = _as_mesh(vertices, faces)
+    v, f = as_triangle_mesh(vertices, faces)
     points, face = sample_surface(v, f, n, seed)
     return points, face_normals(v, f[face], unit=True)
-
-
-def closest_points(
-    points: np.ndarray, vertices: np.ndarray, faces: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Closest surface points by libigl.
-
-    Returns:
-        distances (N,) metres (unsigned), face indices (N,), closest points (N, 3).
-    """
-    p = _as_points(points)
-    v, f = _as_mesh(vertices, faces)
-    sq, face, closest = igl.point_mesh_squared_distance(p, v, f)
-    return np.sqrt(np.maximum(sq, 0.0)), np.asarray(face, dtype=np.int64), closest
 
 
 def s2m_distance(
@@ -103,9 +74,9 @@ def normal_error(
 def _normal_error_on(ref_normals: np.ndarray, face: np.ndarray, pred_vertices: np.ndarray,
                      pred_faces: np.ndarray) -> tuple[float, np.ndarray]:
     """:func:`normal_error` with the predicted faces (N,) closest to the points known."""
-    n_ref = _as_points(ref_normals, "ref_normals")
+    n_ref = as_points(ref_normals, "ref_normals")
     n_ref = n_ref / np.maximum(np.linalg.norm(n_ref, axis=1, keepdims=True), 1e-12)
-    v, f = _as_mesh(pred_vertices, pred_faces)
+    v, f = as_triangle_mesh(pred_vertices, pred_faces)
     n_pred = face_normals(v, f[face], unit=True)
     per_point = 1.0 - np.einsum("nd,nd->n", n_ref, n_pred)
     per_point = np.clip(per_point, 0.0, 2.0)
@@ -125,8 +96,8 @@ def chamfer(
     ``n`` points are sampled on each mesh; the result is the mean of the mean a->b and the mean
     b->a point-to-mesh distances (not squared).
     """
-    pa, _ = sample_surface(*_as_mesh(a_vertices, a_faces), n, seed)
-    pb, _ = sample_surface(*_as_mesh(b_vertices, b_faces), n, seed + 1)
+    pa, _ = sample_surface(*as_triangle_mesh(a_vertices, a_faces), n, seed)
+    pb, _ = sample_surface(*as_triangle_mesh(b_vertices, b_faces), n, seed + 1)
     a_to_b = s2m_distance(pa, b_vertices, b_faces).mean()
     b_to_a = s2m_distance(pb, a_vertices, a_faces).mean()
     return float(0.5 * (a_to_b + b_to_a))
@@ -165,7 +136,7 @@ def surface_report(
     points, normals = _surface_samples(ref_vertices, ref_faces, n, seed)
     s2m, face, _ = closest_points(points, pred_vertices, pred_faces)  # D_s2m and D_n share it
     d_n, _ = _normal_error_on(normals, face, pred_vertices, pred_faces)
-    pred_points, _ = sample_surface(*_as_mesh(pred_vertices, pred_faces), n, seed + 1)
+    pred_points, _ = sample_surface(*as_triangle_mesh(pred_vertices, pred_faces), n, seed + 1)
     back = s2m_distance(pred_points, ref_vertices, ref_faces)
     return SurfaceReport(
         s2m_mm=float(s2m.mean() * MM_PER_M),

@@ -157,8 +157,15 @@ def cycle_energy(model, scans: list[PosedScan]) -> float:
     return float(np.mean(vals))
 
 
+BASELINE_LABEL = "nearest body vertex"
+"""The table's name for the no-learning baseline (the JSON's ``"baseline"``): each point takes
+the skinning weights of its nearest body vertex."""
+
+
 def format_table(results: dict[str, dict]) -> str:
-    """Markdown table: one row per figure, one column per method/run."""
+    """Markdown table: one row per figure; a column per run (its name, the key of
+    ``results``) with its learned figures, and after the first run's the no-learning baseline's
+    (:data:`BASELINE_LABEL`), which does not depend on the run."""
     names = list(results)
     rows = [("forward weight L1 (GT canonical surface)", "forward_weight_l1", None),
             ("inverse weight L1 (GT posed surfaces)", "inverse_weight_l1", None),
@@ -167,7 +174,7 @@ def format_table(results: dict[str, dict]) -> str:
             ("scan area kept", "canonicalisation", "kept_area")]
     cols = []
     for n in names:
-        cols += [f"{n}", f"{n} baseline"] if n == names[0] else [n]
+        cols += [n, BASELINE_LABEL] if n == names[0] else [n]
     lines = ["| figure | " + " | ".join(cols) + " |", "|---" * (len(cols) + 1) + "|"]
     for label, key, sub in rows:
         cells = []
@@ -188,7 +195,7 @@ def skinning_truth_absent(subject_dir: Path) -> str | None:
     (``gt.skinning_weights`` false, as a simulated-garment subject writes), else None."""
     from scanimate.data.dataset import SubjectDataset
 
-    gt = SubjectDataset(subject_dir).meta.get("gt")
+    gt = SubjectDataset(subject_dir).info.gt
     if isinstance(gt, dict) and gt.get("skinning_weights") is False:
         return str(gt.get("note") or "the subject has no ground-truth skinning weights")
     return None

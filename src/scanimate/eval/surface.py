@@ -1,8 +1,9 @@
-"""Surface figures of an animated avatar on held-out frames (METHOD.md section 7), with baselines.
+"""Surface figures of an animated avatar on held-out frames (docs/method.md#evaluation), with
+baselines.
 
 For every frame of a split (``interp``: held-out frames of motions seen in training, ``extrap``:
-motions never seen) the avatar is posed with the frame's body fit and compared with the
-reference surface: the clean GT posed mesh where the subject has one (``gt/<id>.ply``),
+motions never seen) the avatar is posed and compared with the reference surface: the clean GT
+posed mesh where the subject has one (``gt/<id>.ply``),
 otherwise the held-out raw scan. Figures (all from :func:`scanimate.eval.metrics.surface_report`,
 reference samples seeded so every method is scored on the same points):
 
@@ -11,13 +12,23 @@ reference samples seeded so every method is scored on the same points):
   at the closest point;
 * ``chamfer_mm``: two-way point-to-surface Chamfer distance (mm).
 
-Baselines, scored by the same code on the same frames:
+Baselines, scored by the same code on the same frames, one module each in
+:mod:`scanimate.eval.baselines` (the scorer builds those of its registry that it is asked for):
 
 * ``naked_body``: the fitted body posed with the frame's pose, translation and shape;
 * ``rigged_scan``: one training scan canonicalised with nearest-body weights (kept triangles
   only) and reposed by LBS with those weights, what an auto-rigging tool would give;
-* ``global_encoding``: another trained run, meant to be one with
-  ``geometry.pose_encoding=global`` (the paper's ablation), passed in as an Avatar.
+
+and ``global_encoding``: another trained run, meant to be one with
+``geometry.pose_encoding=global`` (the paper's ablation), passed in as an Avatar.
+
+Poses (docs/method.md#per-method-poses): in the *per-method* table each method is scored in the
+frame's pose refined against the frame's scan for its own surface
+(:class:`scanimate.fit.surface_refine.SurfaceRefiner`: the avatars with their skinned canonical
+surface, the rigged scan with its own skinned scan, the naked body in the fit, which is that
+body fitted to the scan); in the *shared* table every method is scored in the frame's fit. A
+fit's error then costs each method alike in the shared table, and no method in the per-method
+one is scored in poses tuned to another's surface.
 """
 
 from __future__ import annotations
@@ -29,52 +40,41 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
+from scanimate.config import RefitConfig
 from scanimate.errors import ConfigError, InputError
+from scanimate.eval.baselines import REGISTRY, BaselineInputs, TriMesh
+from scanimate.fit.surface_refine import RefineResult
 
 log = logging.getLogger(__name__)
 
 METRICS = ("s2m_mm", "normal", "chamfer_mm")
 METRIC_LABELS = {"s2m_mm": "D_s2m (mm)", "normal": "D_n", "chamfer_mm": "Chamfer (mm)"}
-BASELINES = ("naked_body", "rigged_scan")
+BASELINES = tuple(REGISTRY)
+"""The registered baselines' names, in the order they are built and listed."""
 METHOD_LABELS = {
     "ours": "ours",
     "global_encoding": "global pose encoding",
-    "rigged_scan": "rigged scan",
-    "naked_body": "naked body",
+    **{name: baseline.label for name, baseline in REGISTRY.items()},
 }
-METHOD_ORDER = ("ours", "global_encoding", "rigged_scan", "naked_body")
-
-
-@dataclass
-class TriMesh:
-    """A triangle mesh in world space: vertices (V, 3) float64 metres, faces (F, 3) int64."""
-
-    vertices: np.ndarray
-    faces: np.ndarray
-    colors: np.ndarray | None = None  # (V, 3) in [0, 1], for pictures only
-    canonical: np.ndarray | None = None  # (V, 3) an avatar mesh's canonical vertices
+METHOD_ORDER = ("ours", "global_encoding", *BASELINES)
 
 
 def reference_mesh(frame, units: str = "m") -> tuple[TriMesh, str]:
     """The reference surface of a dataset frame and its kind: the GT posed mesh ("gt") when the
     frame has one, else the raw scan ("scan"). A GT mesh is converted to metres like the scans
     are: ``units`` is the subject's scan unit as the loader resolved it
-    (:attr:`~scanimate.data.dataset.SubjectDataset.units`); a metre subject's GT mesh with a
-    bounding-box diagonal over 20 is read as millimetres."""
-    from scanimate.data.dataset import MM_DIAGONAL, check_scan
+    (:attr:`~scanimate.data.dataset.SubjectDataset.units`), and the GT mesh goes through the
+    same :func:`~scanimate.data.units.to_metres` (a metre subject's GT mesh with a bounding-box
+    diagonal over :data:`~scanimate.data.units.MM_DIAGONAL` has its unit detected)."""
+    from scanimate.data.dataset import check_scan
     from scanimate.data.meshio import read_mesh
-    from scanimate.data.units import UNITS
+    from scanimate.data.units import to_metres
 
     if frame.gt_path is not None:
         gt = read_mesh(frame.gt_path)
         check_scan(gt, frame.gt_path)
-        scale = UNITS.get(units, 1.0)
-        if scale == 1.0 and gt.diagonal() > MM_DIAGONAL:
-            scale = 1e-3
-        if scale != 1.0:
-            gt = gt.scaled(scale)
+        gt, _ = to_metres(gt, units)
         return TriMesh(gt.vertices, gt.faces, gt.colors), "gt"
     return TriMesh(frame.scan.vertices, frame.scan.faces, frame.scan.colors), "scan"
 
@@ -91,100 +91,72 @@ def frame_metrics(reference: TriMesh, prediction: TriMesh, num_points: int = 200
     return {"s2m_mm": rep.s2m_mm, "normal": rep.normal_error, "chamfer_mm": rep.chamfer_mm}
 
 
-def _betas(frame, default: np.ndarray | None = None) -> np.ndarray | None:
-    if len(frame.betas):
-        return np.asarray(frame.betas, dtype=np.float32)
-    return default if default is not None and default.size else None
-
-
-def naked_body_mesh(body, frame, default_betas: np.ndarray | None = None) -> TriMesh:
-    """The body model posed with the frame's fit (pose (72,), transl (3,), betas), world space."""
-    out = body.forward(torch.as_tensor(frame.pose, dtype=torch.float32)[None],
-                       _betas(frame, default_betas),
-                       torch.as_tensor(frame.transl, dtype=torch.float32)[None])
-    return TriMesh(out.vertices[0].double().numpy(), np.asarray(body.faces, dtype=np.int64))
-
-
-class RiggedScan:
-    """The auto-rigging baseline: one scan with nearest-body skinning weights.
-
-    The scan is taken to posed space, canonicalised by inverse LBS with the weights of the
-    nearest posed body vertex (:func:`~scanimate.models.canonicalize.nearest_body_weights_fn`),
-    its distorted triangles dropped, and reposed to any target pose by LBS with the same
-    weights (bone transforms canonical -> target, root rotation removed, then the root rotation
-    and translation re-applied).
-
-    Args:
-        body: the subject's :class:`~scanimate.body.BodyModel`.
-        frame: the dataset frame of the scan to rig.
-        canonical_pose: (72,) canonical pose to rig in (the avatar's, so both baselines and
-            the avatar share one canonical space; the rigged scan's poses do not depend on it).
-        stretch, shrink: distortion limits of its canonicalisation (the avatar run's).
-    """
-
-    def __init__(self, body, frame, canonical_pose: np.ndarray, stretch: float = 4.0,
-                 shrink: float = 0.1):
-        from scanimate.models.canonicalize import canonicalize_scan, nearest_body_weights_fn
-        from scanimate.models.posed_scan import prepare_scans
-
-        self.body = body
-        self.frame_id = frame.id
-        self.canonical_pose = torch.as_tensor(canonical_pose, dtype=torch.float32)
-        scan = prepare_scans([frame], body, self.canonical_pose.numpy())[0]
-        canon = canonicalize_scan(scan, nearest_body_weights_fn(body.tensor("weights"), scan),
-                                  stretch=stretch, shrink=shrink)
-        faces = canon.faces[canon.keep]
-        if len(faces) == 0:
-            raise InputError(f"rigging scan {frame.id}: canonicalisation kept no triangle")
-        used, faces = torch.unique(faces, return_inverse=True)
-        self.source_index = used.numpy()  # (N,) scan vertex of each rigged vertex
-        self.vertices = canon.vertices[used]  # (N, 3) canonical
-        self.weights = canon.weights[used]  # (N, 24)
-        self.faces = faces.reshape(-1, 3).numpy().astype(np.int64)
-        self.colors = None if canon.colors is None else canon.colors[used].numpy()
-        self.kept_area_fraction = canon.kept_area_fraction
-
-    @torch.no_grad()
-    def pose(self, pose: np.ndarray, transl: np.ndarray, betas: np.ndarray | None = None
-             ) -> TriMesh:
-        """The rigged scan in a pose (72,) axis-angle, transl (3,) metres -> world-space mesh."""
-        from scanimate.body import lbs
-        from scanimate.models.posed_scan import posed_body
-
-        pose_t = torch.as_tensor(pose, dtype=torch.float32)[None]
-        betas_t = None if betas is None or not len(betas) else torch.as_tensor(
-            betas, dtype=torch.float32)
-        _, transforms, rest_joints = posed_body(self.body, pose_t, betas_t, self.canonical_pose)
-        posed = lbs.lbs(self.vertices[None], self.weights, transforms)
-        world = lbs.apply_global(posed, pose_t[:, :3], rest_joints[None, 0],
-                                 torch.as_tensor(transl, dtype=torch.float32)[None])
-        return TriMesh(world[0].double().numpy(), self.faces, self.colors)
-
-
-def avatar_mesh(avatar, frame, resolution: int = 128, cache: dict | None = None) -> TriMesh:
-    """The avatar posed with a frame's fit, world space (marching cubes at ``resolution``),
-    with its colours when it has a texture field. ``cache``: meshes by frame id of this avatar
-    at this resolution, read where present and filled otherwise (one pose per frame for the
+def avatar_mesh(avatar, frame, resolution: int = 128, cache: dict | None = None,
+                pose: np.ndarray | None = None, transl: np.ndarray | None = None) -> TriMesh:
+    """The avatar posed with a frame's fit (or with ``pose`` (72,) radians and ``transl`` (3,)
+    metres when given), world space (marching cubes at ``resolution``), with its colours when
+    it has a texture field. ``cache``: meshes by frame id of this avatar at this resolution
+    and in these poses, read where present and filled otherwise (one pose per frame for the
     surface figures, the colours and the video)."""
     if cache is not None and frame.id in cache:
         return cache[frame.id]
-    posed = avatar.pose_mesh(frame.pose, frame.transl, resolution=resolution)
+    posed = avatar.pose_mesh(frame.pose if pose is None else pose,
+                             frame.transl if transl is None else transl, resolution=resolution)
     mesh = TriMesh(posed.vertices, posed.faces, posed.colors, posed.canonical_vertices)
     if cache is not None:
         cache[frame.id] = mesh
     return mesh
 
 
-def rig_frame_of(subject_dir: str | Path, frame_id: str | None = None):
-    """The frame to rig: ``frame_id`` (any frame of the subject) or the first training frame."""
-    from scanimate.data.dataset import SubjectDataset
+POSE_CHOICES = ("per-method", "shared", "both")
+"""What ``evaluate_split(poses=...)`` scores: each method in poses refined for its own surface,
+every method in the frames' fits, or both tables."""
+PER_METHOD = "per_method"
+SHARED = "shared"
+TABLE_TITLES = {
+    PER_METHOD: "Per-method poses (the headline): each method scored in the frame's pose "
+                "refined against the frame's scan for its own surface (ours with the avatar, "
+                "the rigged scan with its own skinned scan; the naked body in the fit, which "
+                "is the body fitted to the scan: no refinement)",
+    SHARED: "Shared poses: every method scored in the data subject's poses (the fit's), "
+            "unrefined",
+}
+"""The title of each table, by its key (the split result's ``poses``)."""
+AVATAR_POSE_NOTE = "refined with the avatar's own skinned surface"
 
-    if frame_id is None:
-        return SubjectDataset(subject_dir, split="train")[0]
-    ds = SubjectDataset(subject_dir)
-    if frame_id not in ds.ids:
-        raise ConfigError(f"rig frame {frame_id!r} is not a frame of {subject_dir}")
-    return ds[frame_id]
+
+@dataclass
+class _Method:
+    """One scored method: its surface in a pose, and its refinement of a frame's pose."""
+
+    mesh: Callable[[object, np.ndarray, np.ndarray], TriMesh]
+    refine: Callable[[object, np.ndarray, np.ndarray], RefineResult | None]
+    note: str
+
+
+def _avatar_method(avatar, resolution: int, refit: RefitConfig | None, start_poses,
+                   cache: dict | None = None) -> _Method:
+    """An avatar as a scored method: posed by marching cubes, refined with
+    :func:`scanimate.animate.refine.avatar_refiner` from the run's refined training pose of a
+    frame where it has one (``start_poses``: :class:`~scanimate.models.frame_poses.FramePoses`
+    or None), else from the given pose. ``cache``: the per-method meshes, by frame id."""
+    refiner = None
+
+    def mesh(frame, pose, transl):
+        return avatar_mesh(avatar, frame, resolution, None, pose, transl)
+
+    def refine(frame, pose, transl):
+        nonlocal refiner
+        if refiner is None:
+            from scanimate.animate.refine import avatar_refiner
+
+            refiner = avatar_refiner(avatar, refit)
+        start = None if start_poses is None else start_poses.get(frame.id)
+        if start is not None:
+            pose, transl = start
+        return refiner.refine(frame.scan, pose, transl)
+
+    return _Method(mesh, refine, AVATAR_POSE_NOTE)
 
 
 def evaluate_split(
@@ -201,6 +173,8 @@ def evaluate_split(
     picture: str | Path | None = None,
     picture_frames: int = 3,
     ours_meshes: dict | None = None,
+    poses: str = "shared",
+    refit: RefitConfig | None = None,
 ) -> dict:
     """Figures of the avatar and the baselines on every frame of one split.
 
@@ -211,32 +185,50 @@ def evaluate_split(
         resolution: the avatars' marching cubes use about resolution^3 cubic cells.
         num_points: points sampled on each mesh.
         seed: sampling seed (the same reference points for every method).
-        baselines: any of "naked_body", "rigged_scan".
+        baselines: names of registered baselines (:data:`BASELINES`), built in the
+            registry's order.
         global_avatar: an Avatar of a run trained with ``geometry.pose_encoding=global``, or None.
         rig_frame: id of the scan the rigged-scan baseline uses (default: first train frame).
         max_frames: keep at most this many frames, spread over the split.
         picture: write :func:`error_picture` of ``picture_frames`` frames of "ours" here.
-        ours_meshes: the ``cache`` of :func:`avatar_mesh` for "ours" (read and filled), for
-            :func:`scanimate.eval.color.color_errors` and the split video to reuse.
+        ours_meshes: the ``cache`` of :func:`avatar_mesh` for "ours" (read and filled) in the
+            headline table's poses, for :func:`scanimate.eval.color.color_errors` and the
+            split video to reuse.
+        poses: one of :data:`POSE_CHOICES`. "per-method": each method in the frame's pose
+            refined against the frame's scan for its own surface (the avatars with their
+            skinned surface, starting from the run's refined training pose where it has one;
+            a baseline with its :meth:`~scanimate.eval.baselines.base.Baseline.refine`);
+            "shared": every method in the frame's fit; "both": the per-method table as the
+            headline and the shared one beside it.
+        refit: the settings of the per-method refinement (None: RefitConfig's defaults).
 
     Returns:
         JSON-able ``{"split", "frames": [ids], "reference": "gt"|"scan"|"mixed",
-        "frame_references": {id: kind}, "methods": {name: {"s2m_mm", "normal", "chamfer_mm"
-        (means over frames), "per_frame": {id: {...}}}}, ...}``.
+        "frame_references": {id: kind}, "poses": "per_method"|"shared" (the poses of
+        ``methods``), "title": that table's title, "methods": {name: {"s2m_mm", "normal",
+        "chamfer_mm" (means over frames), "per_frame": {id: {...}}}}, ...}``; with
+        ``poses="both"`` also ``"shared_poses": {"poses": "shared", "title", "methods"}``; with
+        per-method poses ``"pose_refinement": {name: {"poses": how they were found,
+        "seconds_per_frame", "kept" (frames whose refined pose was kept), "per_frame": {id:
+        RefineResult.to_json()}}}`` (no ``per_frame`` for a method scored in the fit).
     """
     from scanimate.data.dataset import SubjectDataset, select_frames
 
-    unknown = [b for b in baselines if b not in BASELINES]
+    unknown = [b for b in baselines if b not in REGISTRY]
     if unknown:
         raise ConfigError(f"unknown baseline(s) {', '.join(unknown)}; choose from "
-                          f"{', '.join(BASELINES)}")
+                          f"{', '.join(REGISTRY)}")
     if num_points < 1 or resolution < 8:
         raise ConfigError("num_points must be >= 1 and resolution >= 8")
+    if poses not in POSE_CHOICES:
+        raise ConfigError(f"unknown poses {poses!r}; choose from {', '.join(POSE_CHOICES)}")
+    tables = {"per-method": (PER_METHOD,), "shared": (SHARED,), "both": (PER_METHOD, SHARED)}[
+        poses]
     ds = SubjectDataset(subject_dir, split=split)
     ids = select_frames(ds.ids, max_frames)
-    body, betas = avatar.subject.body, avatar.subject.betas
-    predictors: dict[str, Callable[[object], TriMesh]] = {
-        "ours": lambda f: avatar_mesh(avatar, f, resolution, ours_meshes)}
+    per_method = PER_METHOD in tables
+    methods: dict[str, _Method] = {"ours": _avatar_method(
+        avatar, resolution, refit, avatar.run.refined_poses() if per_method else None)}
     extra: dict = {}
     if global_avatar is not None:
         encoding = global_avatar.cfg.geometry.pose_encoding
@@ -244,43 +236,93 @@ def evaluate_split(
             warnings.warn(f"the baseline run uses the {encoding!r} pose encoding, not 'global'",
                           stacklevel=2)
         extra["global_encoding_run"] = {"pose_encoding": encoding}
-        predictors["global_encoding"] = lambda f: avatar_mesh(global_avatar, f, resolution)
-    if "rigged_scan" in baselines:
-        skin_cfg = avatar.cfg.skinning
-        rig = RiggedScan(body, rig_frame_of(subject_dir, rig_frame), avatar.space.pose,
-                         skin_cfg.distortion_stretch, skin_cfg.distortion_shrink)
-        extra["rigged_scan"] = {"frame": rig.frame_id,
-                                "kept_area_fraction": rig.kept_area_fraction}
-        predictors["rigged_scan"] = lambda f: rig.pose(f.pose, f.transl, _betas(f, betas))
-    if "naked_body" in baselines:
-        predictors["naked_body"] = lambda f: naked_body_mesh(body, f, betas)
+        methods["global_encoding"] = _avatar_method(
+            global_avatar, resolution, refit,
+            global_avatar.run.refined_poses() if per_method else None)
+    inputs = BaselineInputs(avatar, Path(subject_dir), rig_frame, refit)
+    for name, kind in REGISTRY.items():
+        if name not in baselines:
+            continue
+        baseline = kind.build(inputs)
+        info = baseline.info()
+        if info is not None:
+            extra[name] = info
+        methods[name] = _Method(baseline.posed_mesh,
+                                lambda f, p, t, b=baseline: b.refine(f, f.scan, p, t),
+                                baseline.pose_note)
 
-    per_frame: dict[str, dict[str, dict[str, float]]] = {name: {} for name in predictors}
+    per_frame = {table: {name: {} for name in methods} for table in tables}
+    refined: dict[str, dict[str, dict]] = {name: {} for name in methods}
     references: dict[str, str] = {}
     picture_ids = set(select_frames(ids, picture_frames)) if picture else set()
     rows: list[PictureRow] = []
     for fid in ids:
         frame = ds[fid]
         reference, references[fid] = reference_mesh(frame, ds.units)
-        for name, predict in predictors.items():
-            prediction = predict(frame)
-            per_frame[name][fid] = frame_metrics(reference, prediction, num_points, seed)
-            if name == "ours" and fid in picture_ids:
-                rows.append(PictureRow(fid, reference, prediction))
+        for name, method in methods.items():
+            shared_figures = None
+            if SHARED in tables:
+                prediction = method.mesh(frame, frame.pose, frame.transl)
+                shared_figures = frame_metrics(reference, prediction, num_points, seed)
+                per_frame[SHARED][name][fid] = shared_figures
+            if per_method:
+                result = method.refine(frame, frame.pose, frame.transl)
+                if result is not None:
+                    refined[name][fid] = result.to_json()
+                pose, transl = ((frame.pose, frame.transl) if result is None
+                                else (result.pose, result.transl))
+                # in the fit (no refinement, or none kept): the shared figures stand
+                same = (shared_figures is not None and np.array_equal(pose, frame.pose)
+                        and np.array_equal(transl, frame.transl))
+                if not same:
+                    prediction = method.mesh(frame, pose, transl)
+                per_frame[PER_METHOD][name][fid] = (
+                    shared_figures if same
+                    else frame_metrics(reference, prediction, num_points, seed))
+            if name == "ours":
+                if ours_meshes is not None:
+                    ours_meshes[fid] = prediction  # the headline's: per-method when scored
+                if fid in picture_ids:
+                    rows.append(PictureRow(fid, reference, prediction))
         log.info("%s %s: %s", split, fid, "  ".join(
-            f"{name} {per_frame[name][fid]['s2m_mm']:.2f} mm" for name in predictors))
+            f"{name} {per_frame[tables[0]][name][fid]['s2m_mm']:.2f} mm" for name in methods))
     kinds = set(references.values())
-    methods = {name: {**{m: float(np.mean([v[m] for v in frames.values()])) for m in METRICS},
-                      "per_frame": frames}
-               for name, frames in per_frame.items()}
+
+    def table(key: str) -> dict:
+        return {"poses": key, "title": TABLE_TITLES[key], "methods": {
+            name: {**{m: float(np.mean([v[m] for v in frames.values()])) for m in METRICS},
+                   "per_frame": frames}
+            for name, frames in per_frame[key].items()}}
+
     result = {"split": split, "frames": ids,
               "reference": kinds.pop() if len(kinds) == 1 else "mixed",
-              "frame_references": references, "methods": methods,
+              "frame_references": references, **table(tables[0]),
               "resolution": resolution, "num_points": num_points, "seed": seed, **extra}
+    if len(tables) > 1:
+        result["shared_poses"] = table(SHARED)
+    if per_method:
+        result["pose_refinement"] = {name: _refinement_summary(methods[name].note, frames)
+                                     for name, frames in refined.items()}
     if picture:
         error_picture(picture, rows, title=split)
         result["picture"] = str(picture)
     return result
+
+
+def _refinement_summary(note: str, frames: dict[str, dict]) -> dict:
+    """One method's ``pose_refinement`` entry: how its poses were found and, where it refined
+    them, each frame's :meth:`RefineResult.to_json` with the mean seconds and kept count."""
+    if not frames:
+        return {"poses": note}
+    return {"poses": note, "seconds_per_frame": float(np.mean([f["seconds"]
+                                                                for f in frames.values()])),
+            "kept": sum(bool(f["kept"]) for f in frames.values()), "per_frame": frames}
+
+
+def method_label(name: str) -> str:
+    """A method's row label: :data:`METHOD_LABELS`'s, a registered baseline's own, or its
+    name."""
+    return METHOD_LABELS.get(name) or (REGISTRY[name].label if name in REGISTRY else name)
 
 
 def _fmt(value: float | None, metric: str) -> str:
@@ -289,25 +331,49 @@ def _fmt(value: float | None, metric: str) -> str:
     return f"{value:.4f}" if metric == "normal" else f"{value:.2f}"
 
 
-def format_report(results_by_split: dict[str, dict]) -> str:
-    """A markdown table: one row per method (ours first), per split its D_s2m, D_n and Chamfer
-    side by side; a line per split says how many frames and which reference were used."""
+def _table(results_by_split: dict[str, dict], tables: dict[str, dict]) -> list[str]:
+    """The markdown rows of one table: ``tables`` maps each split to that table's
+    ``{"methods": ...}``."""
     splits = list(results_by_split)
-    names = {n for res in results_by_split.values() for n in res["methods"]}
+    names = {n for res in tables.values() for n in res["methods"]}
     order = [n for n in METHOD_ORDER if n in names] + sorted(names - set(METHOD_ORDER))
     header = ["method"] + [f"{s} {METRIC_LABELS[m]}" for s in splits for m in METRICS]
     lines = ["| " + " | ".join(header) + " |",
              "|" + "|".join(["---"] + ["---:"] * (len(header) - 1)) + "|"]
     for name in order:
-        cells = [METHOD_LABELS.get(name, name)]
+        cells = [method_label(name)]
         for s in splits:
-            figures = results_by_split[s]["methods"].get(name)
+            figures = tables.get(s, {}).get("methods", {}).get(name)
             cells += [_fmt(None if figures is None else figures[m], m) for m in METRICS]
         lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def format_report(results_by_split: dict[str, dict]) -> str:
+    """Markdown tables: one row per method (ours first), per split its D_s2m, D_n and Chamfer
+    side by side. The headline table (the split results' ``methods``) comes first, then the
+    shared-pose table where the results hold one (``shared_poses``), each under its title
+    (results without a ``poses`` key, as older versions wrote them, get no title). A line per
+    split says how many frames and which reference were used, and how long each method's pose
+    refinement took per frame."""
+    lines: list[str] = []
+    first = next(iter(results_by_split.values()), {})
+    if "poses" in first:
+        lines += [TABLE_TITLES.get(first["poses"], first["poses"]) + ":", ""]
+    lines += _table(results_by_split, results_by_split)
+    if any("shared_poses" in res for res in results_by_split.values()):
+        shared = {s: res["shared_poses"] for s, res in results_by_split.items()
+                  if "shared_poses" in res}
+        lines += ["", TABLE_TITLES[SHARED] + ":", "", *_table(results_by_split, shared)]
     lines.append("")
-    for s in splits:
-        res = results_by_split[s]
-        lines.append(f"{s}: {len(res['frames'])} frame(s), reference: {res['reference']}")
+    for s, res in results_by_split.items():
+        line = f"{s}: {len(res['frames'])} frame(s), reference: {res['reference']}"
+        timed = [f"{method_label(n)} {r['seconds_per_frame']:.1f} s ({r['kept']} of "
+                 f"{len(r['per_frame'])} kept)"
+                 for n, r in res.get("pose_refinement", {}).items() if "per_frame" in r]
+        if timed:
+            line += "; pose refinement per frame: " + ", ".join(timed)
+        lines.append(line)
     return "\n".join(lines)
 
 
@@ -334,7 +400,8 @@ def error_picture(path: str | Path, rows: Sequence[PictureRow], max_error_mm: fl
         size: (width, height) of one tile, pixels.
         title: prefix of the labels (e.g. the split).
     """
-    from scanimate.eval.metrics import MM_PER_M, closest_points
+    from scanimate.eval.metrics import MM_PER_M
+    from scanimate.mesh.distance import closest_points
     from scanimate.render.colormap import HEAT, colormap
     from scanimate.render.raster import contact_sheet, render, write_png
 

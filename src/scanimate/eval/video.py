@@ -38,4 +38,4 @@ def split_video(path: Path, avatar, subject_dir: Path, split: str, resolution: i
                              colormap(err, max_error_mm, stops=HEAT), size=size, bounds=bounds)]
         images.append(side_by_side(tiles, labels=[f"{fid} GT", "prediction",
                                                   f"error, mean {err.mean():.1f} mm"]))
-    return write_video(path, images, float(ds.meta.get("fps", 10.0)))
+    return write_video(path, images, ds.info.fps or 10.0)

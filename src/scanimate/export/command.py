@@ -80,10 +80,11 @@ def run(args: argparse.Namespace) -> int:
     if args.texture_atlas:
         from scanimate.export.atlas import bake_atlas
 
+        if avatar.texture is None:  # told before the surface is extracted
+            raise ConfigError("--texture-atlas needs a colour field; this run has none (its "
+                              "scans had no vertex colours)", args.run)
         rest, faces, colors, weights, canonical = rigged_avatar(avatar, args.res,
                                                                 with_canonical=True)
-        if colors is None:
-            raise ConfigError("--texture-atlas needs a run with a texture stage")
         pose = avatar.space.pose
         atlas = bake_atlas(canonical, faces, colors,
                            color_fn=lambda p: avatar.colors(p, pose), texels=args.texture_atlas)

@@ -1,8 +1,9 @@
-"""A minimal binary glTF 2.0 (GLB) container: build the JSON + one binary buffer, and read it back.
+"""A minimal binary glTF 2.0 (GLB) container writer: build the JSON + one binary buffer.
 
 Only what scanimate writes is supported: one buffer, tightly packed buffer views aligned to 4
-bytes, plain (non-sparse) accessors. Matrices are stored column-major as glTF requires and
-returned row-major (so ``m @ p`` works) by :meth:`Glb.accessor`.
+bytes, plain (non-sparse) accessors. Matrices are given row-major and stored column-major as
+glTF requires. The files are read back by the data layer's glTF reader
+(:func:`scanimate.data.meshio.gltf.read_glb`), which shares this module's format constants.
 
 Specification: https://registry.khronos.org/glTF/specs/2.0/glTF-2.0.html
 """
@@ -16,20 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
+from scanimate.data.meshio.gltf import CHUNK_BIN, CHUNK_JSON, COMPONENT, MAGIC, WIDTH
 from scanimate.utils.io import atomic_write_bytes
 
-MAGIC = 0x46546C67  # b"glTF"
-CHUNK_JSON = 0x4E4F534A
-CHUNK_BIN = 0x004E4942
 ARRAY_BUFFER = 34962
 ELEMENT_ARRAY_BUFFER = 34963
-
-COMPONENT = {  # numpy dtype -> glTF componentType
-    np.dtype(np.int8): 5120, np.dtype(np.uint8): 5121, np.dtype(np.int16): 5122,
-    np.dtype(np.uint16): 5123, np.dtype(np.uint32): 5125, np.dtype(np.float32): 5126,
-}
-DTYPE = {v: k for k, v in COMPONENT.items()}
-WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 
 
 def _pad(data: bytes, filler: bytes) -> bytes:
@@ -127,58 +119,6 @@ class GlbBuilder:
         return Path(path)
 
 
-@dataclass
-class Glb:
-    """A parsed GLB: the JSON document and the binary chunk."""
-
-    gltf: dict
-    blob: bytes
-
-    def accessor(self, index: int) -> np.ndarray:
-        """Accessor ``index`` as an array: (N,) for SCALAR, (N, k) for VECk, (N, 4, 4) row-major
-        for MAT4; normalized integer data is returned as float32 in [0, 1] (or [-1, 1])."""
-        acc = self.gltf["accessors"][index]
-        dtype = DTYPE[acc["componentType"]].newbyteorder("<")
-        width, count = WIDTH[acc["type"]], acc["count"]
-        view = self.gltf["bufferViews"][acc["bufferView"]]
-        start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
-        stride = view.get("byteStride", dtype.itemsize * width)
-        if count:
-            out = np.array(np.ndarray((count, width), dtype, buffer=self.blob, offset=start,
-                                      strides=(stride, dtype.itemsize)))
-        else:
-            out = np.zeros((0, width), dtype)
-        if acc.get("normalized"):
-            out = out.astype(np.float32) / np.float32(np.iinfo(dtype).max)
-        if acc["type"] == "SCALAR":
-            return out[:, 0]
-        if acc["type"] == "MAT4":
-            return out.reshape(count, 4, 4).transpose(0, 2, 1)
-        return out
-
-
-def read_glb(path: str | Path) -> Glb:
-    """Parse a .glb file. Raises ValueError if it is not a version-2 GLB."""
-    data = Path(path).read_bytes()
-    if len(data) < 20:
-        raise ValueError("file too short for a GLB")
-    magic, version, total = struct.unpack_from("<III", data, 0)
-    if magic != MAGIC or version != 2:
-        raise ValueError("not a glTF 2.0 binary file")
-    offset, gltf, blob = 12, None, b""
-    while offset + 8 <= min(total, len(data)):
-        length, kind = struct.unpack_from("<II", data, offset)
-        chunk = data[offset + 8: offset + 8 + length]
-        if kind == CHUNK_JSON:
-            gltf = json.loads(chunk.decode("utf-8"))
-        elif kind == CHUNK_BIN:
-            blob = chunk
-        offset += 8 + length
-    if gltf is None:
-        raise ValueError("GLB has no JSON chunk")
-    return Glb(gltf, blob)
-
-
 def node_matrix(node: dict) -> np.ndarray:
     """(4, 4) local transform of a glTF node: ``matrix`` or T * R * S (quaternion xyzw)."""
     if "matrix" in node:
@@ -212,14 +152,3 @@ def axis_angle_to_quat(rotvec: np.ndarray) -> np.ndarray:
     factor = np.where(small, 0.5 - angle**2 / 48.0, np.sin(half) / np.where(small, 1.0, angle))
     return np.concatenate([rotvec * factor, np.cos(half)], axis=-1)
 
-
-def srgb_to_linear(c: np.ndarray) -> np.ndarray:
-    """sRGB-encoded values in [0, 1] -> linear, the exact piecewise curve (IEC 61966-2-1)."""
-    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-
-
-def linear_to_srgb(c: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`srgb_to_linear`."""
-    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
-    return np.where(c <= 0.0031308, c * 12.92, 1.055 * c ** (1 / 2.4) - 0.055)

@@ -25,16 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
+from scanimate.data.meshio.colour import linear_to_srgb, srgb_to_linear
+from scanimate.data.meshio.gltf import read_glb_mesh
 from scanimate.export.animation import RigAnimation, axis_transform, write_pose_animation
 from scanimate.export.atlas import TextureAtlas
-from scanimate.export.glb import (
-    ARRAY_BUFFER,
-    ELEMENT_ARRAY_BUFFER,
-    GlbBuilder,
-    linear_to_srgb,
-    srgb_to_linear,
-)
-from scanimate.export.gltf_read import RiggedGlb, read_glb_mesh, read_rigged_glb
+from scanimate.export.glb import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, GlbBuilder
+from scanimate.export.gltf_read import RiggedGlb, read_rigged_glb
 from scanimate.mesh.normals import vertex_normals
 
 __all__ = [

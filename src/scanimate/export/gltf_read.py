@@ -1,4 +1,6 @@
-"""Readers for the GLB files of :mod:`scanimate.export.gltf` (meshes and skinned avatars)."""
+"""The skinned avatars of :mod:`scanimate.export.gltf`, read back: skeleton, skin weights and
+animations, over the data layer's glTF reader (:mod:`scanimate.data.meshio.gltf`, which parses
+the container and reads the meshes)."""
 
 from __future__ import annotations
 
@@ -7,24 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scanimate.export.glb import linear_to_srgb, read_glb
-
-MeshTuple = tuple[np.ndarray, np.ndarray, "np.ndarray | None"]
-
-
-def read_glb_mesh(path: str | Path, mesh: int = 0, srgb: bool = True) -> MeshTuple:
-    """(vertices (V, 3) float64, faces (F, 3) int64, colors (V, 3) or None) of one mesh's first
-    primitive, colours converted back to sRGB when ``srgb``."""
-    glb = read_glb(path)
-    prim = glb.gltf["meshes"][mesh]["primitives"][0]
-    attrs = prim["attributes"]
-    vertices = glb.accessor(attrs["POSITION"]).astype(np.float64)
-    faces = glb.accessor(prim["indices"]).astype(np.int64).reshape(-1, 3)
-    colors = None
-    if "COLOR_0" in attrs:
-        colors = glb.accessor(attrs["COLOR_0"])[:, :3].astype(np.float64)
-        colors = linear_to_srgb(colors) if srgb else colors
-    return vertices, faces, colors
+from scanimate.data.meshio.gltf import read_glb, read_glb_mesh
 
 
 @dataclass

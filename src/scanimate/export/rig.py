@@ -62,12 +62,13 @@ def held_out_clips(subject_dir: str | Path, splits: Sequence[str] = ("interp", "
     """The subject's held-out fits as clips: one per split and sequence ("interp_walk"), frames
     in order, one key each, at the sequence's fps (subject.json ``motions.<seq>.fps``, else
     ``fps``, else 30); translations in metres."""
-    from scanimate.data.dataset import SubjectDataset, parse_frame_id, read_fit
+    from scanimate.data.dataset import SubjectDataset
+    from scanimate.data.subject_dir import parse_frame_id
     from scanimate.data.units import UNITS
 
     ds = SubjectDataset(subject_dir)
-    default_fps = float(ds.meta.get("fps", 30.0))
-    motions = ds.meta.get("motions") if isinstance(ds.meta.get("motions"), dict) else {}
+    default_fps = ds.info.fps or 30.0
+    motions = ds.info.motions
     scale = UNITS.get(ds.units, 1.0)
     clips = []
     for split in splits:
@@ -78,15 +79,9 @@ def held_out_clips(subject_dir: str | Path, splits: Sequence[str] = ("interp", "
         for seq, items in sorted(by_seq.items()):
             poses, trans = [], []
             for _, fid in sorted(items):
-                path = ds.frames_dir / f"{fid}.npz"
-                if path.is_file():
-                    pose, transl, _ = read_fit(path)
-                    transl = transl * scale
-                else:  # e.g. CAPE .pkl fits: the dataset reads (and converts) them
-                    frame = ds[fid]
-                    pose, transl = frame.pose, frame.transl
+                pose, transl, _ = ds.dir.read_fit(fid)  # the fit alone, not the scan
                 poses.append(pose)
-                trans.append(transl)
+                trans.append(transl * scale)
             fps = float((motions.get(seq) or {}).get("fps", default_fps))
             clips.append(RigAnimation(f"{split}_{seq}", np.array(poses), np.array(trans), fps))
     return clips

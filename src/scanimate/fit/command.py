@@ -4,8 +4,10 @@ Example::
 
     scanimate fit my_scans/ --out subjects/me --extrap jump --every 5
     scanimate train subjects/me --out runs/me
+    scanimate fit my_scans/ --out subjects/me2 track_iterations=50 refine_shape=true
 
-See ``docs/your_own_scans.md``.
+``key=value`` settings are those of :class:`scanimate.config.FitConfig`; the subject's
+``fit_config.yaml`` holds the ones it was fitted with. See ``docs/your_own_scans.md``.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import argparse
 import logging
 from pathlib import Path
 
+from scanimate.config import BODY_MODELS
 from scanimate.fit.scans import UNIT_CHOICES, UP_CHOICES
 
 log = logging.getLogger(__name__)
@@ -26,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "STL); names ending in _NNNN form sequences")
     parser.add_argument("--out", type=Path, required=True, metavar="SUBJECT",
                         help="subject folder to write (the layout `scanimate train` reads)")
-    parser.add_argument("--body", default="anny24", choices=("anny24", "anny24-small", "smpl"),
+    parser.add_argument("--body", default="anny24", choices=BODY_MODELS,
                         help="body model (smpl needs --body-path)")
     parser.add_argument("--body-path", default="", help="SMPL model file for --body smpl")
     parser.add_argument("--units", default="auto", choices=UNIT_CHOICES,
@@ -57,41 +60,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("overrides", nargs="*", metavar="key=value",
                         help="solver settings, e.g. track_iterations=50 outside_weight=5 "
-                             "(see scanimate.fit.solver.SolverConfig)")
-
-
-def apply_overrides(config, overrides: list[str], what: str = "fit") -> None:
-    """Set ``key=value`` pairs on a settings dataclass (in place): a
-    :class:`~scanimate.fit.solver.SolverConfig`, or another named ``what`` in the messages.
-
-    Raises:
-        InputError: an unknown key or a value of the wrong type.
-    """
-    from dataclasses import fields
-
-    from scanimate.errors import InputError
-
-    kinds = {f.name: f.type for f in fields(config)}
-    for item in overrides:
-        key, _, value = item.partition("=")
-        if key not in kinds:
-            raise InputError(f"unknown {what} setting {key!r}; settings: {', '.join(kinds)}")
-        kind = type(getattr(config, key))
-        if kind is bool:
-            if value.lower() not in ("true", "false", "1", "0"):
-                raise InputError(f"{what} setting {key} needs true or false, got {value!r}")
-            setattr(config, key, value.lower() in ("true", "1"))
-            continue
-        try:
-            setattr(config, key, kind(value))
-        except ValueError as exc:
-            raise InputError(f"{what} setting {key} needs a {kind.__name__}, got {value!r}"
-                             ) from exc
+                             "(see scanimate.config.FitConfig)")
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``scanimate fit``; returns the exit code."""
     from scanimate.body import load_body_model
+    from scanimate.config import FitConfig, parse_overrides
     from scanimate.errors import InputError
     from scanimate.fit.fitter import FitOptions, fit_scans
     from scanimate.fit.output import make_split, write_subject
@@ -105,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
             or args.workers < 0):
         raise InputError("--every and --workers must be >= 0, --max-faces and --fit-faces "
                          ">= 1000 and --fps > 0")
+    solver = parse_overrides(FitConfig, list(args.overrides or []), "fit")
     check_output_dir(args.out, args.force)  # refuse before any work
     if args.landmarks is not None and not args.landmarks.is_file():
         raise InputError("landmarks file not found", args.landmarks)
@@ -114,13 +90,12 @@ def run(args: argparse.Namespace) -> int:
     body = load_body_model(args.body, path=args.body_path or None)
     options = FitOptions(units=args.units, up=args.up, max_faces=args.max_faces,
                          fit_faces=args.fit_faces, reject_mm=args.reject_mm,
-                         workers=args.workers)
-    apply_overrides(options.solver, list(args.overrides or []))
+                         workers=args.workers, solver=solver)
     bar = None
     if not args.quiet:
-        from tqdm import tqdm
+        from scanimate.utils.progress import progress_bar
 
-        bar = tqdm(total=0, unit="scan", dynamic_ncols=True)
+        bar = progress_bar(total=0, unit="scan", dynamic_ncols=True)
 
     def progress(stage: str, done: int, total: int) -> None:
         if bar is not None:
@@ -141,7 +116,8 @@ def run(args: argparse.Namespace) -> int:
     split = make_split(ids, [f.file.seq for f in result.fits], extrap, args.every)
     report = report_dict(result, options, split)
     write_subject(args.out, result, body, split, report, report_html(report),
-                  fit_pictures(result, body), args.fps, args.scans.resolve().name, args.force)
+                  fit_pictures(result, body), args.fps, args.scans.resolve().name, args.force,
+                  config=solver)
     s = report["summary"]
     print(f"fitted {s['frames']} scans ({s['rejected']} rejected) in "
           f"{result.seconds['total']:.1f} s ({result.seconds['per_frame']:.2f} s per frame); "

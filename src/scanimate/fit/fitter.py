@@ -2,9 +2,13 @@
 
 Reads the scans (:mod:`scanimate.fit.scans`), rejects those that are not a standing person,
 takes the shape as the mean of the shapes fitted alone to the first frames of the first
-sequences (:func:`mean_shape`), fits the first frame of each sequence from the hypotheses and
-tracks the others (:class:`scanimate.fit.solver.Solver`), refines all frames together, and
-rejects frames whose residual stays over a threshold. Returns a :class:`FitResult`.
+sequences (:func:`mean_shape`), fits the first frame of each sequence, and every scan that is
+not a small step from the previous one (:func:`scanimate.fit.checks.scan_step`: sparse or
+unordered scans), from the hypotheses and tracks the others
+(:class:`scanimate.fit.solver.Solver`), refines all frames together (smoothing only between
+scans a small step apart), checks every fit (:mod:`scanimate.fit.checks`: residual outside the
+scan, feet, unexplained scan points, pose jumps), re-fits the frames that fail from the
+hypotheses and rejects those that still fail, with the reasons. Returns a :class:`FitResult`.
 """
 
 from __future__ import annotations
@@ -17,11 +21,25 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch import Tensor
 
 from scanimate.body.model import BodyModel
 from scanimate.body.skeleton import JOINT_INDEX, NUM_JOINTS
+from scanimate.config import FitConfig
 from scanimate.errors import InputError
 from scanimate.fit import energy as E
+from scanimate.fit.checks import (
+    REGION_NAMES,
+    FitCheck,
+    judge,
+    measure_fit,
+    pose_jumps,
+    sample_points,
+    scan_lowest,
+    scan_step,
+    surface_samples,
+    vertex_regions,
+)
 from scanimate.fit.prior import PosePrior
 from scanimate.fit.scans import (
     Frame,
@@ -33,7 +51,7 @@ from scanimate.fit.scans import (
     read_scan,
     resolve_world,
 )
-from scanimate.fit.solver import FitState, Solver, SolverConfig, Target
+from scanimate.fit.solver import FitState, Solver, Target
 from scanimate.utils.workers import default_workers, map_in_workers
 
 log = logging.getLogger(__name__)
@@ -52,7 +70,7 @@ class FitOptions:
     """A frame whose body lies on average this far outside its scan (mm) is rejected."""
     workers: int = 0
     """Processes that read and simplify the scans (0: one per core, at most 4)."""
-    solver: SolverConfig = field(default_factory=SolverConfig)
+    solver: FitConfig = field(default_factory=FitConfig)
 
 
 @dataclass
@@ -67,6 +85,14 @@ class FrameFit:
     seconds: float
     reinitialised: bool = False
     floor: float | None = None
+    step: float | None = None
+    """Distance (m) of the scan to the previous one of its sequence (:func:`scan_step`)."""
+    fresh: bool = False
+    """Whether it was fitted from the starting hypotheses (a first frame, or not a small step
+    from the previous scan) rather than tracked."""
+    check: FitCheck | None = None
+    refit_reasons: list[str] = field(default_factory=list)
+    """Why the fit was re-fitted from the hypotheses after the checks (empty: it was not)."""
 
 
 @dataclass
@@ -135,7 +161,7 @@ def parse_landmarks(path: Path, world: WorldFrame, ids: list[str]) -> dict[str, 
 
 
 POOL_SEED_STRIDE = 1_000_003
-"""Frame k's point pool is drawn with seed ``k + POOL_SEED_STRIDE * SolverConfig.seed``: the
+"""Frame k's point pool is drawn with seed ``k + POOL_SEED_STRIDE * FitConfig.seed``: the
 solver's seed (``scanimate fit ... seed=N``) redraws every pool too, so that fits with other
 seeds show how much the figures owe to the draws (``scripts/bench_fit.py --seeds``)."""
 
@@ -249,14 +275,25 @@ def fit_scans(
     fits: dict[str, FrameFit] = {}
     previous: FitState | None = None
     before: FitState | None = None
-    previous_seq = None
     history: list[float] = []
+    cfg = options.solver
+    steps: list[float | None] = []
     for n, f in enumerate(order):
         ts = time.perf_counter()
         target = targets[f.id]
         reinit = False
-        if previous is None or f.seq != previous_seq:
-            state, terms = solver.initialise(target, betas, fit_shape=False)
+        step = (scan_step(frames[order[n - 1].id].points, frames[f.id].points)
+                if n > 0 and f.seq == order[n - 1].seq else None)
+        steps.append(step)
+        fresh = previous is None or step is None or step > cfg.step
+        if fresh:
+            extra = None
+            if step is not None:  # a large step: the previous fit, moved along, also starts
+                extra = previous.detach()
+                extra.transl += torch.as_tensor(
+                    np.median(frames[f.id].points, 0) - np.median(frames[order[n - 1].id].points,
+                                                                  0)).to(extra.transl)
+            state, terms = solver.initialise(target, betas, fit_shape=False, extra=extra)
             history, before = [], None
         else:
             state, terms = solver.track(previous, target, before)
@@ -271,8 +308,8 @@ def fit_scans(
         fits[f.id] = FrameFit(f, state.pose[0].detach().cpu().numpy().astype(np.float64),
                               state.transl[0].detach().cpu().numpy().astype(np.float64),
                               1000 * terms["outside"], 1000 * terms["median"],
-                              time.perf_counter() - ts, reinit, target.floor)
-        previous, previous_seq = state, f.seq
+                              time.perf_counter() - ts, reinit, target.floor, step, fresh)
+        previous = state
         if progress:
             progress("fit", n + 1, len(order))
     t_track = time.perf_counter() - t1
@@ -282,7 +319,9 @@ def fit_scans(
     ids = [f.id for f in order]
     joint = FitState(torch.cat([states[i].pose for i in ids]),
                      torch.cat([states[i].transl for i in ids]), betas.clone())
-    pairs = [(k, k + 1) for k in range(len(order) - 1) if order[k].seq == order[k + 1].seq]
+    # neighbours: scans a small step apart of one sequence (smoothed, and judged for jumps)
+    linked = np.array([s is not None and s <= cfg.step for s in steps[1:]], dtype=bool)
+    pairs = [(k, k + 1) for k in range(len(order) - 1) if linked[k]]
     pairs_t = torch.as_tensor(pairs, dtype=torch.int64).reshape(-1, 2)
     if options.solver.refine_iterations > 0:
         terms = solver.refine(joint, [targets[i] for i in ids], pairs_t,
@@ -294,19 +333,115 @@ def fit_scans(
             fits[fid].median_mm = 1000 * float(terms["median"][k])
     t_refine = time.perf_counter() - t2
 
-    accepted = []
-    for fid in ids:
-        fit = fits[fid]
-        if fit.outside_mm > options.reject_mm:
-            rejected.append({"id": fid, "file": fit.file.path.name,
-                             "reason": f"the body lies {fit.outside_mm:.1f} mm outside the scan "
-                                       f"on average (threshold {options.reject_mm:g} mm)"})
-        else:
-            accepted.append(fit)
+    t3 = time.perf_counter()
+    scores = {fid: solver.score({k: v[n] for k, v in terms.items()}) if
+              options.solver.refine_iterations > 0 else np.inf for n, fid in enumerate(ids)}
+    accepted = check_fits(solver, body, [fits[i] for i in ids], frames, targets, linked,
+                          joint.betas[:1].detach(), options, scores, rejected)
     if not accepted:
         raise InputError("every scan was rejected: no body fits them", folder)
-    seconds = {"read": t_read, "track": t_track, "refine": t_refine,
+    t_check = time.perf_counter() - t3
+    seconds = {"read": t_read, "track": t_track, "refine": t_refine, "check": t_check,
                "total": time.perf_counter() - t0,
-               "per_frame": (t_track + t_refine) / max(len(order), 1)}
+               "per_frame": (t_track + t_refine + t_check) / max(len(order), 1)}
     betas_out = joint.betas[0].detach().cpu().numpy().astype(np.float64)
     return FitResult(betas_out, accepted, frames, rejected, world, detected, seconds, warnings)
+
+
+def _posed(body: BodyModel, fits: list[FrameFit], betas: Tensor) -> tuple[np.ndarray, np.ndarray]:
+    """(N, V, 3) posed vertices and (N, 24, 3) joints (metres) of the fits."""
+    with torch.no_grad():
+        out = body.forward(torch.as_tensor(np.stack([f.pose for f in fits]), dtype=torch.float32),
+                           betas[0].detach().cpu().float(),
+                           torch.as_tensor(np.stack([f.transl for f in fits]),
+                                           dtype=torch.float32))
+    return out.vertices.numpy(), out.joints.numpy()
+
+
+def refit_frame(solver: Solver, target: Target, frame: Frame, betas: Tensor, feet: float
+                ) -> tuple[FitState, dict]:
+    """Fit a frame that failed a check again: from the starting hypotheses, then from each
+    limb's canonical starts (:meth:`Solver.recover`: a kick or a raised arm that no
+    hypothesis resembles), the better kept. When the feet were off (``feet``, m, beyond the
+    check's threshold) and the scan has no floor, its lowest points serve as one (the floor
+    term pulls the body's lowest point to them)."""
+    cfg = solver.cfg
+    if abs(feet) > cfg.check_feet and target.floor is None:
+        target = Target(target.scan, scan_lowest(frame.points, None), target.landmarks)
+    state, terms = solver.initialise(target, betas, fit_shape=False)
+    again, terms2 = solver.recover(state, target)
+    if solver.score(terms2) < solver.score(terms):
+        state, terms = again, terms2
+    return state, terms
+
+
+def check_fits(solver: Solver, body: BodyModel, fits: list[FrameFit], frames: dict[str, Frame],
+               targets: dict[str, Target], linked: np.ndarray, betas: Tensor,
+               options: FitOptions, scores: dict[str, float], rejected: list[dict],
+               ) -> list[FrameFit]:
+    """Check every fit (:mod:`scanimate.fit.checks`, and the residual outside the scan against
+    ``options.reject_mm``), re-fit those that fail from the hypotheses (the re-fit is kept when
+    it fails fewer checks, or as many with a better data score), and return the fits that pass;
+    the others are appended to ``rejected`` with their reasons.
+
+    Args:
+        fits: in tracking order; linked: (N - 1,) whether fits k and k + 1 are neighbours.
+        scores: each frame's data score after the refinement (:meth:`Solver.score`).
+    """
+    cfg = options.solver
+    idx, w, regions = surface_samples(body.faces, vertex_regions(np.asarray(body.weights)))
+    verts, joints = _posed(body, fits, betas)
+    jumps = pose_jumps(joints, linked)
+    for k, fit in enumerate(fits):
+        fr = frames[fit.file.id]
+        fit.check = measure_fit(sample_points(verts[k], idx, w), regions, fr.points, fr.floor,
+                                cfg.check_far)
+        fit.check.jump = float(jumps[k])
+    usual_far = float(np.median([f.check.far_share for f in fits]))
+    usual_region = {r: float(np.median([f.check.region_far[r] for f in fits]))
+                    for r in REGION_NAMES}
+
+    def reasons_of(fit: FrameFit) -> list[str]:
+        out = judge(fit.check, usual_far, usual_region, cfg)
+        if fit.outside_mm > options.reject_mm:
+            out.insert(0, f"the body lies {fit.outside_mm:.1f} mm outside the scan on average "
+                          f"(threshold {options.reject_mm:g} mm)")
+        return out
+
+    accepted = []
+    for k, fit in enumerate(fits):
+        reasons = reasons_of(fit)
+        if reasons and cfg.check_refit:
+            ts = time.perf_counter()
+            fid = fit.file.id
+            state, terms = refit_frame(solver, targets[fid], frames[fid], betas,
+                                       feet=fit.check.feet_gap)
+            again = FrameFit(fit.file, state.pose[0].detach().cpu().numpy().astype(np.float64),
+                             state.transl[0].detach().cpu().numpy().astype(np.float64),
+                             1000 * terms["outside"], 1000 * terms["median"], fit.seconds,
+                             fit.reinitialised, fit.floor, fit.step, True)
+            lo, hi = max(k - 1, 0), min(k + 2, len(fits))
+            window = [again if j == k else fits[j] for j in range(lo, hi)]
+            v, j3 = _posed(body, window, betas)
+            fr = frames[fid]
+            again.check = measure_fit(sample_points(v[k - lo], idx, w), regions, fr.points,
+                                      fr.floor, cfg.check_far)
+            again.check.jump = float(pose_jumps(j3, linked[lo: hi - 1])[k - lo]) if (
+                hi - lo == 3) else 0.0
+            fresh_reasons = reasons_of(again)
+            score = solver.score(terms)
+            keep = (len(fresh_reasons), score) < (len(reasons), scores[fid])
+            again.refit_reasons = list(reasons)
+            again.seconds += time.perf_counter() - ts
+            if keep:
+                fits[k], reasons = again, fresh_reasons
+                fit = again
+            else:
+                fit.refit_reasons = list(reasons)
+                fit.seconds = again.seconds
+        if reasons:
+            rejected.append({"id": fit.file.id, "file": fit.file.path.name,
+                             "reason": "; ".join(reasons), "checks": fit.check.to_json()})
+        else:
+            accepted.append(fit)
+    return accepted

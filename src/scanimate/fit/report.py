@@ -3,7 +3,11 @@
 Per frame: the mean distance of the body outside its scan (mm: clothing is outside the body,
 so this should be near 0), the median point-to-plane distance of the scan to the body (mm: the
 clothing's thickness and the scanner's noise), the seconds spent, and whether tracking lost
-the frame and it was re-fitted. Rejected frames are listed with their reason. Pictures show
+the frame and it was re-fitted, whether it was fitted from the starting hypotheses (``start``:
+a first frame, or a scan that is not a small step from the previous one, ``step_mm``), its
+checks (:mod:`scanimate.fit.checks`: ``feet_gap_mm``, the share of the scan farther than a
+distance from the body, in all and per region, a pose jump) and why it was re-fitted after them
+(``refitted_for``). Rejected frames are listed with their reason (and their checks). Pictures show
 the scan, the fitted body, and the body over the scan (red where it pokes out) for a few
 frames.
 """
@@ -27,7 +31,10 @@ def report_dict(result: FitResult, options: FitOptions, split: dict) -> dict:
     frames = [{"id": f.file.id, "file": f.file.path.name, "sequence": f.file.seq,
                "outside_mm": round(f.outside_mm, 3), "scan_median_mm": round(f.median_mm, 3),
                "seconds": round(f.seconds, 3), "refitted": f.reinitialised,
-               "floor": f.floor} for f in result.fits]
+               "floor": f.floor, "start": "hypotheses" if f.fresh else "previous",
+               "step_mm": None if f.step is None else round(1000 * f.step, 1),
+               "checks": f.check.to_json() if f.check is not None else None,
+               "refitted_for": f.refit_reasons} for f in result.fits]
     outside = np.array([f.outside_mm for f in result.fits])
     return {
         "frames": frames,
@@ -35,6 +42,9 @@ def report_dict(result: FitResult, options: FitOptions, split: dict) -> dict:
         "reject_threshold_mm": options.reject_mm,
         "summary": {"frames": len(frames), "rejected": len(result.rejected),
                     "refitted": int(sum(f.reinitialised for f in result.fits)),
+                    "started_fresh": int(sum(f.fresh for f in result.fits)),
+                    "refitted_after_checks": int(sum(bool(f.refit_reasons)
+                                                     for f in result.fits)),
                     "outside_mm_mean": round(float(outside.mean()), 3),
                     "outside_mm_max": round(float(outside.max()), 3),
                     "scan_median_mm_mean": round(float(np.mean(
@@ -84,7 +94,9 @@ def report_html(report: dict) -> str:
     rows = "".join(
         f"<tr><td>{html.escape(f['id'])}</td><td>{f['outside_mm']:.2f}</td>"
         f"<td>{f['scan_median_mm']:.2f}</td><td>{f['seconds']:.2f}</td>"
-        f"<td>{'yes' if f['refitted'] else ''}</td></tr>" for f in report["frames"])
+        f"<td>{'yes' if f['refitted'] else ''}</td><td>{html.escape(f.get('start', ''))}</td>"
+        f"<td>{html.escape('; '.join(f.get('refitted_for') or []))}</td></tr>"
+        for f in report["frames"])
     rejected = "".join(f"<li><b>{html.escape(r['id'])}</b> ({html.escape(r['file'])}): "
                        f"{html.escape(r['reason'])}</li>" for r in report["rejected"])
     s, w = report["summary"], report["world"]
@@ -93,13 +105,18 @@ def report_html(report: dict) -> str:
 table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 8px;text-align:right}}
 </style></head><body><h1>Body fit</h1>
 <p>{s['frames']} frames fitted, {s['rejected']} rejected, {s['refitted']} re-fitted after
-tracking lost them. Body outside the scan: mean {s['outside_mm_mean']:.2f} mm, worst
+tracking lost them, {s.get('started_fresh', 0)} fitted from the starting hypotheses (a first
+frame, or a scan that is not a small step from the previous one),
+{s.get('refitted_after_checks', 0)} re-fitted after failing a check. Body outside the scan:
+mean {s['outside_mm_mean']:.2f} mm, worst
 {s['outside_mm_max']:.2f} mm. Scans in {html.escape(w['units'])} ({report['detected']['units']}),
 up axis {html.escape(w['up'])} ({report['detected']['up']}). Time {report['seconds']['total']:.1f}
 s, {report['seconds']['per_frame']:.2f} s per frame.</p>
-<h2>Rejected frames (threshold {report['reject_threshold_mm']:g} mm)</h2>
+<h2>Rejected frames (outside threshold {report['reject_threshold_mm']:g} mm; feet, unexplained
+scan and pose-jump checks)</h2>
 <ul>{rejected or '<li>none</li>'}</ul>
 <h2>The fit over the scan</h2><img src="fit_overlay.png" style="max-width:100%">
 <h2>Per frame</h2><table><tr><th>frame</th><th>body outside scan (mm)</th>
-<th>scan to body, median (mm)</th><th>seconds</th><th>re-fitted</th></tr>{rows}</table>
+<th>scan to body, median (mm)</th><th>seconds</th><th>re-fitted</th><th>start</th>
+<th>re-fitted after the checks, for</th></tr>{rows}</table>
 </body></html>"""

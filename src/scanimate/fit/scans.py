@@ -20,9 +20,15 @@ from pathlib import Path
 
 import numpy as np
 
-from scanimate.data.dataset import parse_frame_id
 from scanimate.data.meshio import READ_SUFFIXES, SCAN_ARRAYS_SUFFIX, Mesh, read_mesh, scan_stem
-from scanimate.data.units import UNITS, detect_units, detect_up_axis, rotation_to_y_up
+from scanimate.data.subject_dir import SubjectDir, parse_frame_id
+from scanimate.data.units import (
+    HEIGHT_RANGE,
+    UNITS,
+    detect_units,
+    detect_up_axis,
+    rotation_to_y_up,
+)
 from scanimate.errors import InputError
 from scanimate.mesh.normals import vertex_normals
 from scanimate.mesh.sampling import sample_surface
@@ -30,8 +36,6 @@ from scanimate.mesh.topology import sort_faces
 
 UP_CHOICES = ("auto", "y", "z", "-y", "-z")
 UNIT_CHOICES = ("auto", "m", "cm", "mm")
-HEIGHT_RANGE_M = (1.0, 2.2)
-"""A standing person's height in metres; a scan outside it is not taken for a person."""
 DEFAULT_SEQUENCE = "scans"
 
 
@@ -51,8 +55,9 @@ class ScanFile:
 
 
 def find_scans(folder: Path) -> list[ScanFile]:
-    """The scans of a folder (not recursive; a ``frames/`` sub-folder is used when the folder
-    itself has none), ordered by sequence, then naturally by name.
+    """The scans of a folder (not recursive; a subject's ``frames/``,
+    :attr:`~scanimate.data.subject_dir.SubjectDir.frames_dir`, when the folder itself has
+    none), ordered by sequence, then naturally by name.
 
     Raises:
         InputError: missing folder, no scan in it, or two scans with one stem.
@@ -61,8 +66,8 @@ def find_scans(folder: Path) -> list[ScanFile]:
     if not folder.is_dir():
         raise InputError("not a directory", folder)
     paths = [p for p in folder.iterdir() if p.is_file() and scan_stem(p) is not None]
-    if not paths and (folder / "frames").is_dir():
-        folder = folder / "frames"
+    if not paths and SubjectDir(folder).frames_dir.is_dir():
+        folder = SubjectDir(folder).frames_dir
         paths = [p for p in folder.iterdir() if p.is_file() and scan_stem(p) is not None]
     if not paths:
         looked = ", ".join((*READ_SUFFIXES, SCAN_ARRAYS_SUFFIX))
@@ -224,8 +229,10 @@ def prepare_frame(file: ScanFile, mesh: Mesh, world: WorldFrame, max_faces: int,
 
 
 def check_person(frame: Frame) -> str | None:
-    """Why a converted scan is not taken for a standing person, or None."""
-    lo, hi = HEIGHT_RANGE_M
+    """Why a converted scan is not taken for a standing person, or None: among others, its
+    height (metres) is outside :data:`~scanimate.data.units.HEIGHT_RANGE` by more than half
+    below or a tenth above."""
+    lo, hi = HEIGHT_RANGE
     if len(frame.points) < 100:
         return "too few surface points after removing the floor"
     extent = np.ptp(frame.points, axis=0)

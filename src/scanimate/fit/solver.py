@@ -20,6 +20,7 @@ import torch
 from torch import Tensor
 
 from scanimate.body.skeleton import JOINT_INDEX, NUM_JOINTS
+from scanimate.config import FitConfig
 from scanimate.fit import energy as E
 from scanimate.fit.prior import PosePrior, joint_limits, limit_penalty, shape_penalty
 
@@ -27,59 +28,6 @@ NEUTRAL_JOINTS: tuple[int, ...] = tuple(JOINT_INDEX[n] for n in (
     "left_wrist", "right_wrist", "left_hand", "right_hand", "left_foot", "right_foot"))
 """Joints whose rotation the scan barely shows: scanners capture hands and feet badly, and a
 wrist's or a toe's turn moves little surface."""
-
-
-@dataclass
-class SolverConfig:
-    """Settings of the fit (distances in metres)."""
-
-    body_points: int = 2000
-    scan_points: int = 1500
-    """Scan points drawn afresh each iteration for the scan-to-body term."""
-    init_iterations: int = 50
-    init_refine_iterations: int = 150
-    track_iterations: int = 35
-    recover_iterations: int = 25
-    refine_iterations: int = 20
-    shape_sequences: int = 5
-    """The shape is the mean of the shapes fitted alone to the first frame of each of the first
-    this many sequences (1: the first frame's shape only)."""
-    refine_shape: bool = False
-    """Whether the joint refinement also moves the shape. Off: the shape found before tracking
-    (``shape_sequences``) is kept (refining it with every frame made it worse on the
-    benchmark, see the notes: poorly fitted frames pull it)."""
-    lr: float = 0.02
-    sigma_body: float = 0.03
-    sigma_scan: float = 0.03
-    outside_weight: float = 10.0
-    anneal: float = 4.0
-    """The first frame's robust scales start this many times wider (see Solver.optimise)."""
-    w_body: float = 1.0
-    w_scan: float = 1.0
-    w_limits: float = 1.0
-    w_pose_prior: float = 0.02
-    w_neutral: float = 0.0
-    """Weight of a pull towards no rotation on the joints a clothed scan hardly constrains
-    (:data:`NEUTRAL_JOINTS`: wrists, hands, toes), per squared radian (0: none, the default).
-    Free, those joints soak up the arms' twist; pulled (3 is a good value), the arms' rotations
-    come out better but the fit of some sequences worse (see the notes of the fitting issue);
-    landmarks still move them."""
-    w_shape: float = 0.0005
-    w_smooth_pose: float = 0.5
-    w_smooth_transl: float = 20.0
-    w_floor: float = 50.0
-    w_landmarks: float = 200.0
-    momentum: float = 0.7
-    """Share of the previous frame-to-frame change of pose and translation added to the start
-    of a tracked frame."""
-    track_anneal: float = 2.0
-    lost_share: float = 0.02
-    """A tracked frame is re-fitted from :meth:`Solver.limb_hypotheses` (the better of the two
-    kept) when the share of its scan points the body does not explain exceeds the sequence's
-    lowest share so far by this much."""
-    seed: int = 0
-    """Seed of the scan points drawn each iteration, and of each scan's point pool
-    (:data:`scanimate.fit.fitter.POOL_SEED_STRIDE`)."""
 
 
 @dataclass
@@ -116,7 +64,7 @@ class FitState:
 class Solver:
     """Fits :class:`FitBody` to scan targets with the priors of :mod:`scanimate.fit.prior`."""
 
-    def __init__(self, body: E.FitBody, config: SolverConfig, prior: PosePrior | None = None,
+    def __init__(self, body: E.FitBody, config: FitConfig, prior: PosePrior | None = None,
                  device: torch.device | None = None) -> None:
         self.device = device or torch.device("cpu")
         self.body = body.to(self.device)
@@ -268,12 +216,20 @@ class Solver:
         return FitState(pose_t, transl, betas.expand(b, -1).clone())
 
     def initialise(self, target: Target, betas: Tensor | None = None,
-                   fit_shape: bool = True) -> tuple[FitState, dict]:
-        """Fit one frame from scratch: every hypothesis briefly, then the best one fully."""
+                   fit_shape: bool = True, extra: FitState | None = None
+                   ) -> tuple[FitState, dict]:
+        """Fit one frame from scratch: every hypothesis briefly, then the best one fully.
+        ``extra``: more starts (B', with the same shape) refined and judged with the
+        hypotheses (a sparse scan's previous fit: an unlikely pose none of them resembles)."""
         cfg = self.cfg
         if betas is None:
             betas = torch.zeros(1, self.body.num_betas, device=self.device)
         state = self.hypotheses(target, betas)
+        if extra is not None:
+            n = extra.pose.shape[0]
+            state = FitState(torch.cat([state.pose, extra.pose.detach().to(state.pose)]),
+                             torch.cat([state.transl, extra.transl.detach().to(state.transl)]),
+                             torch.cat([state.betas, betas.expand(n, -1).to(state.betas)]))
         free = ("pose", "transl", "betas") if fit_shape else ("pose", "transl")
         terms = self.optimise(state, [target], cfg.init_iterations, free, stages=2,
                               anneal=cfg.anneal)

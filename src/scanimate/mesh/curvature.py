@@ -45,8 +45,8 @@ def concave_vertices(
     vertices: Tensor, normals: Tensor, edges: Tensor, threshold: float = 0.2,
     scale: float = 20.0, offset: float = 0.5,
 ) -> Tensor:
-    """Concave-region detection (METHOD.md section 3, impl): with c = :func:`mean_curvature`
-    in 1/metres and H = c / ``scale`` + ``offset``, a vertex is concave where
+    """Concave-region detection (docs/method.md#concave-regions, impl): with c =
+    :func:`mean_curvature` in 1/metres and H = c / ``scale`` + ``offset``, a vertex is concave where
     -H >= ``threshold`` (for the defaults: c <= -14 /m, a crease tighter than a ~7 cm radius).
 
     Args:

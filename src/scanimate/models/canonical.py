@@ -1,4 +1,5 @@
-"""The canonical space of a run: the canonical pose and the canonical box (METHOD.md section 1).
+"""The canonical space of a run: the canonical pose and the canonical box
+(docs/method.md#canonical-pose).
 
 Both are fixed when a run starts and saved with it (``RUN/canonical.json``), so a trained run
 is always posed, extracted and exported in the space it was trained in, whatever the defaults

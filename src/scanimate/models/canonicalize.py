@@ -1,5 +1,5 @@
-"""Canonicalising the scans (METHOD.md section 3): inverse LBS of every scan vertex with g^s,
-then removal of the triangles the warp distorted.
+"""Canonicalising the scans (docs/method.md#canonicalisation): inverse LBS of every scan
+vertex with g^s, then removal of the triangles the warp distorted.
 
 Optionally (impl, ``skinning.refine_iterations``) the g^s weights only start a fixed-point
 solve of the position cycle LBS(x_c; g^c(x_c)) = x, so that each canonical point is one the

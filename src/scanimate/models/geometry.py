@@ -1,5 +1,5 @@
 """The geometry model of a run: the pose-conditioned implicit surface f(x, p(x)) in canonical
-space with its normalisation and pose encoding (METHOD.md section 4).
+space with its normalisation and pose encoding (docs/method.md#geometry).
 
 Units: f works in normalised coordinates x_n = (x - centre) / scale with one isotropic
 ``scale`` (so distances stay distances): f in metres = scale * f_n. Negative inside.

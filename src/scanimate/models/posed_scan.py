@@ -1,8 +1,8 @@
 """Scans in posed space, ready for the skinning nets: tensors and nearest-body priors.
 
 Posed space = world space with the fit's global rotation (about the rest root joint) and
-translation removed (METHOD.md section 1). Bone transforms map the canonical (Vitruvian) body to
-the posed body of each frame.
+translation removed (docs/method.md#spaces-and-inputs). Bone transforms map the canonical
+(Vitruvian) body to the posed body of each frame.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """The skinning model of a run: the forward net g^c, the inverse net g^s with its per-scan
-latent codes, and the canonical body they are anchored to (METHOD.md section 2)."""
+latent codes, and the canonical body they are anchored to (docs/method.md#skinning-nets)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """The texture model of a run: the colour field f^c on top of the (frozen) geometry model; it
-reads the SDF net's input and its second-to-last activation (METHOD.md section 5)."""
+reads the SDF net's input and its second-to-last activation (docs/method.md#texture)."""
 
 from __future__ import annotations
 

@@ -12,6 +12,8 @@ Layout::
     RUN/canonical/<id>.mesh.npz    canonicalised scans (all triangles, colours kept; compact
                                    arrays, scanimate.data.meshio.ARRAYS_SUFFIX)
     RUN/canonical/<id>.keep.npz    keep: (F,) bool, triangles kept by the distortion filter
+    RUN/poses.npz                  training frames' refined and fitted poses (a run that
+                                   refined them: scanimate.models.frame_poses.FramePoses)
     RUN/<stage>.json               losses and timings of each stage
     RUN/logs/                      TensorBoard event files
 
@@ -35,6 +37,7 @@ from scanimate.data.subject import Subject
 from scanimate.errors import InputError
 from scanimate.models.canonical import CanonicalSpace, canonical_pose, legs_bridged
 from scanimate.models.checkpoint import load_checkpoint, save_checkpoint
+from scanimate.models.frame_poses import FramePoses
 from scanimate.models.geometry import GeometryModel
 from scanimate.models.posed_scan import PosedScan, prepare_scans
 from scanimate.models.skinning import SkinningModel
@@ -75,15 +78,21 @@ class TrainedRun:
         """Make the run directory and write ``config.yaml``; an existing non-empty directory
         needs ``resume`` (continue it) or ``force`` (delete it first)."""
         root = Path(root)
-        if root.exists() and any(root.iterdir()):
-            if force:
-                shutil.rmtree(root)
-            elif not resume:
-                raise InputError("run directory exists; pass --resume to continue it or --force "
-                                 "to start over", root)
+        cls.check_creatable(root, resume, force)
+        if force and root.exists() and any(root.iterdir()):
+            shutil.rmtree(root)
         root.mkdir(parents=True, exist_ok=True)
         atomic_write_text(root / "config.yaml", to_yaml(cfg))
         return cls(root, cfg)
+
+    @staticmethod
+    def check_creatable(root: str | Path, resume: bool = False, force: bool = False) -> None:
+        """The one-line InputError :meth:`create` gives for an existing non-empty ``root``
+        without ``resume`` or ``force``; nothing is written (a cheap check before a long read)."""
+        root = Path(root)
+        if root.exists() and any(root.iterdir()) and not (resume or force):
+            raise InputError("run directory exists; pass --resume to continue it or --force "
+                             "to start over", root)
 
     # -- layout -----------------------------------------------------------------------------
 
@@ -121,6 +130,18 @@ class TrainedRun:
         if not mesh.is_file() and legacy.is_file():
             mesh = legacy
         return mesh, self.canonical_dir / f"{frame_id}.keep.npz"
+
+    @property
+    def poses_path(self) -> Path:
+        return self.root / "poses.npz"
+
+    def refined_poses(self) -> FramePoses | None:
+        """The training frames' poses as training refined them, None for a run that kept the
+        subject's fits."""
+        return FramePoses.load(self.poses_path) if self.poses_path.is_file() else None
+
+    def save_refined_poses(self, poses: FramePoses) -> None:
+        poses.save(self.poses_path)
 
     def stage_complete(self, stage: str) -> bool:
         path = self.checkpoint_path(stage)

@@ -1,4 +1,4 @@
-"""The colour field f^c (METHOD.md section 5): same widths as the SDF net, 3 outputs, input =
+"""The colour field f^c (docs/method.md#texture): same widths as the SDF net, 3 outputs, input =
 the SDF net's input concatenated with its second-to-last activation."""
 
 from __future__ import annotations

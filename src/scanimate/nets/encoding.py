@@ -32,10 +32,11 @@ def enlarge_box(box: Tensor, fraction: float) -> Tensor:
 class PositionalEncoding(nn.Module):
     """gamma(x) = (x, sin(b 2^0 x), cos(b 2^0 x), ..., sin(b 2^(L-1) x), cos(b 2^(L-1) x)).
 
-    The default ``base`` b = 1 gives the angular frequencies 2^0..2^(L-1) of METHOD.md (the
-    authors' embedder, as in NeRF's code); b = pi is NeRF's paper form, pi times finer. On
-    [-1, 1] box coordinates with L = 8 the finest period is then 2 pi / 128 of a half box, about
-    6 cm on a body; with pi it is 2 cm, which an under-trained skinning net turns into speckle.
+    The default ``base`` b = 1 gives the angular frequencies 2^0..2^(L-1) of
+    docs/method.md#skinning-nets (the authors' embedder, as in NeRF's code); b = pi is NeRF's paper
+    form, pi times finer. On [-1, 1] box coordinates with L = 8 the finest period is then 2 pi / 128
+    of a half box, about 6 cm on a body; with pi it is 2 cm, which an under-trained skinning net
+    turns into speckle.
 
     Args:
         num_freqs: L, the number of octaves.

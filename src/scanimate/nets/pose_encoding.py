@@ -1,4 +1,5 @@
-"""Pose conditioning of the implicit surface: local and global pose encodings (METHOD.md 4).
+"""Pose conditioning of the implicit surface: local and global pose encodings
+(docs/method.md#local-pose-encoding).
 
 Shape names: ``B`` frames, ``N`` points, ``J`` = 24 skinning joints, ``K`` = 23 non-root joints
 (column ``k`` stands for joint ``k + 1``; the root's rotation is the global orientation, which is
@@ -81,12 +82,12 @@ def ancestor_map(
       * ``sees="ancestors"`` (this function's default; the ``fast`` preset): ``M[i, k] != 0``
         iff joint ``k + 1`` is in the chain of joint ``i``. A point skinned to joint ``i`` sees
         the rotations of ``i`` and of its ancestors, i.e. the joints that move it (a left-knee
-        point sees knee and hip). This is METHOD.md's "a point only sees the joints that move
-        it".
+        point sees knee and hip). This is the reading "a point sees only the joints that move
+        it" of docs/method.md#local-pose-encoding.
       * ``sees="descendants"`` (the config default; the ``paper`` preset): ``M[i, k] != 0`` iff
         joint ``i`` is in the chain of joint ``k + 1``, so ``m_k`` collects the weights of joint
-        ``k + 1`` and its ancestors. This is the literal reading of METHOD.md's "each joint gets
-        the weight of itself and its ancestors" and what the authors'
+        ``k + 1`` and its ancestors. This is the reading "each joint collects its own weight
+        and its ancestors'" of docs/method.md#local-pose-encoding and what the authors'
         ``get_posemap('both', n_joints, parents, n_traverse)`` builds; a point skinned to joint
         ``i`` sees ``i`` and the joints below it (a left-knee point sees knee, ankle and foot).
 

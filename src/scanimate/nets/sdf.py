@@ -1,4 +1,4 @@
-"""The pose-conditioned implicit surface f(x, p(x)) of stage 3 (METHOD.md 4).
+"""The pose-conditioned implicit surface f(x, p(x)) of stage 3 (docs/method.md#geometry).
 
 Conventions: ``x`` are canonical points already normalised to the canonical box (about
 [-1, 1]^3, see :func:`scanimate.nets.encoding.normalize_to_box`); ``f`` is a signed distance in

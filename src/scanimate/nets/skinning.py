@@ -1,5 +1,6 @@
 """Skinning fields: the forward net g^c(x) in canonical space and the inverse net g^s(x, z_i)
-in posed space, both predicting softmax weights over the 24 joints (METHOD.md section 2)."""
+in posed space, both predicting softmax weights over the 24 joints
+(docs/method.md#skinning-nets)."""
 
 from __future__ import annotations
 
@@ -7,12 +8,12 @@ import torch
 from torch import Tensor, nn
 
 from scanimate.body import lbs
+from scanimate.body.skeleton import NUM_JOINTS
 from scanimate.body.weight_field import body_weight_grid, sample_weight_grid
 from scanimate.config import SkinningNetConfig
 from scanimate.nets.encoding import PositionalEncoding, enlarge_box, normalize_to_box
 from scanimate.nets.mlp import SkipMLP
 
-NUM_JOINTS = 24
 PRIOR_FLOOR = 1e-6
 """Smallest prior weight before the log: a joint the body field gives 0 starts at -13.8."""
 

@@ -7,7 +7,10 @@ scored)::
     scanimate eval runs/me --data subjects/me-refit
 
 With ``--split all`` every frame is refitted, and training again on the new subject gives an
-avatar canonicalised with the better poses. See ``docs/your_own_scans.md``.
+avatar canonicalised with the better poses. A frame whose pose the run refined while training
+(``RUN/poses.npz``) starts from that pose, any other frame from its fit. ``key=value``
+settings are those of :class:`scanimate.config.RefitConfig`; the new subject's
+``refit_config.yaml`` holds the ones it was refitted with. See ``docs/your_own_scans.md``.
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("overrides", nargs="*", metavar="key=value",
                         help="refit settings, e.g. iterations=600 w_prior=0.002 "
-                             "(see scanimate.refit.refine.RefitConfig)")
+                             "(see scanimate.config.RefitConfig)")
 
 
 def _frame_ids(ds, choice: str, max_frames: int | None) -> list[str]:
@@ -61,12 +64,12 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from scanimate.animate.avatar import Avatar
+    from scanimate.config import RefitConfig, parse_overrides
     from scanimate.data.dataset import SubjectDataset
     from scanimate.data.units import UNITS
     from scanimate.errors import InputError
-    from scanimate.fit.command import apply_overrides
     from scanimate.refit.output import RefinedFit, write_refit_subject
-    from scanimate.refit.refine import RefitConfig, Refitter
+    from scanimate.refit.refine import Refitter
     from scanimate.utils.device import resolve_device
     from scanimate.utils.io import check_output_dir
 
@@ -74,9 +77,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--frames must be >= 1")
     if not Path(args.run).is_dir():
         raise InputError("run directory not found", args.run)
+    config = parse_overrides(RefitConfig, list(args.overrides or []), "refit")
     check_output_dir(args.out, args.force)  # refuse before any work
-    config = RefitConfig()
-    apply_overrides(config, list(args.overrides or []), what="refit")
     if config.iterations < 0 or min(config.avatar_points, config.scan_points,
                                     config.scan_pool) < 100 or config.resolution < 16:
         raise InputError("refit settings: iterations must be >= 0, the point counts >= 100 "
@@ -87,16 +89,20 @@ def run(args: argparse.Namespace) -> int:
     ds = SubjectDataset(subject_dir)
     ids = _frame_ids(ds, args.split, args.frames)
     refitter = Refitter(avatar, config)
+    # frames the run refined while training start from its refined poses, the rest from the fit
+    refined = avatar.run.refined_poses()
     bar = None
     if not args.quiet:
-        from tqdm import tqdm
+        from scanimate.utils.progress import progress_bar
 
-        bar = tqdm(total=len(ids), unit="frame", desc="refit", dynamic_ncols=True)
+        bar = progress_bar(total=len(ids), unit="frame", desc="refit", dynamic_ncols=True)
     fits, frames = [], {}
     try:
         for fid in ids:
             frame = ds[fid]
-            res = refitter.refit_frame(frame.scan, frame.pose, frame.transl)
+            start = None if refined is None else refined.get(fid)
+            pose, transl = (frame.pose, frame.transl) if start is None else start
+            res = refitter.refit_frame(frame.scan, pose, transl)
             fits.append(RefinedFit(fid, res.pose, res.transl / UNITS[frame.units], frame.betas,
                                    frame.pose_path))
             frames[fid] = {"scan_to_avatar_mm": [round(res.before_mm, 3),
@@ -119,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
             "report": "refit_report.json"}
     write_refit_subject(subject_dir, args.out, fits, info,
                         {"summary": summary, "frames": frames, "config": config.to_json()},
-                        args.force)
+                        args.force, config=config)
     print(f"refitted {len(ids)} frames ({summary['kept']} improved) in {seconds:.1f} s "
           f"({summary['seconds_per_frame']:.2f} s per frame); scan to avatar, median: "
           f"{summary['scan_to_avatar_mm'][0]:.2f} -> {summary['scan_to_avatar_mm'][1]:.2f} mm "

@@ -2,9 +2,10 @@
 
 Modes:
   * ``turntable MESH --out PNG [--views N]``: a contact sheet of N views around a mesh;
-  * ``video MESH_DIR --out MP4 [--fps F]``: every mesh of a folder (e.g. written by
-    ``scanimate animate``) in sorted order, with one framing for the whole sequence; the frame
-    rate comes from ``MESH_DIR/motion.json`` ("fps") unless given;
+  * ``video MESH_DIR --out MP4 [--fps F]``: every mesh of a folder (.ply, .obj or .mesh.npz,
+    e.g. written by ``scanimate animate``, or a subject's ``frames/``) in sorted order, with
+    one framing for the whole sequence; the frame rate comes from ``MESH_DIR/motion.json``
+    ("fps") unless given;
   * ``compare GT_DIR PRED_DIR --out MP4``: ground truth | prediction | prediction coloured by
     its per-vertex distance to the ground-truth surface, frames matched by sorted order.
 """
@@ -46,7 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--columns", type=int, default=4, help="views per row (default 4)")
     _common(p, (256, 320))
     p = modes.add_parser("video", help="video of a folder of meshes")
-    p.add_argument("mesh_dir", type=Path, help="folder of .ply / .obj meshes")
+    p.add_argument("mesh_dir", type=Path, help="folder of .ply / .obj / .mesh.npz meshes")
     p.add_argument("--out", type=Path, required=True, help="output .mp4")
     p.add_argument("--fps", type=float, default=None,
                    help="frames per second (default: motion.json's, else 30)")
@@ -64,16 +65,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 # ------------------------------------------------------------------------------ inputs
 def list_meshes(folder: Path) -> list[Path]:
-    """Sorted .ply / .obj files of a folder; InputError if it is missing or has none."""
-    from scanimate.data.meshio import MESH_SUFFIXES
+    """Sorted .ply / .obj / .mesh.npz (the compact scans that ``synth`` and ``fit`` write)
+    files of a folder, hidden ones left out; InputError if it is missing or has none."""
+    from scanimate.data.meshio import MESH_SUFFIXES, SCAN_ARRAYS_SUFFIX
 
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError("no such folder" if not folder.exists() else "not a folder", folder)
-    files = sorted(p for p in folder.iterdir()
-                   if p.suffix.lower() in MESH_SUFFIXES and not p.name.startswith("."))
+    suffixes = (*MESH_SUFFIXES, SCAN_ARRAYS_SUFFIX)
+    files = sorted(p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")
+                   and p.name.lower().endswith(suffixes))
     if not files:
-        raise InputError(f"no mesh files ({', '.join(MESH_SUFFIXES)}) in the folder", folder)
+        raise InputError(f"no mesh files ({', '.join(suffixes)}) in the folder", folder)
     return files
 
 
@@ -188,7 +191,7 @@ def vertex_errors(pred_vertices: np.ndarray, gt_vertices: np.ndarray,
     """(V,) distance (metres) from each predicted vertex to the ground-truth surface (to its
     nearest vertex when the ground truth has no triangles)."""
     if len(gt_faces):
-        from scanimate.eval.metrics import closest_points
+        from scanimate.mesh.distance import closest_points
 
         return closest_points(pred_vertices, gt_vertices, gt_faces)[0]
     from pykdtree.kdtree import KDTree

@@ -32,10 +32,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from scanimate.mesh.normals import vertex_normals
+from scanimate.render.raster import BACKGROUND
 
 log = logging.getLogger(__name__)
 
-BACKGROUND = (245, 245, 245)
 GREY = (0.7, 0.7, 0.7)
 YFOV = math.radians(30.0)  # perspective camera's vertical field of view
 AMBIENT = 0.3  # linear ambient light; the directional light brings a facing surface to ~1

@@ -21,6 +21,8 @@ from scanimate.mesh.normals import vertex_normals
 from scanimate.utils.io import atomic_write_bytes
 
 BACKGROUND = (245, 245, 245)
+"""RGB (0..255) behind the rendered meshes, of both renderers (this one and the offscreen
+OpenGL one, :mod:`scanimate.render.offscreen`)."""
 LIGHT = np.array([0.35, 0.55, 0.75])
 
 

@@ -51,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "or $SCANIMATE_CACHE/cloth)")
     parser.add_argument("--preview", action="store_true", help="also write DIR/preview.png")
     parser.add_argument("--force", action="store_true",
-                        help="replace the layout in an existing non-empty DIR")
+                        help="replace an existing non-empty DIR (as a whole)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

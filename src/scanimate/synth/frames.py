@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from scanimate.data.dataset import frame_paths
+from scanimate.data.meshio import Mesh
+from scanimate.data.subject_dir import SubjectDir
 from scanimate.mesh.boundary import boundary_loop_count
 from scanimate.mesh.topology import sort_faces
 from scanimate.synth import layout as L
@@ -75,11 +76,12 @@ def render_frame(ctx: FrameContext, job: FrameJob) -> dict:
     # every frame's scan and clean mesh are most of a subject's bytes: both as compact arrays
     # (meshio.ARRAYS_SUFFIX), the clean mesh's faces and colours shared, the scan's faces in
     # sorted order (which packs them to a fraction)
-    L.write_mesh_scaled(ctx.out_dir / "gt" / f"{job.id}.npz", gt, ctx.faces, ctx.colors,
-                        ctx.scale, topology=L.GT_TOPOLOGY)
-    scan_file, fit_file = frame_paths(ctx.out_dir, job.id)
-    L.write_mesh_scaled(scan_file, verts, sort_faces(faces), cols, ctx.scale)
-    L.write_fit(fit_file, job.fit_pose, job.transl, ctx.betas, ctx.scale)
+    subject = SubjectDir(ctx.out_dir)
+    L.write_mesh_scaled(subject.gt_frame_path(job.id), gt, ctx.faces, ctx.colors, ctx.scale,
+                        topology=subject.gt_topology_path.name)
+    subject.write_scan(job.id, Mesh(np.asarray(verts, dtype=np.float64) * ctx.scale,
+                                    sort_faces(faces), cols))
+    L.write_fit(subject, job.id, job.fit_pose, job.transl, ctx.betas, ctx.scale)
     return {"id": job.id, "vertices": len(verts), "faces": len(faces),
             "holes": boundary_loop_count(faces)}
 
@@ -105,11 +107,10 @@ def run_frames(ctx: FrameContext, jobs: list[FrameJob], workers: int, progress: 
     CPython's spawn writes process arguments into a pipe it keeps open itself, so a large
     argument and a worker dying at start-up would block the parent forever.
     """
-    from tqdm import tqdm
-
+    from scanimate.utils.progress import progress_bar
     from scanimate.utils.workers import map_in_workers
 
-    bar = tqdm(total=len(jobs), unit="frame", desc="synth", disable=not progress)
+    bar = progress_bar(total=len(jobs), unit="frame", desc="synth", disable=not progress)
     results: list[dict] = []
     try:
         if workers <= 1:

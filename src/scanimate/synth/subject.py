@@ -24,6 +24,7 @@ from scanimate import __version__
 from scanimate.body import lbs
 from scanimate.body.loaders import load_body_model
 from scanimate.body.skeleton import PARENTS, VITRUVIAN_HIP_DEGREES
+from scanimate.data.subject_dir import SubjectDir, SubjectMeta
 from scanimate.errors import ConfigError
 from scanimate.synth import layout as L
 from scanimate.synth import motions as M
@@ -33,7 +34,7 @@ from scanimate.synth.clothed import ClothedBody, build_clothed
 from scanimate.synth.deform import deform_model, local_transforms
 from scanimate.synth.frames import FrameContext, FrameJob, bootstrapping, frame_rng, run_frames
 from scanimate.synth.scanner import ScannerConfig, dense_topology
-from scanimate.utils.io import atomic_write_json, check_output_dir
+from scanimate.utils.io import check_output_dir
 
 
 @dataclass(frozen=True)
@@ -194,48 +195,45 @@ def frame_jobs(cfg: SynthConfig, clips, clothed: ClothedBody) -> list[FrameJob]:
     return jobs
 
 
-def subject_metadata(cfg: SynthConfig, out_dir: Path, betas, clothed, clips, split, stats,
-                     garment=None) -> dict:
-    """The contents of ``subject.json`` (``garment``: the simulated garment, if any)."""
+def subject_metadata(cfg: SynthConfig, subject: SubjectDir, betas, clothed, clips, split,
+                     stats, garment=None) -> SubjectMeta:
+    """The contents of ``subject.json`` of ``subject`` (``garment``: the simulated garment, if
+    any)."""
     motions = {
         clip.name: {"frames": int(len(clip.poses)), "source": clip.source, "role": role,
                     "fps": round(float(clip.fps), 6), "source_frames": clip.frames.tolist()}
         for clip, role in clips
     }
-    out = {
-        "name": out_dir.resolve().name,
+    gt = {"vertices": clothed.num_vertices, "faces": int(len(clothed.faces))} | {
+        key: subject.relative(path) for key, path in (
+            ("canonical", subject.gt_canonical_path), ("rest", subject.gt_rest_path),
+            ("weights", subject.gt_weights_path), ("poses", subject.gt_poses_path))}
+    extra = {
         "preset": cfg.preset,
-        "scanimate_version": __version__,
-        "body_model": cfg.body,
-        "betas": [float(b) for b in betas],
         "garments": list(cfg.garments),
         "seed": cfg.seed,
-        "units": cfg.units,
-        "fps": motions[clips[0][0].name]["fps"],
-        "canonical_pose": {"name": "vitruvian", "hip_degrees": VITRUVIAN_HIP_DEGREES},
         "noise": {"position_mm": cfg.scanner.noise * 1000.0, "color": cfg.scanner.color_noise,
                   "color_gain": cfg.scanner.gain_noise, "pose_rad": cfg.pose_noise},
         "scanner": {k: (list(v) if isinstance(v, tuple) else v)
                     for k, v in asdict(cfg.scanner).items()} | {"units": "m"},
-        "motions": motions,
-        "split": split,
-        "gt": {"vertices": clothed.num_vertices, "faces": int(len(clothed.faces)),
-               "canonical": "gt/canonical.ply", "rest": "gt/rest.ply",
-               "weights": "gt/weights.npy", "poses": "gt/poses.npz"},
         "scans": {"vertices": L.summarise([s["vertices"] for s in stats]),
                   "faces": L.summarise([s["faces"] for s in stats]),
                   "holes": L.summarise([s["holes"] for s in stats])},
     }
     if garment is not None:
-        out["gt"] |= {
+        gt |= {
             "vertices": clothed.num_vertices + len(garment.rest), "faces": int(
                 len(clothed.faces) + len(garment.faces)),
             "canonical": None, "weights": None, "skinning_weights": False,
             "note": "the simulated garment moves on its own: there are no ground-truth skinning "
                     "weights and no canonical mesh; each gt/<id>.npz is the clothed body "
                     f"({clothed.num_vertices} vertices) followed by the garment"}
-        out["cloth"] = garment.stats
-    return out
+        extra["cloth"] = garment.stats
+    return SubjectMeta(
+        name=subject.name, body_model=cfg.body, betas=[float(b) for b in betas], units=cfg.units,
+        fps=motions[clips[0][0].name]["fps"], split=split,
+        canonical_pose={"name": "vitruvian", "hip_degrees": VITRUVIAN_HIP_DEGREES},
+        motions=motions, gt=gt, scanimate_version=__version__, extra=extra)
 
 
 def synthesize_subject(
@@ -258,7 +256,7 @@ def synthesize_subject(
     """Make one synthetic scanned subject with exact ground truth; returns ``out_dir``.
 
     Arguments as :func:`make_config` (or a ready ``config``); ``preview`` also writes
-    ``preview.png``; ``force`` allows a non-empty ``out_dir`` (its layout is replaced).
+    ``preview.png``; ``force`` allows a non-empty ``out_dir`` (replaced as a whole).
     A simulated garment (:data:`scanimate.synth.cloth.templates.CLOTH_GARMENTS`) is solved by
     Blender in a separate process, once per motion, cached under ``cloth_cache`` (default
     :func:`~scanimate.synth.cloth.simulate.default_cache_dir`).
@@ -293,19 +291,20 @@ def synthesize_subject(
         colors = np.concatenate([colors, garment.colors])
     dense_faces, dense_matrix = dense_topology(faces, len(colors), clothed.edge_length,
                                                cfg.scanner)
-    ctx = FrameContext(deform_model(clothed), clothed.canonical_vertices, faces, colors,
-                       dense_faces, dense_matrix, clothed.rest_joints[0], betas, cfg.scanner,
-                       out, cfg.scale)
-    L.prepare_output(out, force)
-    write_static(out, cfg, body, betas, clothed, jobs, garment)
-    stats = run_frames(ctx, jobs, cfg.workers, progress)
-    split = L.split_ids([(c.name, len(c.poses)) for c, r in clips if r == "train"],
-                        [(c.name, len(c.poses)) for c, r in clips if r == "extrap"],
-                        cfg.interp_every)
-    atomic_write_json(out / "subject.json",
-                      subject_metadata(cfg, out, betas, clothed, clips, split, stats, garment))
-    if preview:
-        L.write_preview(out, [j.id for j in jobs], clothed if garment is None else None)
+    with SubjectDir.create(out, force) as subject:  # written whole, or not at all
+        ctx = FrameContext(deform_model(clothed), clothed.canonical_vertices, faces, colors,
+                           dense_faces, dense_matrix, clothed.rest_joints[0], betas,
+                           cfg.scanner, subject.root, cfg.scale)
+        write_static(subject, cfg, body, betas, clothed, jobs, garment)
+        stats = run_frames(ctx, jobs, cfg.workers, progress)
+        split = L.split_ids([(c.name, len(c.poses)) for c, r in clips if r == "train"],
+                            [(c.name, len(c.poses)) for c, r in clips if r == "extrap"],
+                            cfg.interp_every)
+        subject.write_meta(subject_metadata(cfg, subject, betas, clothed, clips, split, stats,
+                                            garment))
+        if preview:
+            L.write_preview(subject.root, [j.id for j in jobs],
+                            clothed if garment is None else None)
     return out
 
 
@@ -316,8 +315,8 @@ def _progress_log(line: str) -> None:
     sys.stderr.flush()
 
 
-def write_static(out: Path, cfg: SynthConfig, body, betas, clothed: ClothedBody, jobs,
-                 garment=None) -> None:
+def write_static(subject: SubjectDir, cfg: SynthConfig, body, betas, clothed: ClothedBody,
+                 jobs, garment=None) -> None:
     """minimal_body.ply, gt/rest.ply, gt/topology.npz, gt/canonical.ply, gt/weights.npy,
     gt/poses.npz; with a simulated ``garment`` gt/rest.ply and gt/topology.npz hold it too
     (its rest template) and there is no canonical mesh or weights file (free cloth has no
@@ -326,19 +325,20 @@ def write_static(out: Path, cfg: SynthConfig, body, betas, clothed: ClothedBody,
 
     v_shaped, _ = body.shape(np.asarray(betas), dtype=torch.float64)
     s = cfg.scale
-    L.write_mesh_scaled(out / "minimal_body.ply", v_shaped[0].numpy(), body.faces, None, s)
+    L.write_mesh_scaled(subject.minimal_body_path, v_shaped[0].numpy(), body.faces, None, s)
     if garment is not None:
         rest = (np.concatenate([clothed.rest_vertices, garment.rest]),
                 np.concatenate([clothed.faces, garment.faces + clothed.num_vertices]),
                 np.concatenate([clothed.colors, garment.colors]))
     else:
         rest = (clothed.rest_vertices, clothed.faces, clothed.colors)
-    L.write_mesh_scaled(out / "gt" / "rest.ply", *rest, s)
-    L.write_mesh_scaled(out / "gt" / L.GT_TOPOLOGY, *rest, s)  # every frame's faces, colours
+    subject.gt_dir.mkdir(parents=True, exist_ok=True)
+    L.write_mesh_scaled(subject.gt_rest_path, *rest, s)
+    L.write_mesh_scaled(subject.gt_topology_path, *rest, s)  # every frame's faces, colours
     if garment is None:
-        L.write_mesh_scaled(out / "gt" / "canonical.ply", clothed.canonical_vertices,
+        L.write_mesh_scaled(subject.gt_canonical_path, clothed.canonical_vertices,
                             clothed.faces, clothed.colors, s)
-        L.save_npy(out / "gt" / "weights.npy", clothed.weights.astype(np.float32))
-    atomic_save_npz(out / "gt" / "poses.npz", ids=np.array([j.id for j in jobs]),
+        L.save_npy(subject.gt_weights_path, clothed.weights.astype(np.float32))
+    atomic_save_npz(subject.gt_poses_path, ids=np.array([j.id for j in jobs]),
                     pose=np.stack([j.pose for j in jobs]),
                     transl=np.stack([j.transl for j in jobs]) * s)

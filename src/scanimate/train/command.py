@@ -6,8 +6,8 @@ import argparse
 import logging
 from pathlib import Path
 
+from scanimate import config as C
 from scanimate.errors import ConfigError, InputError
-from scanimate.train import config as C
 
 log = logging.getLogger(__name__)
 
@@ -16,8 +16,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("subject", type=Path, help="subject directory (scans + fits)")
     parser.add_argument("--out", type=Path, required=True, help="run directory")
     parser.add_argument("--preset", default="fast", help="fast (2 CPU cores) or paper")
-    parser.add_argument("--stages", default=",".join(C.STAGES),
-                        help=f"comma-separated stages to run, from: {', '.join(C.STAGES)}")
+    parser.add_argument("--stages", default=None,
+                        help=f"comma-separated stages to run, from: {', '.join(C.STAGES)} "
+                        "(default: all; without texture when the scans have no colours)")
     parser.add_argument("--resume", action="store_true", help="continue an existing run")
     parser.add_argument("--force", action="store_true", help="delete an existing run first")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -33,7 +34,38 @@ def stage_report(stage: str, summary: dict, canonical_dir: Path) -> str:
                 f"{100 * summary['kept_area_fraction']:.1f} %; canonical scans in "
                 f"{canonical_dir}")
     losses = ", ".join(f"{k} {v:.4f}" for k, v in summary["losses"].items() if k != "lr")
-    return f"{stage} done ({summary['seconds']:.1f} s); last losses: {losses}"
+    line = f"{stage} done ({summary['seconds']:.1f} s); last losses: {losses}"
+    poses = summary.get("poses")
+    if poses:
+        line += (f"; {poses['frames']} training poses refined (largest joint change "
+                 f"{poses['max_joint_change_deg_mean']:.1f} deg on average, translation "
+                 f"{poses['transl_change_mm_mean']:.1f} mm)")
+    return line
+
+
+def colour_plan(subject, stages: list[str], explicit: bool) -> tuple[list[str], str | None]:
+    """The stages to run given which scans of the train split have vertex colours, and the
+    line to tell the user (None: nothing to say). Decided from the loaded frames, before any
+    training.
+
+    * no scan has colours: the texture stage is dropped from the default stages (line
+      "no colours in the scans: no texture stage"); asked for by name (``--stages``) it is a
+      one-line :class:`~scanimate.errors.InputError` naming the subject;
+    * some scans have colours: the texture stage learns from those only (a line says how many);
+    * every scan has colours: nothing changes.
+    """
+    if "texture" not in stages:
+        return stages, None
+    coloured = [f.scan.colors is not None for f in subject.frames]
+    if all(coloured):
+        return stages, None
+    if not any(coloured):
+        if explicit:
+            raise InputError("the scans have no vertex colours, so there is no texture to "
+                             "learn; leave texture out of --stages", subject.root)
+        return [s for s in stages if s != "texture"], "no colours in the scans: no texture stage"
+    return stages, (f"colours in {sum(coloured)} of {len(coloured)} scans: the texture stage "
+                    "learns from those")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -43,7 +75,9 @@ def run(args: argparse.Namespace) -> int:
     from scanimate.train.run import train_geometry_stage, train_skinning, train_texture_stage
     from scanimate.utils.device import resolve_device, resolve_precision
 
-    stages = [s.strip() for s in args.stages.split(",") if s.strip()]
+    explicit = args.stages is not None
+    stages = ([s.strip() for s in args.stages.split(",") if s.strip()] if explicit
+              else list(C.STAGES))
     unknown = [s for s in stages if s not in C.STAGES]
     if unknown:
         raise ConfigError(f"unknown stage(s) {', '.join(unknown)}; choose from "
@@ -60,11 +94,15 @@ def run(args: argparse.Namespace) -> int:
     device = resolve_device(cfg.device)
     resolve_precision(cfg.precision, device)  # a bad value fails before the run is made
     D.init_from_env(device)
+    TrainedRun.check_creatable(args.out, args.resume, args.force)  # before the long read
+    run_ = TrainedRun(args.out, cfg)
+    subject = run_.subject()  # every scan read and checked before the run directory is made
+    stages, note = colour_plan(subject, stages, explicit)
     if D.is_main():
         TrainedRun.create(args.out, cfg, resume=args.resume, force=args.force)
+        if note:
+            print(note)
     D.barrier()
-    run_ = TrainedRun(args.out, cfg)
-    subject = run_.subject()
     runners = {"skinning": train_skinning, "geometry": train_geometry_stage,
                "texture": train_texture_stage}
     for stage in C.STAGES:

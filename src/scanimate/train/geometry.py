@@ -1,13 +1,14 @@
 """Stage 3: training the pose-conditioned implicit surface f(x, p(x)) in canonical space
-(METHOD.md section 4; the model is :class:`scanimate.models.geometry.GeometryModel`). The
+(docs/method.md#geometry-losses; the model is :class:`scanimate.models.geometry.GeometryModel`). The
 skinning nets are frozen; only kept triangles of the canonical scans are sampled. The losses
 work in f's normalised units.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -22,12 +23,15 @@ from scanimate.nets.mlp import matmul_precision
 from scanimate.nets.pose_encoding import joint_rotation_features
 from scanimate.train.loop import (
     adam_with_decays,
+    iteration_rows,
     iteration_share,
     optimizer_step,
     seeded_generator,
     staged,
 )
 
+if TYPE_CHECKING:
+    from scanimate.train.pose_refine import PoseRefiner
 
 @dataclass
 class CanonicalSamples:
@@ -81,6 +85,24 @@ def hand_foot_vertices(weights: Tensor, threshold: float = 0.5) -> Tensor:
     return weights[:, list(HAND_FOOT_JOINTS)].sum(-1) > threshold
 
 
+def outside_hands_feet(corners: Tensor, body_vertices: Tensor, body_region: Tensor
+                       ) -> Tensor:
+    """(F,) bool: the canonical triangles (F, 3, 3) whose centroid's nearest vertex of the
+    canonical minimal body (Vb, 3) lies outside ``body_region`` (Vb,) (the hands and feet)."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(body_vertices.double().numpy())
+    _, nearest = tree.query(corners.detach().mean(1).double().cpu().numpy(), k=1)
+    return ~body_region[torch.as_tensor(nearest, dtype=torch.int64)]
+
+
+def hands_feet_part(body_vertices: Tensor, body_faces: Tensor, body_region: Tensor
+                    ) -> CanonicalSamples:
+    """The minimal body's triangles with all three corners in ``body_region``."""
+    return canonical_samples(body_vertices, body_faces, body_region[body_faces].all(1),
+                             torch.zeros(72))
+
+
 def replace_hands_feet(scans: list[CanonicalSamples], body_vertices: Tensor, body_faces: Tensor,
                        body_region: Tensor) -> list[CanonicalSamples]:
     """Swap the canonical scans' hands and feet for the minimal body's.
@@ -91,18 +113,14 @@ def replace_hands_feet(scans: list[CanonicalSamples], body_vertices: Tensor, bod
         body_region: (Vb,) bool, the hand and foot vertices (:func:`hand_foot_vertices`).
 
     Returns:
-        Per scan: its triangles whose centroid's nearest body vertex lies outside the region,
-        plus the body triangles with all three corners inside it. Geometry only: no colours.
+        Per scan: its triangles whose centroid's nearest body vertex lies outside the region
+        (:func:`outside_hands_feet`), plus the body triangles with all three corners inside
+        it (:func:`hands_feet_part`). Geometry only: no colours.
     """
-    from scipy.spatial import cKDTree
-
-    tree = cKDTree(body_vertices.double().numpy())
-    part = canonical_samples(body_vertices, body_faces, body_region[body_faces].all(1),
-                             torch.zeros(72))
+    part = hands_feet_part(body_vertices, body_faces, body_region)
     out = []
     for scan in scans:
-        _, nearest = tree.query(scan.corners.mean(1).double().numpy(), k=1)
-        keep = ~body_region[torch.as_tensor(nearest, dtype=torch.int64)]
+        keep = outside_hands_feet(scan.corners, body_vertices, body_region)
         out.append(CanonicalSamples(
             corners=torch.cat([scan.corners[keep], part.corners.to(scan.corners.dtype)]),
             normals=torch.cat([scan.normals[keep], part.normals.to(scan.normals.dtype)]),
@@ -121,6 +139,11 @@ def geometry_losses(model: GeometryModel, forward_net: nn.Module, surface: Tenso
         surface, normals: (B, Ns, 3) canonical scan points and their unit normals.
         box_pts: (B, Nb, 3) uniform in the box; perturbed: (B, Np, 3) near the surface.
         features: (B, 23, 4) pose features of each frame.
+
+    When ``surface`` carries a gradient (training poses being refined,
+    :mod:`scanimate.train.pose_refine`) a term "pose_surface" is added: |f| at the surface
+    points linearised with f's gradient, f + grad f . (x - x0), whose value is E_LS's value
+    term and whose gradient reaches only the points (so the poses), not the net a second time.
     """
     cfg = model.cfg
     pts = torch.cat([surface, box_pts, perturbed], dim=1)
@@ -135,18 +158,29 @@ def geometry_losses(model: GeometryModel, forward_net: nn.Module, surface: Tenso
         "eikonal": (grad[:, ns:].norm(dim=-1) - 1.0).pow(2).mean(),
         "offsurface": torch.exp(-cfg.offsurface_alpha * f[:, ns:ns + nb].abs()).mean(),
     }
+    if surface.requires_grad:
+        x_n = model.normalize(surface)
+        moved = ((x_n - x_n.detach()) * g_s.detach()).sum(-1)
+        terms["pose_surface"] = (f_s.detach() + moved).abs().mean()
     return terms
 
 
 def total_geometry_loss(terms: dict[str, Tensor], cfg: GeometryConfig) -> Tensor:
-    return (terms["surface"] + cfg.normal_weight * terms["normal"] + cfg.igr * terms["eikonal"]
-            + cfg.offsurface * terms["offsurface"])
+    """The weighted sum of the terms (plus, while poses are refined, "pose_surface" and the
+    corrections' pulls "pose_prior", each weighted 1)."""
+    total = (terms["surface"] + cfg.normal_weight * terms["normal"] + cfg.igr * terms["eikonal"]
+             + cfg.offsurface * terms["offsurface"])
+    for name in ("pose_surface", "pose_prior"):
+        if name in terms:
+            total = total + terms[name]
+    return total
 
 
-def make_geometry_batch(scans: list[CanonicalSamples], body_corners: CanonicalSamples,
-                        box: Tensor, cfg: GeometryConfig, seed: int, iteration: int,
-                        rows: np.ndarray) -> tuple[Tensor, ...]:
-    """Samples of one iteration; each frame's depend only on (seed, iteration, frame)."""
+def make_geometry_batch(scans: Sequence[CanonicalSamples] | Mapping[int, CanonicalSamples],
+                        body_corners: CanonicalSamples, box: Tensor, cfg: GeometryConfig,
+                        seed: int, iteration: int, rows: np.ndarray) -> tuple[Tensor, ...]:
+    """Samples of one iteration; each frame's depend only on (seed, iteration, frame) (and,
+    while its pose is refined, on its correction). ``scans[r]`` is row r's samples."""
     surf, nrm, boxp, pert, feats = [], [], [], [], []
     half = cfg.perturbed_points // 2
     for r in rows:
@@ -157,6 +191,7 @@ def make_geometry_batch(scans: list[CanonicalSamples], body_corners: CanonicalSa
         nrm.append(n)
         boxp.append(box[0] + torch.rand(cfg.box_points, 3, generator=g) * (box[1] - box[0]))
         near_scan, _ = sample_triangles(s, half, g)
+        near_scan = near_scan.detach()  # the eikonal term does not move the poses
         near_body, _ = sample_triangles(body_corners, cfg.perturbed_points - half, g)
         near = torch.cat([near_scan, near_body])
         pert.append(near + cfg.perturb_sigma * torch.randn(near.shape, generator=g))
@@ -170,29 +205,54 @@ def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[Can
                    on_step: Callable[[int, int, dict[str, float]], None] | None = None,
                    checkpoint: Callable[[int, dict], None] | None = None,
                    checkpoint_every: int = 0, precision: torch.dtype | None = None,
-                   read_every: int = 1) -> dict[str, float]:
+                   read_every: int = 1, poses: PoseRefiner | None = None) -> dict[str, float]:
     """Train f with g^c frozen; returns the last iteration's loss terms. ``precision``: the
     nets' matrix products (:func:`scanimate.nets.mlp.matmul_precision`); the losses are read
-    back every ``read_every`` steps (:func:`scanimate.train.loop.optimizer_step`)."""
+    back every ``read_every`` steps (:func:`scanimate.train.loop.optimizer_step`).
+
+    ``poses``: refine the training frames' poses with the surface
+    (:mod:`scanimate.train.pose_refine`); from its start iteration on, a frame of the batch is
+    sampled from its scan carried with its corrected pose, and the corrections step with f."""
     device = model.box.device
     forward_net.requires_grad_(False)
     total = max(1, cfg.iterations)
     opt, sched = adam_with_decays(model.sdf_net.parameters(), cfg.lr, total, cfg.lr_milestones,
-                                  cfg.lr_gamma, optimizer_state)
+                                  cfg.lr_gamma, None)
+    module: nn.Module = model.sdf_net
+    pose_start = total + 1
+    if poses is not None:
+        from scanimate.train.pose_refine import JointOptimizer
+
+        opt = JointOptimizer(opt, poses.optimizer())
+        module = nn.ModuleDict({"sdf": model.sdf_net, "poses": poses.corrections})
+        pose_start = poses.start_iteration(total)
+    if optimizer_state is not None:
+        opt.load_state_dict(optimizer_state["optimizer"])
+        sched.load_state_dict(optimizer_state["scheduler"])
     box = model.box.cpu()
     last: dict[str, float] = {}
     for it in range(start_iteration, total):
         share = iteration_share(seed, it, len(scans), cfg.batch_frames)
+        moving = it >= pose_start
+        if poses is not None:
+            opt.active = moving
+            opt.rows = torch.as_tensor(iteration_rows(seed, it, len(scans), cfg.batch_frames))
         loss = logged = None  # an empty share computes nothing but joins the step
         if not share.empty:
+            batch_scans: Sequence[CanonicalSamples] | Mapping[int, CanonicalSamples] = scans
+            if moving:
+                batch_scans = {int(r): poses.samples(int(r)) for r in share.rows}
             with torch.profiler.record_function("make_batch"):
-                batch = [staged(t, device) for t in
-                         make_geometry_batch(scans, body, box, cfg, seed, it, share.rows)]
+                batch = [t.to(device) if t.requires_grad else staged(t, device) for t in
+                         make_geometry_batch(batch_scans, body, box, cfg, seed, it,
+                                             share.rows)]
             with torch.profiler.record_function("loss_terms"), matmul_precision(precision):
                 terms = geometry_losses(model, forward_net, *batch)
+            if moving:
+                terms["pose_prior"] = poses.penalty(torch.as_tensor(share.rows))
             loss = total_geometry_loss(terms, cfg)
             logged = {**terms, "total": loss}
-        values = optimizer_step(loss, logged, model.sdf_net, opt, sched, it, total, on_step,
+        values = optimizer_step(loss, logged, module, opt, sched, it, total, on_step,
                                 checkpoint, checkpoint_every, share=share,
                                 read_every=read_every)
         last = values or last

@@ -19,15 +19,20 @@ def seeded_generator(*keys: int) -> torch.Generator:
     return torch.Generator().manual_seed(int(state[0]) << 32 | int(state[1]))
 
 
-def iteration_share(seed: int, iteration: int, num_items: int, batch: int) -> D.Share:
-    """This rank's share of the frame rows of ``iteration``: a fixed shuffle per
-    (seed, epoch), cut into batches of ``batch`` (the last one of an epoch may be shorter),
-    then sharded across ranks (see :func:`distributed.shard`; a share may be empty when there
-    are more ranks than frames in the batch)."""
+def iteration_rows(seed: int, iteration: int, num_items: int, batch: int) -> np.ndarray:
+    """The frame rows of ``iteration``'s whole batch (every rank's): a fixed shuffle per
+    (seed, epoch), cut into batches of ``batch`` (the last one of an epoch may be shorter)."""
     per_epoch = math.ceil(num_items / batch)
     epoch, step = divmod(iteration, per_epoch)
     order = np.random.default_rng([seed, epoch]).permutation(num_items)
-    return D.share_of(order[step * batch:(step + 1) * batch])
+    return order[step * batch:(step + 1) * batch]
+
+
+def iteration_share(seed: int, iteration: int, num_items: int, batch: int) -> D.Share:
+    """This rank's share of :func:`iteration_rows`, sharded across ranks (see
+    :func:`distributed.shard`; a share may be empty when there are more ranks than frames in
+    the batch)."""
+    return D.share_of(iteration_rows(seed, iteration, num_items, batch))
 
 
 def staged(t: torch.Tensor, device: torch.device) -> torch.Tensor:

@@ -10,7 +10,6 @@ import time
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from scanimate.config import GeometryConfig, SkinningConfig
 from scanimate.data.subject import Subject
@@ -25,6 +24,7 @@ from scanimate.train.logger import RunLogger
 from scanimate.train.skinning import train_stage
 from scanimate.utils.device import resolve_device, resolve_precision
 from scanimate.utils.io import atomic_save_npz, atomic_write_json
+from scanimate.utils.progress import progress_bar
 
 log = logging.getLogger(__name__)
 SKINNING_STAGES = ("pretrain", "joint")
@@ -69,8 +69,8 @@ def train_skinning(run: TrainedRun, subject: Subject, resume: bool, progress: bo
             continue
         start = state["iteration"] if s_idx == state["stage"] else 0
         opt_state = state["optimizer"] if s_idx == state["stage"] else None
-        bar = tqdm(desc=f"skinning/{stage}", disable=not (progress and main), unit="it",
-                   leave=True, mininterval=1.0)
+        bar = progress_bar(desc=f"skinning/{stage}", disable=not (progress and main),
+                           unit="it", leave=True, mininterval=1.0)
         t0 = time.perf_counter()
 
         def on_step(it, total, losses, bar=bar, stage=stage):
@@ -139,12 +139,17 @@ def write_canonical_scans(run: TrainedRun, model: SkinningModel, scans: list[Pos
 
 
 def read_canonical_scans(run: TrainedRun, subject: Subject):
-    """Canonical scans written by the skinning stage, as geometry samples (train split order)."""
+    """Canonical scans written by the skinning stage (or by the geometry stage, carried with
+    the refined poses), as geometry samples (train split order), each with the pose features
+    of its refined pose where the run refined them."""
     from scanimate.data.meshio import read_mesh
     from scanimate.train.geometry import canonical_samples
 
+    refined = run.refined_poses()
     out = []
     for frame in subject.frames:
+        found = None if refined is None else refined.get(frame.id)
+        pose = frame.pose if found is None else found[0]
         mesh_path, keep_path = run.canonical_scan_paths(frame.id)
         if not mesh_path.is_file() or not keep_path.is_file():
             raise InputError("canonical scan missing; run the skinning stage first", mesh_path)
@@ -154,7 +159,7 @@ def read_canonical_scans(run: TrainedRun, subject: Subject):
         colors = None if mesh.colors is None else torch.as_tensor(mesh.colors)
         out.append(canonical_samples(torch.as_tensor(mesh.vertices, dtype=torch.float32),
                                      torch.as_tensor(mesh.faces), keep,
-                                     torch.as_tensor(frame.pose, dtype=torch.float32), colors))
+                                     torch.as_tensor(pose, dtype=torch.float32), colors))
     return out
 
 
@@ -178,13 +183,15 @@ def swap_hands_feet(scans: list, subject: Subject, space: CanonicalSpace) -> lis
 
 def _resumable_stage(run: TrainedRun, name: str, model: torch.nn.Module, train_fn,
                      iterations: int, resume: bool, progress: bool, logger: RunLogger | None,
-                     shown: tuple[str, ...], preview=None) -> dict:
+                     shown: tuple[str, ...], preview=None, extra_state=None) -> dict:
     """Shared driver of the geometry and texture stages: resume, progress bar, TensorBoard,
     periodic atomic checkpoints (rank 0 only), final checkpoint + ``<name>.json``.
 
     ``train_fn(start_iteration, optimizer_state, on_step, checkpoint, checkpoint_every)``
     runs the stage's loop and returns its last losses. ``preview()`` (optional) returns an
     image of the canonical avatar, logged every ``cfg.preview_every`` iterations.
+    ``extra_state()`` (optional) returns more entries for every checkpoint (the geometry
+    stage's pose corrections, which its final checkpoint must keep).
     """
     cfg = run.cfg
     logger = logger or RunLogger(run.log_dir, enabled=False)
@@ -194,7 +201,7 @@ def _resumable_stage(run: TrainedRun, name: str, model: torch.nn.Module, train_f
         ckpt = run.checkpoint(name)
         model.load_state_dict(ckpt["model"])
         start, opt_state, elapsed = int(ckpt["iteration"]), ckpt["optimizer"], ckpt["seconds"]
-    bar = tqdm(desc=name, disable=not (progress and main), unit="it", mininterval=1.0)
+    bar = progress_bar(desc=name, disable=not (progress and main), unit="it", mininterval=1.0)
     t0 = time.perf_counter()
 
     def on_step(it, total, losses):
@@ -212,7 +219,8 @@ def _resumable_stage(run: TrainedRun, name: str, model: torch.nn.Module, train_f
 
     def state(it, opt, complete=False):
         return {"model": model.state_dict(), "iteration": it, "optimizer": opt,
-                "seconds": elapsed + time.perf_counter() - t0, "complete": complete}
+                "seconds": elapsed + time.perf_counter() - t0, "complete": complete,
+                **({} if extra_state is None else extra_state())}
 
     def checkpoint(it, opt):
         if main:
@@ -230,16 +238,25 @@ def _resumable_stage(run: TrainedRun, name: str, model: torch.nn.Module, train_f
 
 def train_geometry_stage(run: TrainedRun, subject: Subject, resume: bool, progress: bool = True,
                          logger: RunLogger | None = None) -> dict:
-    """Stage 3 with the skinning nets frozen; resumable; returns the summary."""
+    """Stage 3 with the skinning nets frozen; resumable; returns the summary. A run that
+    refines its training poses (``poses.enabled``, :mod:`scanimate.train.pose_refine`) learns
+    them here, then writes them (``RUN/poses.npz``) and its canonical scans carried with them."""
     from scanimate.train.geometry import train_geometry
+    from scanimate.train.pose_refine import refinement_wanted
 
     cfg = run.cfg
     device = resolve_device(cfg.device)
     space = canonical_space(run, subject)
     skin, _ = run.load_skinning(subject, space, device)
-    scans = read_canonical_scans(run, subject)
-    if cfg.geometry.replace_hands_feet:
-        scans = swap_hands_feet(scans, subject, space)
+    refiner = None
+    if refinement_wanted(cfg.poses, subject_is_fitted(subject)):
+        refiner = pose_refiner(run, subject, space, skin)
+        with torch.no_grad():  # the scans at the fit, as the skinning stage left them
+            scans = [refiner.samples(row) for row in range(len(subject.frames))]
+    else:
+        scans = read_canonical_scans(run, subject)
+        if cfg.geometry.replace_hands_feet:
+            scans = swap_hands_feet(scans, subject, space)
     torch.manual_seed(cfg.seed + 2)
     model = run.build_geometry(subject, space).to(device)
     body = body_samples(subject, space)
@@ -251,14 +268,102 @@ def train_geometry_stage(run: TrainedRun, subject: Subject, resume: bool, progre
                               optimizer_state=opt_state, on_step=on_step,
                               checkpoint=checkpoint, checkpoint_every=every,
                               precision=resolve_precision(cfg.precision, device),
-                              read_every=cfg.log_every)
+                              read_every=cfg.log_every, poses=refiner)
 
     def preview():
         return canonical_preview(model, skin.forward_net)
 
-    return _resumable_stage(run, "geometry", model, train_fn, geo.iterations, resume,
-                            progress, logger, ("total", "surface", "normal", "eikonal"),
-                            preview)
+    shown = ("total", "surface", "normal", "eikonal") + (("pose_prior",) if refiner else ())
+    extra = None if refiner is None else (
+        lambda: {"poses": refiner.corrections.delta.detach().clone()})
+    summary = _resumable_stage(run, "geometry", model, train_fn, geo.iterations, resume,
+                               progress, logger, shown, preview, extra)
+    if refiner is not None:
+        summary["poses"] = finish_pose_refinement(run, subject, refiner)
+        if D.is_main():
+            atomic_write_json(run.summary_path("geometry"), summary)
+        D.barrier()
+    return summary
+
+
+def subject_is_fitted(subject: Subject) -> bool:
+    """Whether the subject's fits came from ``scanimate fit`` (or a refit of its output), as
+    its ``subject.json`` records."""
+    from scanimate.data.subject_dir import SubjectDir
+
+    folder = SubjectDir(subject.root)
+    if not folder.has_meta():
+        return False
+    source = folder.meta.source or {}
+    return source.get("kind") == "scanimate fit"
+
+
+def pose_refiner(run: TrainedRun, subject: Subject, space: CanonicalSpace, skin: SkinningModel):
+    """The :class:`~scanimate.train.pose_refine.PoseRefiner` of the run's training frames: each
+    scan with the inverse-skinning weights of the skinning stage (canonicalised again, on the
+    CPU, as the skinning stage did) and its kept triangles (less the hands and feet when
+    ``geometry.replace_hands_feet`` swaps them for the body's)."""
+    from scanimate.train.geometry import hand_foot_vertices, hands_feet_part, outside_hands_feet
+    from scanimate.train.pose_refine import (
+        MovableScan,
+        PoseCorrections,
+        PoseRefiner,
+        sequence_neighbours,
+    )
+
+    cfg = run.cfg
+    posed = run.posed_scans(subject, space)
+    with torch.no_grad():
+        canon = canonicalize_all(skin.to("cpu"), posed, cfg.skinning)
+    extra = region = body_canonical = None
+    if cfg.geometry.replace_hands_feet:
+        region = hand_foot_vertices(subject.body.tensor("weights"))
+        body_canonical = subject.canonical_body(space.pose)
+        extra = hands_feet_part(body_canonical, torch.as_tensor(subject.body.faces), region)
+    scans = []
+    for frame, c in zip(subject.frames, canon, strict=True):
+        faces = c.faces[c.keep]
+        if region is not None:
+            faces = faces[outside_hands_feet(c.vertices[faces], body_canonical, region)]
+        scans.append(MovableScan(torch.as_tensor(frame.scan.vertices, dtype=torch.float32),
+                                 c.weights.detach().float(), faces, extra))
+    fit_pose = np.stack([np.asarray(f.pose, dtype=np.float32) for f in subject.frames])
+    fit_transl = np.stack([np.asarray(f.transl, dtype=np.float32) for f in subject.frames])
+    corrections = PoseCorrections(torch.as_tensor(fit_pose), torch.as_tensor(fit_transl),
+                                  sequence_neighbours(subject.ids, cfg.poses.neighbour_gap))
+    return PoseRefiner(corrections, scans, subject.rest_joints(), subject.body.parents,
+                       torch.as_tensor(space.pose, dtype=torch.float32), cfg.poses)
+
+
+def finish_pose_refinement(run: TrainedRun, subject: Subject, refiner) -> dict:
+    """Write the refined poses and the canonical scans carried with them (rank 0); returns
+    the summary of how far the poses moved. A resumed, already finished stage has its poses
+    on disk already: they are read back, not overwritten with the start's."""
+    from scanimate.data.meshio import Mesh, write_mesh
+    from scanimate.models.frame_poses import FramePoses
+
+    ckpt = run.checkpoint("geometry")
+    state = ckpt.get("poses")
+    if state is not None:
+        with torch.no_grad():
+            refiner.corrections.delta.copy_(state)
+    pose, transl = refiner.corrections.refined()
+    poses = FramePoses(list(subject.ids), pose, transl,
+                       refiner.corrections.fit_pose.double().numpy(),
+                       refiner.corrections.fit_transl.double().numpy())
+    if D.is_main():
+        run.save_refined_poses(poses)
+        for row, frame in enumerate(subject.frames):
+            mesh_path, _ = run.canonical_scan_paths(frame.id)
+            with torch.no_grad():
+                verts = refiner.canonical_vertices(row).double().numpy()
+            colors = frame.scan.colors
+            write_mesh(mesh_path, Mesh(verts, np.asarray(frame.scan.faces), colors))
+    rot, moved = poses.rotation_change_degrees(), poses.translation_change_mm()
+    return {"frames": len(poses.ids), "max_joint_change_deg_mean": float(rot.mean()),
+            "max_joint_change_deg_max": float(rot.max()),
+            "transl_change_mm_mean": float(moved.mean()),
+            "transl_change_mm_max": float(moved.max())}
 
 
 def geometry_schedule(cfg: GeometryConfig, space: CanonicalSpace) -> GeometryConfig:

@@ -1,4 +1,5 @@
-"""Stages 1 and 2: learning the forward and inverse skinning fields (METHOD.md section 2).
+"""Stages 1 and 2: learning the forward and inverse skinning fields
+(docs/method.md#skinning-schedule).
 
 Stage 1 ("pretrain") fits both nets to the body model's weights and the nearest-body prior.
 Stage 2 ("joint") adds the cycle-consistency terms and smoothness, with lambda_C'' boosted in

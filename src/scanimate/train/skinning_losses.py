@@ -1,4 +1,4 @@
-"""The skinning losses of METHOD.md section 2, each a small pure function.
+"""The skinning losses of docs/method.md#skinning-losses, each a small pure function.
 
 Weights are (B, N, 24) rows summing to 1; points are (B, N, 3) in metres. "Squared error"
 terms sum over the 24 joints and average over points; L1 terms sum over the coordinates or joints

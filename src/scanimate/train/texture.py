@@ -1,4 +1,4 @@
-"""Stage 4: the texture field (METHOD.md section 5). Geometry and skinning are frozen; the colour
+"""Stage 4: the texture field (docs/method.md#texture). Geometry and skinning are frozen; the colour
 net reads the SDF net's input and its second-to-last activation, and is fitted with L1 to the
 scan colours at points sampled on kept triangles of the canonical scans."""
 

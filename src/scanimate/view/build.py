@@ -156,7 +156,7 @@ def build_from_glb(folder: str | Path, glb: str | Path, animation: Path | None =
                    ) -> Path:
     """Write the viewer of a rigged GLB (as ``scanimate export`` writes it) into ``folder``,
     with the meshes of an ``animate`` folder as the surface when given."""
-    from scanimate.export.glb import read_glb
+    from scanimate.data.meshio.gltf import read_glb
     from scanimate.export.gltf import write_animated_glb
 
     folder = Path(folder)

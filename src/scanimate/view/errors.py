@@ -30,9 +30,10 @@ def read_metrics(path: str | Path) -> dict:
 def write_error_glb(path: str | Path, avatar, metrics: dict, subject_dir: str | Path,
                     resolution: int = 128, max_frames: int = 2, max_mm: float = 20.0
                     ) -> list[dict]:
-    """Pose the avatar on up to ``max_frames`` evaluated frames per split, colour it by the
-    distance of each vertex to the frame's reference (millimetres) and write one GLB with one
-    node ``frame_KKKKK`` per frame.
+    """Pose the avatar on up to ``max_frames`` evaluated frames per split (in the poses of the
+    metrics' headline table: refined for the avatar where it is the per-method one, else the
+    frame's fit), colour it by the distance of each vertex to the frame's reference
+    (millimetres) and write one GLB with one node ``frame_KKKKK`` per frame.
 
     Args:
         path: the GLB to write.
@@ -48,22 +49,29 @@ def write_error_glb(path: str | Path, avatar, metrics: dict, subject_dir: str | 
         "s2m_mm" (the metrics file's figure for the frame, or None)}.
     """
     from scanimate.data.dataset import SubjectDataset, select_frames
-    from scanimate.eval.metrics import MM_PER_M, closest_points
+    from scanimate.eval.metrics import MM_PER_M
     from scanimate.eval.surface import avatar_mesh, reference_mesh
     from scanimate.export.gltf import write_animated_glb
+    from scanimate.mesh.distance import closest_points
     from scanimate.render.colormap import HEAT, colormap
 
     meshes, frames = [], []
     for split, result in metrics["splits"].items():
         ds = SubjectDataset(subject_dir, split=split)
         ours = result.get("methods", {}).get("ours", {}).get("per_frame", {})
+        # ours's poses in the headline table: refined for it where the figures are per-method
+        refined = (result.get("pose_refinement", {}).get("ours", {}).get("per_frame", {})
+                   if result.get("poses") == "per_method" else {})
         for fid in select_frames(list(result["frames"]), max_frames):
             if fid not in ds.ids:
                 raise InputError(f"evaluated frame {fid!r} is not in split {split!r}",
                                  subject_dir)
             frame = ds[fid]
             reference, _ = reference_mesh(frame, ds.units)
-            prediction = avatar_mesh(avatar, frame, resolution)
+            own = refined.get(fid)
+            prediction = avatar_mesh(avatar, frame, resolution, pose=None if own is None else
+                                     np.asarray(own["pose"]), transl=None if own is None else
+                                     np.asarray(own["transl"]))
             dist_mm = closest_points(prediction.vertices, reference.vertices,
                                      reference.faces)[0] * MM_PER_M
             meshes.append((prediction.vertices, prediction.faces,

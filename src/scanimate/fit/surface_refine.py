@@ -1,0 +1,247 @@
+"""One frame's pose and translation refined so that a skinned surface meets its scan.
+
+A *skinned point set* is points on a canonical surface with their normals and skinning weights
+(:class:`SkinnedSamples`); :func:`pose_samples` poses them by the body's LBS, differentiably in
+the pose and translation. :class:`SurfaceRefiner` optimises a frame's pose and translation so
+that such a set meets the frame's scan. Whose surface it is does not matter here: the trained
+avatar's (``scanimate refit``, and the evaluation's poses for "ours"), a rigged scan's (the
+evaluation's poses for that baseline), any surface with weights.
+
+The energy is that of the body fit (:mod:`scanimate.fit.energy`) with the skinned surface in
+place of the naked body, and the clothes no longer a reason to weigh the two sides of the scan
+differently:
+
+* the surface's points to the scan (point to plane of the nearest scan point) and the scan's
+  points to the surface's (both Geman-McClure with scale ``sigma``, both sides weighed alike);
+* the fit's pose prior and joint limits (:mod:`scanimate.fit.prior`);
+* a pull towards the starting pose (``w_stay``, per squared radian, root rotation excluded):
+  the joints a scan barely shows (wrists, hands, toes) keep the start's rotation.
+
+The surface is drawn once, at the starting pose (``samples_for(pose)``), and its points are
+held fixed in canonical space while the pose moves. The refined pose is kept only when it
+lowers the energy, measured on one fixed draw of scan points, against the start.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from scanimate.body import lbs
+from scanimate.config import RefitConfig
+from scanimate.fit import energy as E
+from scanimate.fit.prior import PosePrior, joint_limits, limit_penalty
+from scanimate.mesh.normals import face_areas, vertex_normals
+
+
+@dataclass
+class SkinnedSamples:
+    """Points on a canonical surface.
+
+    Attributes:
+        points: (S, 3) canonical positions, metres.
+        normals: (S, 3) unit outward normals in canonical space.
+        weights: (S, J) forward skinning weights (rows sum to 1).
+    """
+
+    points: Tensor
+    normals: Tensor
+    weights: Tensor
+
+
+def pose_samples(samples: SkinnedSamples, pose: Tensor, transl: Tensor, rest_joints: Tensor,
+                 parents: Sequence[int] | np.ndarray, canonical_pose: Tensor
+                 ) -> tuple[Tensor, Tensor]:
+    """Skin canonical samples to poses and place them in the world
+    (:func:`scanimate.body.lbs.canonical_to_world`, as
+    :meth:`scanimate.animate.avatar.Avatar.skin` does), differentiably in the pose and
+    translation.
+
+    Args:
+        pose: (B, 72) axis-angle, radians; transl: (B, 3) metres.
+        rest_joints: (J, 3) rest joints of the subject's shape, metres.
+        canonical_pose: (72,) the canonical space's pose.
+
+    Returns:
+        world points (B, S, 3) metres and their unit normals (B, S, 3).
+    """
+    return lbs.canonical_to_world(samples.points[None], samples.weights, pose, transl,
+                                  rest_joints, parents, canonical_pose, samples.normals[None])
+
+
+def sample_skinned_mesh(vertices: Tensor, faces: Tensor, weights: Tensor, count: int,
+                        seed: int = 0) -> SkinnedSamples:
+    """``count`` vertices of a canonical mesh whose vertices carry skinning weights, drawn
+    without replacement with a chance in proportion to each vertex's area (a third of its
+    faces'), so spread over the surface about evenly, with their own weights and area-weighted
+    normals (every vertex when the mesh has no more than ``count``).
+
+    Vertices rather than points inside the triangles: LBS of a point with its corners' weights
+    blended is not the blend of the posed corners, so only the vertices lie exactly on the
+    mesh that LBS of its vertices poses (a stretched triangle's inside can be centimetres off).
+
+    Args:
+        vertices: (V, 3) canonical positions, metres; faces: (F, 3) int64, F >= 1.
+        weights: (V, J) per-vertex skinning weights (rows sum to 1).
+        count: vertices to draw; seed: the draw's seed.
+
+    Returns:
+        the samples, float32 on the vertices' device.
+    """
+    v = torch.as_tensor(vertices, dtype=torch.float32)
+    f = torch.as_tensor(faces, dtype=torch.int64).reshape(-1, 3).to(v.device)
+    w = torch.as_tensor(weights, dtype=torch.float32).to(v.device)
+    v_np, f_np = v.detach().cpu().double().numpy(), f.cpu().numpy()
+    area = np.bincount(f_np.reshape(-1), weights=np.repeat(face_areas(v_np, f_np), 3),
+                       minlength=len(v_np))
+    used = np.flatnonzero(area > 0)
+    if len(used) == 0:
+        raise ValueError("the mesh has zero area")
+    if len(used) > count:
+        rng = np.random.default_rng(seed)
+        used = np.sort(rng.choice(used, count, replace=False, p=area[used] / area[used].sum()))
+    pick = torch.as_tensor(used, device=v.device)
+    normals = torch.as_tensor(vertex_normals(v_np, f_np)[used], dtype=torch.float32,
+                              device=v.device)
+    return SkinnedSamples(v[pick], normals, w[pick])
+
+
+@contextmanager
+def _one_thread_on_cpu(device: torch.device) -> Iterator[None]:
+    """torch on one thread inside the block when ``device`` is the CPU (restored after): the
+    refinement's tensors are a few thousand points, so a second thread adds more
+    synchronisation than work, and on a shared machine each step waits for the slowest
+    thread."""
+    if device.type != "cpu":
+        yield
+        return
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
+@dataclass
+class RefineResult:
+    """One frame's refinement: pose (72,) radians and transl (3,) metres (the start's when the
+    refinement did not lower the energy, ``kept`` False); the scan's median distance to the
+    skinned surface (mm) at the start and at the end; seconds."""
+
+    pose: np.ndarray
+    transl: np.ndarray
+    before_mm: float
+    after_mm: float
+    kept: bool
+    seconds: float
+
+    def to_json(self) -> dict:
+        """The figures and the pose, JSON-ready (pose and transl as lists)."""
+        return {"pose": [round(float(x), 6) for x in self.pose],
+                "transl": [round(float(x), 6) for x in self.transl],
+                "before_mm": round(self.before_mm, 4), "after_mm": round(self.after_mm, 4),
+                "kept": self.kept, "seconds": round(self.seconds, 3)}
+
+
+class SurfaceRefiner:
+    """Refines frames' poses for one skinned surface (see the module docstring).
+
+    Args:
+        samples_for: (72,) starting pose (radians) -> the surface's samples for that frame, on
+            ``rest_joints``' device (a pose-independent surface may return the same ones).
+        rest_joints: (J, 3) rest joints of the subject's shape, metres.
+        parents: (J,) the skeleton's parent indices.
+        canonical_pose: (72,) axis-angle of the canonical space the samples are in, radians.
+        config: the settings (default :class:`~scanimate.config.RefitConfig`).
+        prior: the pose prior (default: the shipped one).
+    """
+
+    def __init__(self, samples_for: Callable[[np.ndarray], SkinnedSamples], rest_joints: Tensor,
+                 parents: Sequence[int] | np.ndarray, canonical_pose: Tensor,
+                 config: RefitConfig | None = None, prior: PosePrior | None = None) -> None:
+        self.samples_for = samples_for
+        self.cfg = config or RefitConfig()
+        self.prior = prior or PosePrior.load()
+        self.rest = torch.as_tensor(rest_joints).to(torch.float32)
+        self.device = self.rest.device
+        lo, hi = joint_limits()
+        self.lo = torch.as_tensor(lo, dtype=torch.float32, device=self.device)
+        self.hi = torch.as_tensor(hi, dtype=torch.float32, device=self.device)
+        self.parents = parents
+        self.canonical_pose = torch.as_tensor(canonical_pose, dtype=torch.float32).to(self.device)
+
+    def _target(self, scan) -> E.ScanTarget:
+        v = np.asarray(scan.vertices, dtype=np.float64)
+        n = vertex_normals(v, np.asarray(scan.faces))
+        rng = np.random.default_rng(self.cfg.seed)
+        keep = np.sort(rng.choice(len(v), min(len(v), self.cfg.scan_pool), replace=False))
+        return E.ScanTarget.build(v[keep], n[keep])
+
+    def energy(self, samples: SkinnedSamples, target: E.ScanTarget, scan_pts: Tensor,
+               pose: Tensor, transl: Tensor, start: Tensor) -> tuple[Tensor, Tensor]:
+        """(1,) energy of the (1, 72) ``pose`` and (1, 3) ``transl`` against ``target`` and the
+        (P, 3) ``scan_pts``, and (1,) median scan-to-surface distance (m, no gradient);
+        ``start``: the (1, 72) pose the stay term pulls towards."""
+        cfg = self.cfg
+        world, normals = pose_samples(samples, pose, transl, self.rest, self.parents,
+                                      self.canonical_pose)
+        to_scan, _, _ = E.body_to_scan(world, target, cfg.sigma, 1.0)
+        to_surface, median, _ = E.scan_to_body(world, normals, scan_pts, cfg.sigma)
+        stay = ((pose - start)[:, 3:] ** 2).sum(dim=1)
+        total = (to_scan + to_surface + cfg.w_prior * self.prior.penalty(pose)
+                 + cfg.w_limits * limit_penalty(pose, self.lo, self.hi) + cfg.w_stay * stay)
+        return total, median
+
+    def refine(self, scan, pose: np.ndarray, transl: np.ndarray) -> RefineResult:
+        """Refine one frame: ``scan`` (a mesh with ``vertices`` (V, 3) and ``faces``) in world
+        space (metres), the starting (72,) ``pose`` (radians) and (3,) ``transl`` (metres)."""
+        t0 = time.perf_counter()
+        cfg, dev = self.cfg, self.device
+        samples = self.samples_for(np.asarray(pose, dtype=np.float32))
+        target = self._target(scan)
+        points = torch.as_tensor(target.points, device=dev)
+        rng = np.random.default_rng(cfg.seed + 1)
+        fixed = points[torch.as_tensor(rng.choice(len(points), min(len(points),
+                                                                   cfg.scan_points),
+                                                  replace=False), device=dev)]
+        start = torch.as_tensor(np.asarray(pose, dtype=np.float32), device=dev)[None]
+        start_t = torch.as_tensor(np.asarray(transl, dtype=np.float32), device=dev)[None]
+        p = start.clone().requires_grad_(True)
+        t = start_t.clone().requires_grad_(True)
+        opt = torch.optim.Adam([{"params": [p], "lr": cfg.lr},
+                                {"params": [t], "lr": cfg.lr_transl}])
+        base = [cfg.lr, cfg.lr_transl]
+        with _one_thread_on_cpu(dev):
+            for it in range(cfg.iterations):
+                share = cfg.lr_final + (1.0 - cfg.lr_final) * 0.5 * (
+                    1.0 + math.cos(math.pi * it / max(1, cfg.iterations - 1)))
+                for group, lr in zip(opt.param_groups, base, strict=True):
+                    group["lr"] = lr * share
+                pick = torch.as_tensor(rng.choice(len(points), min(len(points),
+                                                                   cfg.scan_points),
+                                                  replace=False), device=dev)
+                loss, _ = self.energy(samples, target, points[pick], p, t, start)
+                opt.zero_grad(set_to_none=True)
+                loss.sum().backward()
+                opt.step()
+            with torch.no_grad():
+                e0, m0 = self.energy(samples, target, fixed, start, start_t, start)
+                e1, m1 = self.energy(samples, target, fixed, p, t, start)
+        kept = bool(e1.item() < e0.item())
+        if kept:
+            out_p = p.detach()[0].cpu().numpy().astype(np.float64)
+            out_t = t.detach()[0].cpu().numpy().astype(np.float64)
+        else:  # the start exactly as given
+            out_p = np.array(pose, dtype=np.float64).reshape(-1)
+            out_t = np.array(transl, dtype=np.float64).reshape(-1)
+        return RefineResult(out_p, out_t, 1000.0 * float(m0.item()),
+                            1000.0 * float((m1 if kept else m0).item()), kept,
+                            time.perf_counter() - t0)

@@ -1,0 +1,77 @@
+"""The training frames' poses as a run refined them (docs/method.md#poses-refined-in-training).
+
+A run trained on fitted bodies learns a correction of each training frame's pose and
+translation with the avatar; :class:`FramePoses` is what it keeps of them: the refined and the
+fitted values side by side, one row per training frame, in ``RUN/poses.npz``. Readers
+(``scanimate refit``, the evaluation of the training frames, the texture stage) take the
+refined rows; the fitted ones say how far training moved each frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from scanimate.errors import InputError
+from scanimate.utils.io import atomic_save_npz
+
+
+@dataclass
+class FramePoses:
+    """Per training frame: refined and fitted pose and translation.
+
+    Attributes:
+        ids: (N,) frame ids, in the run's latent-table order.
+        pose: (N, 72) refined axis-angle poses, radians (joint 0: the global orientation).
+        transl: (N, 3) refined translations, metres.
+        fit_pose: (N, 72) the subject's fitted poses the refinement started at, radians.
+        fit_transl: (N, 3) the fitted translations, metres.
+    """
+
+    ids: list[str]
+    pose: np.ndarray
+    transl: np.ndarray
+    fit_pose: np.ndarray
+    fit_transl: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = len(self.ids)
+        for name, cols in (("pose", 72), ("transl", 3), ("fit_pose", 72), ("fit_transl", 3)):
+            value = np.asarray(getattr(self, name), dtype=np.float64)
+            if value.shape != (n, cols):
+                raise ValueError(f"{name} must be ({n}, {cols}), got {value.shape}")
+            setattr(self, name, value)
+
+    def get(self, frame_id: str) -> tuple[np.ndarray, np.ndarray] | None:
+        """(72,) refined pose and (3,) translation of a training frame, None for another."""
+        try:
+            row = self.ids.index(frame_id)
+        except ValueError:
+            return None
+        return self.pose[row].copy(), self.transl[row].copy()
+
+    def rotation_change_degrees(self) -> np.ndarray:
+        """(N,) largest change of any joint's axis-angle vector (degrees) from the fit."""
+        delta = (self.pose - self.fit_pose).reshape(len(self.ids), 24, 3)
+        return np.degrees(np.linalg.norm(delta, axis=-1).max(axis=1))
+
+    def translation_change_mm(self) -> np.ndarray:
+        """(N,) change of the translation from the fit, millimetres."""
+        return 1000.0 * np.linalg.norm(self.transl - self.fit_transl, axis=1)
+
+    def save(self, path: str | Path) -> None:
+        """Write atomically as compressed arrays."""
+        atomic_save_npz(path, ids=np.asarray(self.ids, dtype=str), pose=self.pose,
+                        transl=self.transl, fit_pose=self.fit_pose, fit_transl=self.fit_transl)
+
+    @classmethod
+    def load(cls, path: str | Path) -> FramePoses:
+        """Read a file written by :meth:`save`; a one-line InputError when it is broken."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                return cls([str(i) for i in data["ids"]], data["pose"], data["transl"],
+                           data["fit_pose"], data["fit_transl"])
+        except (OSError, KeyError, ValueError) as exc:
+            raise InputError(f"cannot read the run's refined poses ({exc})", path) from exc

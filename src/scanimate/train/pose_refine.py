@@ -1,0 +1,282 @@
+"""Poses refined inside training: per-frame corrections of the fitted pose and translation,
+learned with the implicit surface in the geometry stage
+(docs/method.md#poses-refined-in-training).
+
+A fitted pose that is slightly wrong carries its scan to a slightly wrong place in canonical
+space; the scans then disagree there and the surface learns their blur. Here each training
+frame i has a correction (d_theta_i (72,) radians, d_t_i (3,) metres) of its fit. Its scan
+vertices keep the inverse-skinning weights W_i (N, 24) that the skinning stage gave them at the
+fit, and are carried to canonical space with the corrected pose:
+
+    x_p = R_0(theta_i + d_theta_i)^T (x - t_i - d_t_i - J_0) + J_0      (posed space)
+    x_c = (sum_j W_ij T_j(theta_i + d_theta_i))^-1 x_p                  (inverse LBS)
+
+so the canonical scan is a differentiable function of the correction, equal to the skinning
+stage's canonical scan at zero. The geometry stage's surface term |f(x_c)| (linearised with
+f's own gradient, so that it moves the poses and not the net twice) and its normal term then
+pull every frame's canonical scan towards the surface that all frames agree on. Two pulls keep
+the corrections honest:
+
+    E_stay   = stay   * (|d_theta_i|^2 + 100 |d_t_i|^2)
+    E_smooth = smooth * sum over neighbours k of (|d_theta_i - d_theta_k|^2 + 100 |...|^2)
+
+(neighbours: frames of one sequence whose frame numbers differ by at most ``neighbour_gap``).
+The corrections stay at zero for the first ``start`` share of the stage's iterations, while
+the surface takes its shape from the fits. They are stepped by a row-wise Adam that moves only
+the frames of the current batch (a frame not in the batch keeps its correction exactly).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from scanimate.body import lbs
+from scanimate.config import PoseRefineConfig
+from scanimate.errors import ConfigError
+from scanimate.mesh.normals import face_areas_torch, face_normals_torch
+from scanimate.nets.pose_encoding import joint_rotation_features
+from scanimate.train.geometry import CanonicalSamples
+
+TRANSL_SCALE = 10.0
+"""A translation correction of 1 cm weighs in the pulls as a rotation of 0.1 rad."""
+_FRAME_ID = re.compile(r"^(?P<seq>.*)_(?P<frame>\d+)$")
+
+
+def refinement_wanted(cfg: PoseRefineConfig, fitted: bool) -> bool:
+    """Whether a run refines its training poses: ``cfg.enabled`` "always", "never", or "auto"
+    (for ``fitted`` subjects, those whose fits ``scanimate fit`` made)."""
+    if cfg.enabled not in ("auto", "always", "never"):
+        raise ConfigError(f"poses.enabled must be auto, always or never, not {cfg.enabled!r}")
+    if not 0.0 <= cfg.start <= 1.0:
+        raise ConfigError("poses.start must be a share of the iterations, in [0, 1]")
+    return cfg.enabled == "always" or (cfg.enabled == "auto" and fitted)
+
+
+def sequence_neighbours(ids: Sequence[str], gap: int) -> np.ndarray:
+    """(P, 2) int64 rows (i, k), i < k, of frames of one sequence (id ``<seq>_<frame>``) that
+    follow each other in frame order with frame numbers at most ``gap`` apart. Ids of another
+    form have no neighbours."""
+    by_seq: dict[str, list[tuple[int, int]]] = {}
+    for row, fid in enumerate(ids):
+        m = _FRAME_ID.match(fid)
+        if m:
+            by_seq.setdefault(m["seq"], []).append((int(m["frame"]), row))
+    pairs = []
+    for frames in by_seq.values():
+        frames.sort()
+        for (f0, r0), (f1, r1) in zip(frames, frames[1:], strict=False):
+            if f1 - f0 <= gap:
+                pairs.append((min(r0, r1), max(r0, r1)))
+    return np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+
+
+class PoseCorrections(nn.Module):
+    """Corrections of N frames' fits: ``delta`` (N, 75), columns 0-71 the pose (radians),
+    72-74 the translation (metres), zero at the start.
+
+    Args:
+        fit_pose: (N, 72) fitted poses, radians; fit_transl: (N, 3) metres.
+        neighbours: (P, 2) rows of neighbouring frames (:func:`sequence_neighbours`).
+    """
+
+    def __init__(self, fit_pose: Tensor, fit_transl: Tensor, neighbours: np.ndarray) -> None:
+        super().__init__()
+        self.register_buffer("fit_pose", torch.as_tensor(fit_pose, dtype=torch.float32))
+        self.register_buffer("fit_transl", torch.as_tensor(fit_transl, dtype=torch.float32))
+        self.register_buffer("neighbours", torch.as_tensor(neighbours, dtype=torch.int64))
+        self.delta = nn.Parameter(torch.zeros(len(self.fit_pose), 75))
+
+    def forward(self, rows: Tensor) -> tuple[Tensor, Tensor]:
+        """Corrected pose (B, 72) and translation (B, 3) of frame ``rows`` (B,)."""
+        d = self.delta[rows]
+        return self.fit_pose[rows] + d[:, :72], self.fit_transl[rows] + d[:, 72:]
+
+    def _scaled(self, d: Tensor) -> Tensor:
+        return torch.cat([d[..., :72], TRANSL_SCALE * d[..., 72:]], dim=-1)
+
+    def penalty(self, rows: Tensor, stay: float, smooth: float) -> Tensor:
+        """E_stay + E_smooth of frame ``rows`` (B,), a mean over them (scalar): each frame's
+        pull to its fit and to the corrections of its neighbours."""
+        d = self._scaled(self.delta)
+        total = stay * (d[rows] ** 2).sum(-1).mean()
+        if smooth > 0 and len(self.neighbours):
+            pair = self.neighbours
+            chosen = torch.zeros(len(d), dtype=torch.bool, device=d.device)
+            chosen[rows] = True
+            touched = chosen[pair[:, 0]] | chosen[pair[:, 1]]
+            if touched.any():
+                p = pair[touched]
+                diff = ((d[p[:, 0]] - d[p[:, 1]]) ** 2).sum(-1)
+                total = total + smooth * diff.sum() / len(rows)
+        return total
+
+    def refined(self) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 72) corrected poses and (N, 3) translations, float64."""
+        with torch.no_grad():
+            rows = torch.arange(len(self.fit_pose), device=self.delta.device)
+            pose, transl = self(rows)
+        return pose.double().cpu().numpy(), transl.double().cpu().numpy()
+
+
+class RowAdam:
+    """Adam on chosen rows of one (N, C) parameter: the rows stepped get their own moment
+    estimates and step counts, every other row is left exactly as it is (the frames of a
+    batch move, the others keep their corrections and their momentum).
+
+    Args:
+        param: the (N, C) parameter.
+        lr: (C,) per-column step sizes.
+    """
+
+    def __init__(self, param: Tensor, lr: Tensor, betas: tuple[float, float] = (0.9, 0.999),
+                 eps: float = 1e-8) -> None:
+        self.param = param
+        self.lr = lr.to(param.device, param.dtype)
+        self.betas, self.eps = betas, eps
+        self.m = torch.zeros_like(param, requires_grad=False)
+        self.v = torch.zeros_like(param, requires_grad=False)
+        self.t = torch.zeros(param.shape[0], dtype=torch.int64, device=param.device)
+
+    @torch.no_grad()
+    def step(self, rows: Tensor) -> None:
+        """One Adam step of ``rows`` (B,) with the parameter's current gradient."""
+        if self.param.grad is None or len(rows) == 0:
+            return
+        b1, b2 = self.betas
+        g = self.param.grad[rows]
+        self.t[rows] += 1
+        t = self.t[rows].to(g.dtype)[:, None]
+        self.m[rows] = b1 * self.m[rows] + (1 - b1) * g
+        self.v[rows] = b2 * self.v[rows] + (1 - b2) * g * g
+        m_hat = self.m[rows] / (1 - b1 ** t)
+        v_hat = self.v[rows] / (1 - b2 ** t)
+        self.param[rows] -= self.lr * m_hat / (v_hat.sqrt() + self.eps)
+
+    def state_dict(self) -> dict:
+        return {"m": self.m.clone(), "v": self.v.clone(), "t": self.t.clone(),
+                "param": self.param.detach().clone()}
+
+    def load_state_dict(self, state: dict) -> None:
+        with torch.no_grad():
+            self.m.copy_(state["m"])
+            self.v.copy_(state["v"])
+            self.t.copy_(state["t"])
+            self.param.copy_(state["param"])
+
+
+class JointOptimizer:
+    """The geometry stage's Adam together with the corrections' :class:`RowAdam`, behind the
+    optimiser interface :func:`scanimate.train.loop.optimizer_step` uses (``zero_grad``,
+    ``step``, ``state_dict``, ``param_groups``). The corrections step only while ``active``,
+    and only the frames of ``rows`` (set each iteration to the whole batch's rows). The state
+    holds the corrections themselves, so a checkpoint resumes them."""
+
+    def __init__(self, adam: torch.optim.Optimizer, poses: RowAdam) -> None:
+        self.adam, self.poses = adam, poses
+        self.rows = torch.zeros(0, dtype=torch.int64)
+        self.active = False
+
+    @property
+    def param_groups(self) -> list[dict]:
+        return self.adam.param_groups
+
+    def zero_grad(self, set_to_none: bool = True) -> None:
+        self.adam.zero_grad(set_to_none=set_to_none)
+        self.poses.param.grad = None
+
+    def step(self) -> None:
+        self.adam.step()
+        if self.active:
+            self.poses.step(self.rows.to(self.poses.param.device))
+
+    def state_dict(self) -> dict:
+        return {"adam": self.adam.state_dict(), "poses": self.poses.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.adam.load_state_dict(state["adam"])
+        self.poses.load_state_dict(state["poses"])
+
+
+@dataclass
+class MovableScan:
+    """A training scan that can be carried to canonical space with a corrected pose.
+
+    Attributes:
+        world: (N, 3) float32 scan vertices, world space, metres.
+        weights: (N, 24) inverse-skinning weights the skinning stage gave them at the fit.
+        faces: (F, 3) int64 the triangles the geometry stage samples (kept by the distortion
+            filter, less those a hands-and-feet swap replaced).
+        extra: triangles that do not move with the pose (the minimal body's hands and feet
+            of that swap), or None.
+    """
+
+    world: Tensor
+    weights: Tensor
+    faces: Tensor
+    extra: CanonicalSamples | None = None
+
+
+class PoseRefiner:
+    """Everything the geometry loop needs to move the training poses.
+
+    Args:
+        corrections: the frames' :class:`PoseCorrections`.
+        scans: one :class:`MovableScan` per frame, in the same row order.
+        rest_joints: (24, 3) rest joints of the subject's shape, metres.
+        parents: (24,) the kinematic tree.
+        canonical_pose: (72,) the run's canonical pose.
+        cfg: the settings.
+    """
+
+    def __init__(self, corrections: PoseCorrections, scans: list[MovableScan],
+                 rest_joints: Tensor, parents: Sequence[int] | np.ndarray,
+                 canonical_pose: Tensor, cfg: PoseRefineConfig) -> None:
+        if len(scans) != len(corrections.fit_pose):
+            raise ValueError("one movable scan per corrected frame")
+        self.corrections, self.scans, self.cfg = corrections, scans, cfg
+        self.rest_joints = torch.as_tensor(rest_joints, dtype=torch.float32)
+        self.parents = parents
+        self.canonical_pose = torch.as_tensor(canonical_pose, dtype=torch.float32)
+
+    def optimizer(self) -> RowAdam:
+        lr = torch.cat([torch.full((72,), self.cfg.lr), torch.full((3,), self.cfg.lr_transl)])
+        return RowAdam(self.corrections.delta, lr)
+
+    def start_iteration(self, total: int) -> int:
+        return int(round(self.cfg.start * total))
+
+    def canonical_vertices(self, row: int) -> Tensor:
+        """(N, 3) frame ``row``'s scan vertices in canonical space with its corrected pose,
+        differentiable in the correction."""
+        scan = self.scans[row]
+        pose, transl = self.corrections(torch.tensor([row]))
+        joints = self.rest_joints
+        posed = lbs.remove_global(scan.world[None], pose[:, :3], joints[None, 0], transl)
+        t = lbs.posed_space_transforms(pose, joints, self.parents, self.canonical_pose)
+        return lbs.inverse_lbs(posed, scan.weights[None], t)[0]
+
+    def samples(self, row: int) -> CanonicalSamples:
+        """Frame ``row``'s triangles in canonical space with its corrected pose (corners and
+        normals differentiable in the correction; areas, for drawing, and the pose features
+        not), plus its fixed extra triangles."""
+        scan = self.scans[row]
+        verts = self.canonical_vertices(row)
+        pose, _ = self.corrections(torch.tensor([row]))
+        corners = verts[scan.faces]
+        normals = face_normals_torch(verts, scan.faces, unit=True)
+        areas = face_areas_torch(verts.detach(), scan.faces)
+        if scan.extra is not None:
+            corners = torch.cat([corners, scan.extra.corners.to(corners.dtype)])
+            normals = torch.cat([normals, scan.extra.normals.to(normals.dtype)])
+            areas = torch.cat([areas, scan.extra.areas.to(areas.dtype)])
+        return CanonicalSamples(corners, normals, areas,
+                                joint_rotation_features(pose.detach())[0])
+
+    def penalty(self, rows: Tensor) -> Tensor:
+        return self.corrections.penalty(rows, self.cfg.stay, self.cfg.smooth)

@@ -1,0 +1,116 @@
+"""Poses refined inside training: the pieces (neighbours, corrections, row-wise Adam, the
+movable scans' canonicalisation) against plain references."""
+
+import numpy as np
+import pytest
+import torch
+
+from scanimate.body import lbs
+from scanimate.config import PoseRefineConfig, load_config
+from scanimate.errors import ConfigError
+from scanimate.models.frame_poses import FramePoses
+from scanimate.train.pose_refine import (
+    MovableScan,
+    PoseCorrections,
+    PoseRefiner,
+    RowAdam,
+    refinement_wanted,
+    sequence_neighbours,
+)
+
+
+def test_sequence_neighbours_pairs_close_frames_of_one_sequence():
+    ids = ["walk_0002", "walk_0000", "walk_0009", "squat_0001", "squat_0003", "odd-name"]
+    pairs = {tuple(p) for p in sequence_neighbours(ids, gap=4)}
+    # walk 0 and 2 are neighbours, 2 and 9 are too far apart; squat 1 and 3 are neighbours
+    assert pairs == {(0, 1), (3, 4)}
+    assert len(sequence_neighbours(ids, gap=10)) == 3
+    assert sequence_neighbours(["a", "b"], gap=4).shape == (0, 2)
+
+
+def test_refinement_wanted_follows_the_setting_and_the_subject():
+    assert refinement_wanted(PoseRefineConfig(enabled="auto"), fitted=True)
+    assert not refinement_wanted(PoseRefineConfig(enabled="auto"), fitted=False)
+    assert refinement_wanted(PoseRefineConfig(enabled="always"), fitted=False)
+    assert not refinement_wanted(PoseRefineConfig(enabled="never"), fitted=True)
+    with pytest.raises(ConfigError, match="poses.enabled"):
+        refinement_wanted(PoseRefineConfig(enabled="on"), fitted=True)
+
+
+def test_presets_refine_on_fitted_subjects_but_the_paper_preset_never():
+    assert load_config("fast").poses.enabled == "auto"
+    assert load_config("paper").poses.enabled == "never"
+
+
+def test_row_adam_moves_only_the_chosen_rows():
+    param = torch.nn.Parameter(torch.zeros(4, 3))
+    opt = RowAdam(param, torch.full((3,), 0.1))
+    param.grad = torch.ones(4, 3)
+    opt.step(torch.tensor([1, 3]))
+    assert torch.all(param[[0, 2]] == 0)
+    # Adam's first step moves by the step size against the gradient's sign
+    assert torch.allclose(param[[1, 3]], torch.full((2, 3), -0.1), atol=1e-6)
+    param.grad = torch.ones(4, 3)
+    opt.step(torch.tensor([0]))
+    assert torch.allclose(param[0], torch.full((3,), -0.1), atol=1e-6)  # its own first step
+    assert torch.all(opt.t == torch.tensor([1, 1, 0, 1]))
+
+
+def test_corrections_penalty_pulls_to_the_fit_and_between_neighbours():
+    fit = torch.zeros(3, 72)
+    c = PoseCorrections(fit, torch.zeros(3, 3), np.array([[0, 1]]))
+    rows = torch.tensor([0, 1, 2])
+    assert c.penalty(rows, 1.0, 1.0).item() == 0.0
+    with torch.no_grad():
+        c.delta[0, 5] = 0.1
+    # stay: 0.01 on one of three rows (mean); smooth: the (0, 1) pair differs by 0.1
+    assert c.penalty(rows, 1.0, 0.0).item() == pytest.approx(0.01 / 3)
+    assert c.penalty(rows, 0.0, 1.0).item() == pytest.approx(0.01 / 3)
+    assert c.penalty(torch.tensor([2]), 0.0, 1.0).item() == 0.0  # 2 has no neighbour
+    pose, _ = c(torch.tensor([0]))
+    assert pose[0, 5].item() == pytest.approx(0.1)
+
+
+def test_movable_scan_at_zero_correction_is_the_skinning_stage_canonical_scan(body_subject):
+    """The refiner carries a scan to canonical space exactly as canonicalisation does with the
+    same weights; a correction then moves it."""
+    from tests.runs import skinning_setup
+
+    cfg = load_config("fast")
+    _, subject, space, scans = skinning_setup(body_subject, cfg)
+    frame, posed = subject.frames[0], scans[0]
+    weights = posed.nearest_body_weights(subject.body.tensor("weights"), posed.vertices)
+    expected = lbs.inverse_lbs(posed.vertices[None], weights[None], posed.transforms[None])[0]
+    movable = MovableScan(torch.as_tensor(frame.scan.vertices, dtype=torch.float32), weights,
+                          posed.faces)
+    fit_pose = torch.as_tensor(np.stack([frame.pose]), dtype=torch.float32)
+    fit_transl = torch.as_tensor(np.stack([frame.transl]), dtype=torch.float32)
+    refiner = PoseRefiner(PoseCorrections(fit_pose, fit_transl, np.zeros((0, 2))), [movable],
+                          subject.rest_joints(), subject.body.parents,
+                          torch.as_tensor(space.pose, dtype=torch.float32), cfg.poses)
+    got = refiner.canonical_vertices(0)
+    assert torch.allclose(got, expected, atol=1e-5)
+    with torch.no_grad():
+        refiner.corrections.delta[0, 72] = 0.01  # 1 cm along x: the canonical scan follows
+    moved = refiner.canonical_vertices(0)
+    assert (moved - got).norm(dim=-1).mean().item() > 0.005
+    moved.sum().backward()  # differentiable in the correction
+    assert refiner.corrections.delta.grad[0].abs().sum() > 0
+
+
+def test_frame_poses_round_trip(tmp_path):
+    rng = np.random.default_rng(0)
+    poses = FramePoses(["a_0000", "a_0001"], rng.normal(size=(2, 72)), rng.normal(size=(2, 3)),
+                       np.zeros((2, 72)), np.zeros((2, 3)))
+    path = tmp_path / "poses.npz"
+    poses.save(path)
+    back = FramePoses.load(path)
+    assert back.ids == poses.ids
+    assert np.allclose(back.pose, poses.pose) and np.allclose(back.transl, poses.transl)
+    pose, transl = back.get("a_0001")
+    assert np.allclose(pose, poses.pose[1]) and back.get("b_0000") is None
+    assert back.translation_change_mm()[0] == pytest.approx(
+        1000 * np.linalg.norm(poses.transl[0]))
+    with pytest.raises(ValueError, match="pose must be"):
+        FramePoses(["a"], np.zeros((2, 72)), np.zeros((1, 3)), np.zeros((1, 72)),
+                   np.zeros((1, 3)))
