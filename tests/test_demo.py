@@ -28,7 +28,10 @@ def test_demo_fit_step(tiny_subject, tmp_path):
     from scanimate.demo import _fit
 
     fitted = tmp_path / "fitted"
-    settings = quick_overrides()
+    # the quick solver's fits are rough: the plausibility checks (tests/fit/test_checks.py)
+    # and the fresh starts of large steps are off here, where the step's plumbing is tested
+    settings = quick_overrides() + ["step=9", "check_feet=9", "check_far_share=9",
+                                    "check_region_share=9", "check_jump=9"]
     _fit(tiny_subject, fitted, argparse.Namespace(quiet=True, fit_setting=settings))
     meta = json.loads((fitted / "subject.json").read_text())
     truth = json.loads((tiny_subject / "subject.json").read_text())

@@ -385,7 +385,7 @@ class FitConfig:
     seed: int = 0
     """Seed of the scan points drawn each iteration, and of each scan's point pool
     (:data:`scanimate.fit.fitter.POOL_SEED_STRIDE`)."""
-    step: float = 0.04
+    step: float = 0.06
     """A scan whose symmetric mean nearest-point distance to the previous scan
     (:func:`scanimate.fit.checks.scan_step`, m) is over this is not a small step: it is fitted
     from the starting hypotheses, as a first frame is, and not smoothed against its
@@ -395,10 +395,10 @@ class FitConfig:
     points (its floor when it has one) is re-fitted, and rejected if still so."""
     check_far: float = 0.05
     """A scan point farther than this (m) from the fitted body is unexplained."""
-    check_far_share: float = 0.04
+    check_far_share: float = 0.1
     """A fit whose share of unexplained scan points exceeds the folder's median by this much is
     re-fitted, and rejected if still so."""
-    check_region_share: float = 0.4
+    check_region_share: float = 0.5
     """The same, of the scan points nearest one body region (an arm, a leg, the torso)."""
     check_jump: float = 0.06
     """A frame whose root-relative joints lie on average this far (m) from both neighbouring
