@@ -283,9 +283,11 @@ class PoseRefineConfig:
     surface in the geometry stage (docs/method.md#poses-refined-in-training). Not in the
     paper, whose poses are fixed."""
 
-    enabled: str = "auto"
+    enabled: str = "never"
     """"auto": refine when the subject's fits came from ``scanimate fit`` (its
-    ``subject.json`` says so), not for given fits; "always" / "never" force it."""
+    ``subject.json`` says so), not for given fits; "always" / "never" force it. Off by
+    default: on the default subject's fitted bodies it has not yet beaten the fixed fits
+    (see the benchmark notes)."""
     start: float = 0.2
     """Share of the geometry stage's iterations before the poses move (the surface first
     takes a shape from the fitted poses)."""

@@ -37,9 +37,10 @@ def test_refinement_wanted_follows_the_setting_and_the_subject():
         refinement_wanted(PoseRefineConfig(enabled="on"), fitted=True)
 
 
-def test_presets_refine_on_fitted_subjects_but_the_paper_preset_never():
-    assert load_config("fast").poses.enabled == "auto"
+def test_presets_keep_the_fits_unless_asked():
+    assert load_config("fast").poses.enabled == "never"
     assert load_config("paper").poses.enabled == "never"
+    assert load_config("fast", ["poses.enabled=auto"]).poses.enabled == "auto"
 
 
 def test_row_adam_moves_only_the_chosen_rows():
