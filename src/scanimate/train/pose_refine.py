@@ -28,7 +28,6 @@ the frames of the current batch (a frame not in the batch keeps its correction e
 
 from __future__ import annotations
 
-import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -38,6 +37,7 @@ from torch import Tensor, nn
 
 from scanimate.body import lbs
 from scanimate.config import PoseRefineConfig
+from scanimate.data.subject_dir import parse_frame_id
 from scanimate.errors import ConfigError
 from scanimate.mesh.normals import face_areas_torch, face_normals_torch
 from scanimate.nets.pose_encoding import joint_rotation_features
@@ -45,7 +45,6 @@ from scanimate.train.geometry import CanonicalSamples
 
 TRANSL_SCALE = 10.0
 """A translation correction of 1 cm weighs in the pulls as a rotation of 0.1 rad."""
-_FRAME_ID = re.compile(r"^(?P<seq>.*)_(?P<frame>\d+)$")
 
 
 def refinement_wanted(cfg: PoseRefineConfig, fitted: bool) -> bool:
@@ -59,14 +58,14 @@ def refinement_wanted(cfg: PoseRefineConfig, fitted: bool) -> bool:
 
 
 def sequence_neighbours(ids: Sequence[str], gap: int) -> np.ndarray:
-    """(P, 2) int64 rows (i, k), i < k, of frames of one sequence (id ``<seq>_<frame>``) that
-    follow each other in frame order with frame numbers at most ``gap`` apart. Ids of another
-    form have no neighbours."""
+    """(P, 2) int64 rows (i, k), i < k, of frames of one sequence (ids read by
+    :func:`scanimate.data.subject_dir.parse_frame_id`) that follow each other in frame order
+    with frame numbers at most ``gap`` apart. An id of another form is a sequence of its own,
+    so it has no neighbours."""
     by_seq: dict[str, list[tuple[int, int]]] = {}
     for row, fid in enumerate(ids):
-        m = _FRAME_ID.match(fid)
-        if m:
-            by_seq.setdefault(m["seq"], []).append((int(m["frame"]), row))
+        seq, number = parse_frame_id(fid)
+        by_seq.setdefault(seq, []).append((number, row))
     pairs = []
     for frames in by_seq.values():
         frames.sort()
@@ -251,23 +250,27 @@ class PoseRefiner:
     def start_iteration(self, total: int) -> int:
         return int(round(self.cfg.start * total))
 
-    def canonical_vertices(self, row: int) -> Tensor:
-        """(N, 3) frame ``row``'s scan vertices in canonical space with its corrected pose,
-        differentiable in the correction."""
+    def _carried(self, row: int) -> tuple[Tensor, Tensor]:
+        """Frame ``row``'s (N, 3) canonical scan vertices with its corrected pose, and that
+        (1, 72) pose, both differentiable in the correction."""
         scan = self.scans[row]
         pose, transl = self.corrections(torch.tensor([row]))
         joints = self.rest_joints
         posed = lbs.remove_global(scan.world[None], pose[:, :3], joints[None, 0], transl)
         t = lbs.posed_space_transforms(pose, joints, self.parents, self.canonical_pose)
-        return lbs.inverse_lbs(posed, scan.weights[None], t)[0]
+        return lbs.inverse_lbs(posed, scan.weights[None], t)[0], pose
+
+    def canonical_vertices(self, row: int) -> Tensor:
+        """(N, 3) frame ``row``'s scan vertices in canonical space with its corrected pose,
+        differentiable in the correction."""
+        return self._carried(row)[0]
 
     def samples(self, row: int) -> CanonicalSamples:
         """Frame ``row``'s triangles in canonical space with its corrected pose (corners and
         normals differentiable in the correction; areas, for drawing, and the pose features
         not), plus its fixed extra triangles."""
         scan = self.scans[row]
-        verts = self.canonical_vertices(row)
-        pose, _ = self.corrections(torch.tensor([row]))
+        verts, pose = self._carried(row)
         corners = verts[scan.faces]
         normals = face_normals_torch(verts, scan.faces, unit=True)
         areas = face_areas_torch(verts.detach(), scan.faces)

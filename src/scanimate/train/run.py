@@ -300,9 +300,10 @@ def subject_is_fitted(subject: Subject) -> bool:
 
 def pose_refiner(run: TrainedRun, subject: Subject, space: CanonicalSpace, skin: SkinningModel):
     """The :class:`~scanimate.train.pose_refine.PoseRefiner` of the run's training frames: each
-    scan with the inverse-skinning weights of the skinning stage (canonicalised again, on the
-    CPU, as the skinning stage did) and its kept triangles (less the hands and feet when
-    ``geometry.replace_hands_feet`` swaps them for the body's)."""
+    scan with the inverse-skinning weights of the skinning stage (canonicalised again where
+    the model is, as the skinning stage did; the weights are kept on the CPU) and its kept
+    triangles (less the hands and feet when ``geometry.replace_hands_feet`` swaps them for the
+    body's)."""
     from scanimate.train.geometry import hand_foot_vertices, hands_feet_part, outside_hands_feet
     from scanimate.train.pose_refine import (
         MovableScan,
@@ -313,8 +314,9 @@ def pose_refiner(run: TrainedRun, subject: Subject, space: CanonicalSpace, skin:
 
     cfg = run.cfg
     posed = run.posed_scans(subject, space)
+    device = skin.canonical_body.device  # canonicalised where the model is, as the stage did
     with torch.no_grad():
-        canon = canonicalize_all(skin.to("cpu"), posed, cfg.skinning)
+        canon = canonicalize_all(skin, [s.to(device) for s in posed], cfg.skinning)
     extra = region = body_canonical = None
     if cfg.geometry.replace_hands_feet:
         region = hand_foot_vertices(subject.body.tensor("weights"))
@@ -322,11 +324,11 @@ def pose_refiner(run: TrainedRun, subject: Subject, space: CanonicalSpace, skin:
         extra = hands_feet_part(body_canonical, torch.as_tensor(subject.body.faces), region)
     scans = []
     for frame, c in zip(subject.frames, canon, strict=True):
-        faces = c.faces[c.keep]
+        faces = c.faces[c.keep].cpu()
         if region is not None:
-            faces = faces[outside_hands_feet(c.vertices[faces], body_canonical, region)]
+            faces = faces[outside_hands_feet(c.vertices.cpu()[faces], body_canonical, region)]
         scans.append(MovableScan(torch.as_tensor(frame.scan.vertices, dtype=torch.float32),
-                                 c.weights.detach().float(), faces, extra))
+                                 c.weights.detach().float().cpu(), faces, extra))
     fit_pose = np.stack([np.asarray(f.pose, dtype=np.float32) for f in subject.frames])
     fit_transl = np.stack([np.asarray(f.transl, dtype=np.float32) for f in subject.frames])
     corrections = PoseCorrections(torch.as_tensor(fit_pose), torch.as_tensor(fit_transl),
