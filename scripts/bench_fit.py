@@ -68,8 +68,10 @@ def _cli(args: list[str]) -> None:
 
 
 def synthetic(work: Path, name: str) -> Path:
+    from scanimate.data.subject_dir import SubjectDir
+
     out = work / "synth" / name
-    if not (out / "subject.json").is_file():
+    if not SubjectDir(out).has_meta():
         if out.exists():
             shutil.rmtree(out)
         _cli(["synth", "--out", str(out), *SYNTH[name]])
@@ -109,6 +111,7 @@ def subset_scans(work: Path, row: str, source: Path, shuffle_names: bool) -> tup
     docstring) and a truth folder for :func:`fit_figures` (the subject's ``subject.json`` and
     ``gt/poses.npz`` with each drawn scan's truth under the name it was written as)."""
     from scanimate.data.meshio import read_mesh, scan_stem, write_mesh
+    from scanimate.data.subject_dir import SubjectDir
 
     kind, n = SPARSE.match(row).groups()
     n = int(n)
@@ -139,13 +142,14 @@ def subset_scans(work: Path, row: str, source: Path, shuffle_names: bool) -> tup
         out = {key: (v[rows] if v.ndim and len(v) == frames else v) for key, v in gt.items()}
         out["ids"] = np.asarray(names)
         np.savez(truth / "gt" / "poses.npz", **out)
-        shutil.copyfile(source / "subject.json", truth / "subject.json")
+        shutil.copyfile(SubjectDir(source).meta_path, SubjectDir(truth).meta_path)
     return folder, truth
 
 
 def fit_row(work: Path, row: str, log, seed: int = 0, shuffle_names: bool = False) -> dict:
     """The figures of one row, fitted with the solver's ``seed`` (0: the default)."""
     from scanimate.body import load_body_model
+    from scanimate.data.subject_dir import SubjectDir
     from scanimate.eval.fit_truth import fit_figures
 
     sparse = SPARSE.match(row) is not None
@@ -162,7 +166,7 @@ def fit_row(work: Path, row: str, log, seed: int = 0, shuffle_names: bool = Fals
         _cli(["fit", str(scans), "--out", str(out), "--quiet", "--force", *split,
               *([f"seed={seed}"] if seed else [])])
     rep = json.loads((out / "fit_report.json").read_text())
-    body = load_body_model(json.loads((source / "subject.json").read_text())["body_model"])
+    body = load_body_model(SubjectDir(source).meta.body_model)
     fig = fit_figures(body, out, truth, transform)
     per_frame = fig.pop("per_frame_mpjpe_mm")
     secs = [f["seconds"] for f in rep["frames"]]

@@ -79,19 +79,21 @@ def _scores(path: Path, methods: tuple[str, ...]) -> dict:
 
 def bench_subject(args, preset: str, log) -> dict:
     """Synthesise (once), train the rows, score them; JSON-able figures and timings."""
+    from scanimate.data.subject_dir import SubjectDir
+
     subject = args.root / preset / "subject"
     runs = args.root / preset / "runs"
     timings: dict[str, float] = {}
-    if args.collect and not (subject / "subject.json").is_file():
+    if args.collect and not SubjectDir(subject).has_meta():
         from scanimate.errors import InputError
 
         raise InputError("no subject.json (nothing to collect)", subject)
-    if not (subject / "subject.json").is_file():
+    if not SubjectDir(subject).has_meta():
         t0 = time.perf_counter()
         _cli(["synth", "--out", str(subject), "--preset", preset, "--force",
               "--cloth-cache", str(args.cloth_cache)])
         timings["synth"] = time.perf_counter() - t0
-    meta = json.loads((subject / "subject.json").read_text())
+    meta = SubjectDir(subject).read_meta()
     common = ["--preset", args.preset, "--quiet", *args.overrides]
     evals = ["--res", str(args.res), "--split", "both", "--poses", "shared"]  # the true fits
     if args.eval_frames:
@@ -150,7 +152,7 @@ def _colours(eval_json: Path) -> dict:
     return out
 
 
-def _collect(args, preset: str, subject: Path, meta: dict) -> dict:
+def _collect(args, preset: str, subject: Path, meta) -> dict:
     """The figures of the rows already scored under ``ROOT/preset/runs``; those scored against
     the held-out raw scans instead of the GT (``eval_scans.json``, ``scanimate eval --data`` a
     copy of the subject without ``gt/``) go to ``results_scans``."""
@@ -178,10 +180,12 @@ def _collected(args, preset: str, name: str) -> dict:
     return results
 
 
-def _summary(subject: Path, meta: dict, results: dict, timings: dict) -> dict:
-    cloth = meta.get("cloth", {})
-    return {"subject": str(subject), "garments": meta.get("garments"),
-            "frames": {k: len(v) for k, v in meta["split"].items()},
+def _summary(subject: Path, meta, results: dict, timings: dict) -> dict:
+    """The bench's record of a subject (``meta``: its :class:`SubjectMeta`; synth's garments
+    and cloth solve are among its ``extra`` keys)."""
+    cloth = meta.extra.get("cloth") or {}
+    return {"subject": str(subject), "garments": meta.extra.get("garments"),
+            "frames": {k: len(v) for k, v in (meta.split or {}).items()},
             "cloth_seconds_per_frame": cloth.get("seconds_per_frame"),
             "cloth_vertices": cloth.get("vertices"), "solver": cloth.get("solver"),
             "results": results, "timings_s": timings}

@@ -85,6 +85,31 @@ class SkinningNetConfig:
     """Node spacing (metres) of the body-weight grid of ``forward_prior = "body"``."""
     prior_neighbours: int = 8
     """Body vertices blended per grid node."""
+    prior_field: str = "nearest"
+    """(impl, not in the paper; issue 29) The body-weight field the body priors read
+    (docs/method.md#diffused-body-weights). "nearest": each grid node blends its
+    ``prior_neighbours`` nearest body vertices, each posed point takes its nearest posed body
+    vertex's weights (a hem point between the legs follows one leg). "diffused": the same
+    within ``prior_diffusion_margin`` of the body; farther away, the body's weights diffused
+    over the canonical box (harmonic: a point between the legs mixes both legs and the pelvis
+    by where it is; :func:`scanimate.body.weight_field.diffused_weight_grid`). It applies to
+    all three priors at once: g^c's grid (``forward_prior = "body"``); and, for a posed scan
+    point farther than the margin from the posed body, g^s's prior (``inverse_prior =
+    "body"``) and E_S's target, which both blend from the nearest vertex's weights at the
+    margin to the diffused field carried to the point at twice it: w <- w_diff(invLBS(x; w)),
+    ``prior_posed_steps`` times from the nearest vertex's weights, so that the prior g^s
+    starts from agrees with the prior g^c starts from through the cycle. (A posed-space
+    diffusion per scan was not chosen: a solve per frame, and a prior that does not agree with
+    g^c's.) The nearest-body baseline and E_B are unchanged."""
+    prior_diffusion_margin: float = 0.03
+    """Metres: grid nodes within this of a canonical body vertex, and posed points within it of
+    the posed body, keep the "nearest" weights (``prior_field = "diffused"``)."""
+    prior_diffusion_iterations: int = 100
+    """Conjugate-gradient steps at most per grid of the diffusion (three grids, coarse to
+    fine); it stops earlier at a relative residual of 1e-4."""
+    prior_posed_steps: int = 2
+    """Fixed-point steps w <- w_diff(invLBS(x; w)) that carry the diffused field to a posed
+    point (``prior_field = "diffused"``); 0: posed points keep the nearest vertex's weights."""
     inverse_prior: str = "none"
     """"none": g^s = softmax(MLP(x, z)) as in the paper; "body": g^s = softmax(log w_near +
     MLP(x, z)), a learned correction of the weights of the nearest posed body vertex (E_S's
@@ -424,6 +449,7 @@ class RefitConfig:
     scan_pool: int = 30000
     """Scan vertices kept (spread at random) as the scan's target points."""
     iterations: int = 300
+    """Adam steps per frame."""
     lr: float = 0.015
     """Adam's step for the pose (radians)."""
     lr_transl: float = 0.01
@@ -431,12 +457,18 @@ class RefitConfig:
     lr_final: float = 0.05
     """Share of both steps left at the last iteration (cosine decay; 1: constant)."""
     sigma: float = 0.005
+    """Scale (metres) of the Geman-McClure robust distance of both data terms."""
     w_prior: float = 0.02
+    """Weight of the body fit's pose prior."""
     w_limits: float = 1.0
+    """Weight of the joint-limit penalty."""
     w_stay: float = 0.01
+    """Pull towards the starting pose, per squared radian (root rotation excluded): the joints
+    a scan barely shows keep the start's rotation."""
     resolution: int = 96
     """Cells per axis (about) of the canonical surface's extraction."""
     seed: int = 0
+    """Seed of the surface and scan point draws."""
 
     def to_json(self) -> dict:
         """The settings as a JSON-ready dict (what the refit's ``refit.json`` records)."""
@@ -513,6 +545,14 @@ def parse_overrides(schema: type[Settings], overrides: Sequence[str] = (),
             settings in the message.
     """
     return _merge(schema, [_dotlist(overrides, what)], what)
+
+
+def add_settings_option(parser, flag: str, schema: type, what: str, example: str) -> None:
+    """Add the repeatable ``flag KEY=VALUE`` option that fills ``schema`` (through
+    :func:`parse_overrides`) to an ``argparse`` parser; its values land in a list."""
+    parser.add_argument(flag, action="append", default=[], metavar="KEY=VALUE",
+                        help=f"a setting of {what} (repeatable), e.g. {example} "
+                             f"(see scanimate.config.{schema.__name__})")
 
 
 def load_config(preset: str = "fast", overrides: Sequence[str] | None = None) -> RunConfig:

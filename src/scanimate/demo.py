@@ -18,6 +18,7 @@ import subprocess
 import time
 from pathlib import Path
 
+from scanimate.config import FitConfig, add_settings_option
 from scanimate.data.subject_dir import SPLITS, SubjectDir, parse_frame_id
 from scanimate.errors import InputError
 from scanimate.utils.io import atomic_write_text
@@ -55,9 +56,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="score every method in the poses `scanimate fit` found only "
                              "(default: also each method in poses refined for its own surface, "
                              "the headline table; with --true-fits the true poses are used)")
-    parser.add_argument("--fit-setting", action="append", default=[], metavar="KEY=VALUE",
-                        help="a `scanimate fit` solver setting (repeatable), e.g. "
-                             "track_iterations=20")
+    add_settings_option(parser, "--fit-setting", FitConfig, "`scanimate fit`'s solver",
+                        "track_iterations=20")
     parser.add_argument("--force", action="store_true", help="start over")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     parser.add_argument("overrides", nargs="*", metavar="key=value",

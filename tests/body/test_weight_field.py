@@ -88,13 +88,19 @@ def test_forward_net_with_the_body_prior_starts_as_the_prior():
         ForwardSkinningNet(box, SkinningNetConfig(forward_prior="nearest"), verts, weights)
 
 
-def test_a_repeated_grid_comes_from_the_memo_as_a_copy_and_new_inputs_are_rebuilt(monkeypatch):
+def count_builds(monkeypatch, builder: str) -> list:
+    """Empty the grid memo and count the calls of ``weight_field.<builder>`` from now on."""
     import scanimate.body.weight_field as wf
 
-    built = []
-    real = wf._blend_onto_grid
-    monkeypatch.setattr(wf, "_blend_onto_grid", lambda *a: built.append(1) or real(*a))
+    built: list = []
+    real = getattr(wf, builder)
+    monkeypatch.setattr(wf, builder, lambda *a: built.append(1) or real(*a))
     monkeypatch.setattr(wf, "_GRIDS", type(wf._GRIDS)())
+    return built
+
+
+def test_a_repeated_grid_comes_from_the_memo_as_a_copy_and_new_inputs_are_rebuilt(monkeypatch):
+    built = count_builds(monkeypatch, "_blend_onto_grid")
     verts, weights = two_blobs()
     first = body_weight_grid(verts, weights, BOX, 0.1)
     first.zero_()  # a caller's copy: changing it leaves the memo alone
@@ -106,3 +112,121 @@ def test_a_repeated_grid_comes_from_the_memo_as_a_copy_and_new_inputs_are_rebuil
     assert len(built) == 2 and not torch.equal(other, again)
     body_weight_grid(verts, weights, BOX, 0.2)
     assert len(built) == 3
+
+
+# -- the diffused field (prior_field = "diffused") ------------------------------------------
+
+LEGS_BOX = torch.tensor([[-0.4, -0.7, -0.2], [0.4, 0.3, 0.2]])
+LEGS_CELL = 0.0201
+"""Asked for; the box is then divided into nodes exactly 0.02 m apart on every axis."""
+
+
+def two_legs() -> tuple[torch.Tensor, torch.Tensor]:
+    """A pelvis row (joint 0) over two vertical legs, left at x = -0.1 (joint 1, left hip)
+    and right at x = +0.1 (joint 2, right hip), 1 cm apart along y: (V, 3), (V, 3)."""
+    ys = torch.arange(-0.5, 0.0, 0.01)
+    legs = [torch.stack([torch.full_like(ys, x), ys, torch.zeros_like(ys)], -1)
+            for x in (-0.1, 0.1)]
+    xs = torch.arange(-0.1, 0.1001, 0.01)
+    pelvis = torch.stack([xs, torch.full_like(xs, 0.02), torch.zeros_like(xs)], -1)
+    verts = torch.cat([pelvis, *legs])
+    weights = torch.zeros(len(verts), 3)
+    weights[: len(pelvis), 0] = 1.0
+    weights[len(pelvis): len(pelvis) + len(ys), 1] = 1.0
+    weights[len(pelvis) + len(ys):, 2] = 1.0
+    return verts, weights
+
+
+def node(vol: torch.Tensor, x: float, y: float, z: float) -> torch.Tensor:
+    """The (J,) row of the node at (x, y, z) of a grid over LEGS_BOX."""
+    i, j, k = (round((c - float(lo)) / 0.02) for c, lo in zip((x, y, z), LEGS_BOX[0], strict=True))
+    return vol[i, j, k]
+
+
+def test_the_diffused_field_mixes_both_legs_between_them_where_the_nearest_takes_one():
+    from scanimate.body.weight_field import diffused_weight_grid
+
+    verts, weights = two_legs()
+    near = body_weight_grid(verts, weights, LEGS_BOX, LEGS_CELL)
+    diff = diffused_weight_grid(verts, weights, LEGS_BOX, LEGS_CELL, margin=0.03,
+                                iterations=400)
+    assert diff.shape == near.shape == (41, 51, 21, 3)
+    # midway between the legs, 10 cm from each: an even mix of both hips
+    mid = node(diff, 0.0, -0.3, 0.0)
+    assert abs(float(mid[1] - mid[2])) < 0.01 and float(mid[1]) > 0.3
+    # 2 cm off the mid-plane the nearest-vertex field is all right leg, the diffused one a
+    # mix that leans right, and the lean grows with the position across the gap
+    assert float(node(near, 0.02, -0.3, 0.0)[2]) > 0.99
+    right = [float(node(diff, x, -0.3, 0.0)[2]) for x in (-0.06, -0.04, -0.02, 0.0, 0.02, 0.04,
+                                                          0.06)]
+    assert 0.5 < right[4] < 0.7 and all(b > a for a, b in zip(right, right[1:], strict=False))
+    for x in (0.02, 0.06):  # mirror symmetry
+        assert abs(float(node(diff, x, -0.3, 0.0)[2] - node(diff, -x, -0.3, 0.0)[1])) < 0.01
+    # just under the pelvis, between the thighs, the pelvis has a share; far down it has less
+    assert float(node(diff, 0.0, -0.04, 0.0)[0]) > 0.2 > float(node(diff, 0.0, -0.45, 0.0)[0])
+    assert float(node(near, 0.0, -0.45, 0.0)[0]) < 1e-6
+
+
+def test_the_diffused_field_is_the_nearest_one_near_the_body_and_harmonic_elsewhere():
+    from pykdtree.kdtree import KDTree
+
+    from scanimate.body.weight_field import diffused_weight_grid
+
+    verts, weights = two_legs()
+    margin = 0.03
+    near = body_weight_grid(verts, weights, LEGS_BOX, LEGS_CELL)
+    diff = diffused_weight_grid(verts, weights, LEGS_BOX, LEGS_CELL, margin=margin,
+                                iterations=400)
+    # rows are convex mixes
+    assert float(diff.min()) >= 0.0
+    assert torch.allclose(diff.sum(-1), torch.ones(diff.shape[:3]), atol=1e-5)
+    axes = [torch.linspace(float(LEGS_BOX[0, i]), float(LEGS_BOX[1, i]), n)
+            for i, n in enumerate(diff.shape[:3])]
+    nodes = torch.stack(torch.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    dist = torch.as_tensor(KDTree(verts.double().numpy()).query(nodes.double().numpy(), k=1)[0])
+    held = (dist <= margin).reshape(diff.shape[:3])
+    assert 0 < int(held.sum()) < held.numel() // 10
+    assert torch.allclose(diff[held], near[held], atol=1e-6)
+    # a free node away from the box's faces is the mean of its 6 neighbours (equal spacing)
+    inner = torch.zeros_like(held)
+    inner[1:-1, 1:-1, 1:-1] = True
+    free = inner & ~held
+    mean = sum(torch.roll(diff, s, a) for a in range(3) for s in (1, -1)) / 6
+    assert float((diff - mean)[free].abs().max()) < 2e-3
+    # and it is not the nearest field there
+    assert float((diff - near)[free].abs().max()) > 0.3
+
+
+def test_a_diffused_grid_is_memoised_by_all_its_inputs(monkeypatch):
+    import scanimate.body.weight_field as wf
+
+    built = count_builds(monkeypatch, "_diffuse_onto_grid")
+    verts, weights = two_legs()
+    first = wf.diffused_weight_grid(verts, weights, LEGS_BOX, 0.05, iterations=50)
+    first.zero_()
+    again = wf.diffused_weight_grid(verts, weights, LEGS_BOX, 0.05, iterations=50)
+    assert len(built) == 1 and float(again.sum(-1).min()) > 0.99
+    wf.diffused_weight_grid(verts, weights, LEGS_BOX, 0.05, margin=0.06, iterations=50)
+    wf.diffused_weight_grid(verts, weights, LEGS_BOX, 0.05, iterations=40)
+    assert len(built) == 3
+    # the nearest grid of the same body is another entry
+    assert not torch.equal(body_weight_grid(verts, weights, LEGS_BOX, 0.05), again)
+
+
+def test_the_forward_net_reads_the_field_the_config_names():
+    from scanimate.body.weight_field import diffused_weight_grid
+
+    verts, weights3 = two_legs()
+    weights = torch.zeros(len(verts), 24)
+    weights[:, :3] = weights3
+    cfg = SkinningNetConfig(widths=(8,), forward_prior="body", prior_cell=0.05,
+                            prior_field="diffused", prior_diffusion_iterations=60)
+    net = ForwardSkinningNet(LEGS_BOX, cfg, verts, weights)
+    expected = diffused_weight_grid(verts, weights, LEGS_BOX, 0.05, 8, 0.03, 60)
+    assert torch.equal(net.prior_grid, expected)
+    nearest = ForwardSkinningNet(LEGS_BOX, SkinningNetConfig(
+        widths=(8,), forward_prior="body", prior_cell=0.05), verts, weights)
+    assert not torch.allclose(nearest.prior_grid, expected, atol=0.1)
+    with pytest.raises(ValueError, match="prior_field"):
+        ForwardSkinningNet(LEGS_BOX, SkinningNetConfig(forward_prior="body",
+                                                       prior_field="smooth"), verts, weights)

@@ -20,6 +20,7 @@ from tests.data.conftest import icosphere
 
 OLD = Path(__file__).resolve().parents[1] / "fixtures" / "subject_v0"
 SRC = Path(__file__).resolve().parents[2] / "src" / "scanimate"
+SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 
 
 def _mesh(shift: float = 0.0) -> Mesh:
@@ -181,13 +182,13 @@ def test_old_subject_still_loads():
 
 
 def test_only_subject_dir_names_subject_json():
-    """No module but subject_dir.py spells the file name: every reader and writer of
-    subject.json goes through SubjectDir."""
+    """No module but subject_dir.py spells the file name, in the package or in scripts/:
+    every reader and writer of subject.json goes through SubjectDir."""
     found = []
-    for path in sorted(SRC.rglob("*.py")):
+    for path in sorted([*SRC.rglob("*.py"), *SCRIPTS.rglob("*.py")]):
         if path.name == "subject_dir.py":
             continue
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.Constant) and node.value == "subject.json":
-                found.append(f"{path.relative_to(SRC)}:{node.lineno}")
+                found.append(f"{path.relative_to(SRC.parents[1])}:{node.lineno}")
     assert found == []

@@ -98,3 +98,32 @@ def test_legacy_keys_of_old_configs_are_dropped():
     assert "forward_box_margin" in text and "preset" in text
     cfg = from_yaml(text)
     assert "forward_box_margin" not in to_yaml(cfg) and "preset:" not in to_yaml(cfg)
+
+
+def test_the_diffused_prior_setting_is_saved_with_the_run_and_old_runs_read_nearest(
+        body_subject, tmp_path):
+    from scanimate.body.weight_field import diffused_weight_grid
+
+    overrides = ["skinning.net.prior_field=diffused", "skinning.net.prior_cell=0.06",
+                 "skinning.net.prior_diffusion_margin=0.02",
+                 "skinning.net.prior_diffusion_iterations=30", "skinning.net.prior_posed_steps=3"]
+    cfg = load_config("fast", overrides)
+    net = cfg.skinning.net
+    assert (net.prior_field, net.prior_diffusion_margin, net.prior_diffusion_iterations,
+            net.prior_posed_steps) == ("diffused", 0.02, 30, 3)
+    run = TrainedRun.create(tmp_path / "r", cfg)
+    assert "prior_field: diffused" in run.config_path.read_text()
+    back = TrainedRun.open(run.root, subject_dir=body_subject)
+    assert back.cfg == cfg
+    subject = back.subject(all_frames=False)
+    space = back.canonical_space(subject)
+    model = back.build_skinning(subject, space, 1)
+    assert model.prior_field == "diffused" and model.prior_posed_steps == 3
+    box = torch.as_tensor(space.box, dtype=torch.float32)
+    expected = diffused_weight_grid(subject.canonical_body(space.pose),
+                                    subject.body.tensor("weights"), box, 0.06, 8, 0.02, 30)
+    assert torch.equal(model.forward_net.prior_grid, expected)
+    # runs written before the setting existed, and the defaults, read the nearest field
+    old = from_yaml((OLD_RUN / "config.yaml").read_text())
+    assert old.skinning.net.prior_field == "nearest"
+    assert load_config("fast").skinning.net.prior_field == "nearest"

@@ -166,6 +166,43 @@ def test_video_of_a_frames_folder_lists_its_compact_scans(body, tmp_path, render
     assert read_video_info(out) == (3, 30.0)
 
 
+def test_video_of_a_subject_lists_its_scans_and_its_gt_meshes(body, tmp_path, render_cli):
+    """A subject as synth writes it: ``scanimate render video SUBJECT`` shows its scans
+    (compact ``.mesh.npz`` and any other format the reader takes, here STL), not its fits or
+    minimal body; ``render video SUBJECT/gt`` shows the clean ``gt/<id>.npz`` meshes (sharing
+    ``gt/topology.npz``), not the topology, the true poses or the canonical and rest meshes."""
+    from scanimate.data.subject_dir import SubjectDir, SubjectMeta
+    from scanimate.render.command import list_meshes
+
+    subject = SubjectDir(tmp_path / "subject")
+    subject.write_meta(SubjectMeta(name="subject"))
+    v = body(np.zeros(72)).vertices[0].numpy()
+    mesh = Mesh(v, body.faces)
+    write_mesh(subject.minimal_body_path, mesh)
+    ids = [f"walk_{k:04d}" for k in range(3)]
+    for k, fid in enumerate(ids[:2]):
+        subject.write_scan(fid, Mesh(v + [0.01 * k, 0.0, 0.0], body.faces))
+    trimesh.Trimesh(v, body.faces, process=False).export(subject.frames_dir / f"{ids[2]}.stl")
+    for fid in ids:
+        subject.write_fit(fid, np.zeros(72), np.zeros(3), np.zeros(10))
+    write_mesh(subject.gt_topology_path, mesh)
+    for k, fid in enumerate(ids):
+        write_mesh(subject.gt_frame_path(fid), Mesh(v + [0.0, 0.01 * k, 0.0], body.faces),
+                   topology=subject.gt_topology_path.name)
+    for path in (subject.gt_canonical_path, subject.gt_rest_path):
+        write_mesh(path, mesh)
+    np.savez(subject.gt_poses_path, ids=np.array(ids), pose=np.zeros((3, 72)),
+             transl=np.zeros((3, 3)))
+    assert [p.name for p in list_meshes(subject.root)] == [
+        "walk_0000.mesh.npz", "walk_0001.mesh.npz", "walk_0002.stl"]
+    assert list_meshes(subject.frames_dir) == list_meshes(subject.root)
+    assert [p.name for p in list_meshes(subject.gt_dir)] == [f"{i}.npz" for i in ids]
+    out = tmp_path / "gt.mp4"
+    assert render_cli(["render", "video", str(subject.gt_dir), "--out", str(out),
+                       "--size", "32", "40"]) == 0
+    assert read_video_info(out) == (3, 30.0)
+
+
 def test_compare_and_turntable_commands(sequences, tmp_path, render_cli, capsys):
     out = tmp_path / "c.mp4"
     assert render_cli(["render", "compare", str(sequences / "gt"), str(sequences / "pred"),

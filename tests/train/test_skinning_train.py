@@ -181,3 +181,32 @@ def test_a_batch_is_its_cpu_draws_gathered_from_the_scans(tiny):
         assert torch.equal(batch.corners[k], s.vertices[s.faces[draws.triangles[k]]])
     other = make_batch(frames, model, cfg.skinning, seed=4, iteration=10)
     assert not torch.equal(batch.points, other.points)
+
+
+def test_the_diffused_prior_is_the_batch_target_and_the_inverse_nets_prior(body_subject):
+    """With prior_field=diffused, a batch's E_S target and g^s's priors (at the points and the
+    smoothness corners) are SkinningModel.body_prior's, and g^s starts at its prior, so E_S
+    starts at 0. The scans lie 1 cm off the body: with a 5 mm margin they are in the
+    diffused field."""
+    from scanimate.train.skinning import loss_terms, make_batch
+
+    cfg = load_config("fast", ["skinning.net.widths=[16]", "skinning.scan_points=200",
+                               "skinning.body_points=200", "skinning.smooth_triangles=50",
+                               "skinning.net.prior_field=diffused",
+                               "skinning.net.prior_cell=0.05",
+                               "skinning.net.prior_diffusion_margin=0.005",
+                               "skinning.net.prior_diffusion_iterations=50"])
+    run, subject, space, scans = skinning_setup(body_subject, cfg)
+    model = run.build_skinning(subject, space, len(scans))
+    frames = scans[:2]
+    batch = make_batch(frames, model, cfg.skinning, seed=0, iteration=0)
+    moved = 0.0
+    for k, s in enumerate(frames):
+        assert torch.equal(batch.nearest_weights[k], model.body_prior(s, batch.points[k]))
+        corners = batch.corners[k].reshape(-1, 3)
+        assert torch.equal(batch.corner_weights[k].reshape(-1, 24), model.body_prior(s, corners))
+        nearest = s.nearest_body_weights(model.body_weights, batch.points[k])
+        moved = max(moved, float((batch.nearest_weights[k] - nearest).abs().max()))
+    assert moved > 0.05
+    terms = loss_terms(model, batch, "pretrain", cfg.skinning)
+    assert float(terms["scan_prior"].detach()) < 1e-8

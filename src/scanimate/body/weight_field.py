@@ -5,14 +5,21 @@ the weights of their nearest body vertices; sampled once on a regular grid over 
 box, that becomes a continuous field that is cheap to evaluate on any device and differentiable
 in the point. :class:`~scanimate.nets.skinning.ForwardSkinningNet` can learn its weights as a
 correction of this field (``SkinningNetConfig.forward_prior = "body"``).
+
+:func:`diffused_weight_grid` is the alternative for loose cloth (``SkinningNetConfig.prior_field
+= "diffused"``): near the body it is the same field, and away from it the body's weights are
+diffused (a harmonic field), so that a point hanging between the legs mixes both legs by
+where it is instead of taking the nearer leg's.
 """
 
 from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
+from collections.abc import Callable
 
 import numpy as np
+import scipy.sparse as sp
 import torch
 from pykdtree.kdtree import KDTree
 from torch import Tensor
@@ -31,15 +38,27 @@ one."""
 _GRIDS: OrderedDict[str, Tensor] = OrderedDict()
 
 
-def _grid_key(vertices: Tensor, weights: Tensor, box: Tensor, cell: float, neighbours: int
-              ) -> str:
+def _grid_key(vertices: Tensor, weights: Tensor, box: Tensor, cell: float, neighbours: int,
+              extra: str = "") -> str:
     digest = hashlib.sha1()
     for t in (vertices, weights, box):
         arr = np.ascontiguousarray(t.detach().double().cpu().numpy())
         digest.update(str(arr.shape).encode())
         digest.update(arr.tobytes())
-    digest.update(f"{float(cell)!r} {int(neighbours)}".encode())
+    digest.update(f"{float(cell)!r} {int(neighbours)}{extra}".encode())
     return digest.hexdigest()
+
+
+def _remembered(key: str, build: Callable[[], Tensor]) -> Tensor:
+    """A copy of the memo's grid under ``key``, built by ``build()`` when it is not there."""
+    if key in _GRIDS:
+        _GRIDS.move_to_end(key)
+        return _GRIDS[key].clone()
+    grid = build()
+    _GRIDS[key] = grid
+    while len(_GRIDS) > GRID_MEMO_SIZE:
+        _GRIDS.popitem(last=False)
+    return grid.clone()
 
 
 def body_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float,
@@ -61,14 +80,7 @@ def body_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float
         (nx, ny, nz, J) float32 node weights, the layout :func:`sample_weight_grid` reads.
     """
     key = _grid_key(vertices, weights, box, cell, neighbours)
-    if key in _GRIDS:
-        _GRIDS.move_to_end(key)
-        return _GRIDS[key].clone()
-    grid = _blend_onto_grid(vertices, weights, box, cell, neighbours)
-    _GRIDS[key] = grid
-    while len(_GRIDS) > GRID_MEMO_SIZE:
-        _GRIDS.popitem(last=False)
-    return grid.clone()
+    return _remembered(key, lambda: _blend_onto_grid(vertices, weights, box, cell, neighbours))
 
 
 def _blend_onto_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float,
@@ -88,6 +100,157 @@ def _blend_onto_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float
     for j in range(k):  # one neighbour at a time: no (nodes, k, J) temporary
         node_w += blend[:, j, None] * table[idx[:, j]]
     return torch.as_tensor(node_w.reshape(nx, ny, nz, -1), dtype=torch.float32)
+
+
+DIFFUSION_TOLERANCE = 1e-4
+"""The diffusion's conjugate gradients stop when every joint's residual norm is below this
+fraction of its right-hand side's (or after the iteration budget)."""
+DIFFUSION_LEVELS = 3
+"""Grids the diffusion is solved on, coarse to fine: node spacing 4, 2 and 1 times ``cell``
+(fewer where the box is too small for a coarser grid); each starts from the one before."""
+
+
+def diffused_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float,
+                         neighbours: int = 8, margin: float = 0.03, iterations: int = 200
+                         ) -> Tensor:
+    """Body weights diffused over a regular grid over ``box``: harmonic away from the body.
+
+    Nodes within ``margin`` of a body vertex, and the node nearest each body vertex, keep
+    :func:`body_weight_grid`'s values (the inverse-square blend of their ``neighbours``
+    nearest vertices). Every other node takes the solution of Laplace's equation with those
+    nodes held (the steady state of heat diffusion from them; no flux through the box's
+    faces), on the grid's 6-neighbour graph with each edge weighted by 1 / spacing^2 of its
+    axis. A node between two legs thus mixes both legs, and the pelvis above, by how near each
+    is, where the nearest-vertex field jumps from one leg to the other at the mid-plane. By the
+    maximum principle the exact solution is a convex mix of the held rows; the rows returned
+    are clamped at 0 and renormalised to sum 1, which only removes the solver's residual.
+
+    Solved by Jacobi-preconditioned conjugate gradients, all joints at once, on
+    :data:`DIFFUSION_LEVELS` grids from coarse to fine, each started from the coarser
+    solution (trilinear), each stopped at :data:`DIFFUSION_TOLERANCE` or after ``iterations``
+    steps. Memoised with :func:`body_weight_grid`'s grids, keyed by all the inputs; each call
+    returns a copy of its own.
+
+    Args:
+        vertices: (V, 3) body vertices (canonical space, metres).
+        weights: (V, J) their skinning weights (rows sum to 1).
+        box: (2, 3) min/max corners the grid spans exactly (metres).
+        cell: node spacing in metres (about; each axis is divided evenly).
+        neighbours: body vertices blended per held node.
+        margin: metres; nodes this close to a body vertex keep the blended body weights.
+        iterations: conjugate-gradient steps at most, per grid.
+
+    Returns:
+        (nx, ny, nz, J) float32 node weights (the layout of :func:`body_weight_grid`, the same
+        shape), rows >= 0 summing to 1.
+    """
+    key = _grid_key(vertices, weights, box, cell, neighbours,
+                    f" diffused {float(margin)!r} {int(iterations)}")
+    return _remembered(key, lambda: _diffuse_onto_grid(vertices, weights, box, cell, neighbours,
+                                                       margin, iterations))
+
+
+def _diffuse_onto_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float,
+                       neighbours: int, margin: float, iterations: int) -> Tensor:
+    """:func:`diffused_weight_grid` without the memo."""
+    cells = [float(cell)]
+    while len(cells) < DIFFUSION_LEVELS and min(grid_shape(box, 2 * cells[-1])) >= 4:
+        cells.append(2 * cells[-1])
+    verts = np.ascontiguousarray(vertices.detach().double().cpu().numpy())
+    tree = KDTree(verts)
+    grid = None
+    for level_cell in reversed(cells):
+        grid = _harmonic_level(vertices, weights, box, level_cell, neighbours, margin,
+                               iterations, verts, tree, grid)
+    rows = grid.clamp_min(0.0)
+    return rows / rows.sum(-1, keepdim=True).clamp_min(1e-12)
+
+
+def _harmonic_level(vertices: Tensor, weights: Tensor, box: Tensor, cell: float,
+                    neighbours: int, margin: float, iterations: int, verts: np.ndarray,
+                    tree: KDTree, start: Tensor | None) -> Tensor:
+    """One grid of :func:`diffused_weight_grid`: the held nodes' blended weights, the free
+    ones solved; ``start``: a coarser level's (mx, my, mz, J) solution over the same box to
+    start the free nodes from (None: the blended weights). Returns (nx, ny, nz, J) float32
+    (rows not yet renormalised)."""
+    blended = _blend_onto_grid(vertices, weights, box, cell, neighbours)
+    shape = tuple(blended.shape[:3])
+    lo, hi = box[0].double().cpu().numpy(), box[1].double().cpu().numpy()
+    spacing = (hi - lo) / (np.array(shape) - 1)
+    axes = [np.linspace(lo[i], hi[i], n) for i, n in enumerate(shape)]
+    nodes = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    dist, _ = tree.query(nodes, k=1)
+    held = dist.reshape(-1) <= margin
+    nearest_node = np.clip(np.rint((verts - lo) / spacing), 0, np.array(shape) - 1)
+    held[np.ravel_multi_index(nearest_node.astype(np.int64).T, shape)] = True
+    values = blended.reshape(len(nodes), -1).double().numpy()
+    free = ~held
+    if not free.any():
+        return blended
+    adjacency = _grid_adjacency(shape, spacing)
+    degree = np.asarray(adjacency.sum(axis=1)).reshape(-1)
+    to_free = adjacency[free]
+    system = (sp.diags(degree[free]) - to_free[:, free]).tocsr()
+    rhs = to_free[:, held] @ values[held]
+    if start is None:
+        guess = values[free]
+    else:
+        points = torch.as_tensor(nodes[free], dtype=torch.float32)
+        guess = sample_weight_grid(start, box.float().cpu(), points).double().numpy()
+    values[free] = _conjugate_gradients(system, rhs, guess, 1.0 / degree[free], iterations)
+    return torch.as_tensor(values.reshape(*shape, -1), dtype=torch.float32)
+
+
+def _grid_adjacency(shape: tuple[int, int, int], spacing: np.ndarray) -> sp.csr_matrix:
+    """(n, n) symmetric 6-neighbour adjacency of a grid of ``shape`` nodes (C order), each
+    edge weighted 1 / spacing^2 of its axis (``spacing`` (3,) metres)."""
+    index = np.arange(int(np.prod(shape))).reshape(shape)
+    rows, cols, vals = [], [], []
+    for axis in range(3):
+        lower = index.take(np.arange(shape[axis] - 1), axis=axis).reshape(-1)
+        upper = index.take(np.arange(1, shape[axis]), axis=axis).reshape(-1)
+        edge = np.full(lower.shape, 1.0 / spacing[axis] ** 2)
+        rows += [lower, upper]
+        cols += [upper, lower]
+        vals += [edge, edge]
+    n = index.size
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(n, n))
+
+
+def _conjugate_gradients(system: sp.csr_matrix, rhs: np.ndarray, guess: np.ndarray,
+                         inverse_diagonal: np.ndarray, iterations: int) -> np.ndarray:
+    """Solve ``system`` (n, n, symmetric positive definite) x = ``rhs`` (n, J) column by
+    column, all columns at once, from ``guess`` (n, J); Jacobi preconditioner
+    ``inverse_diagonal`` (n,). Stops at :data:`DIFFUSION_TOLERANCE` or after ``iterations``.
+    The vectors are float32 (half the memory traffic), the dot products float64."""
+    def dots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.einsum("ij,ij->j", a, b, dtype=np.float64)
+
+    system = system.astype(np.float32)
+    inverse_diagonal = inverse_diagonal.astype(np.float32)[:, None]
+    x = guess.astype(np.float32)
+    residual = rhs.astype(np.float32) - system @ x
+    scale = np.maximum(np.sqrt(dots(rhs, rhs)), 1e-12)
+    z = inverse_diagonal * residual
+    direction = z.copy()
+    rz = dots(residual, z)
+    for _ in range(iterations):
+        if (np.sqrt(dots(residual, residual)) / scale).max() < DIFFUSION_TOLERANCE:
+            break
+        step = system @ direction
+        curvature = dots(direction, step)
+        alpha = np.divide(rz, curvature, out=np.zeros_like(rz), where=curvature > 0)
+        alpha = alpha.astype(np.float32)
+        x += direction * alpha
+        residual -= step * alpha
+        np.multiply(inverse_diagonal, residual, out=z)
+        rz_next = dots(residual, z)
+        beta = np.divide(rz_next, rz, out=np.zeros_like(rz), where=rz > 0)
+        direction *= beta.astype(np.float32)
+        direction += z
+        rz = rz_next
+    return x.astype(np.float64)
 
 
 def sample_weight_grid(grid: Tensor, box: Tensor, points: Tensor) -> Tensor:

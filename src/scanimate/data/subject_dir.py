@@ -74,6 +74,7 @@ from scanimate.data.meshio import (
 from scanimate.data.units import UNITS
 from scanimate.errors import InputError
 from scanimate.utils.io import atomic_write_json, check_output_dir, staged_directory
+from scanimate.utils.layout import LayoutPath
 
 SUBJECT_VERSION = 1
 """The ``subject.json`` version this code writes (0: files without ``version``)."""
@@ -301,9 +302,21 @@ class SubjectDir:
 
     # -- layout ---------------------------------------------------------------------------
 
-    @property
-    def meta_path(self) -> Path:
-        return self.root / META_FILE
+    meta_path = LayoutPath(META_FILE)
+    gt_dir = LayoutPath(GT_DIR)
+    minimal_body_path = LayoutPath(f"minimal_body{MESH_SUFFIXES[0]}", doc=(
+        "Where a writer puts the minimal body (``minimal_body.ply``)."))
+    gt_topology_path = LayoutPath(GT_TOPOLOGY, "gt_dir")
+    gt_canonical_path = LayoutPath("canonical.ply", "gt_dir")
+    gt_weights_path = LayoutPath("weights.npy", "gt_dir")
+    gt_rest_path = LayoutPath("rest.ply", "gt_dir")
+    gt_poses_path = LayoutPath("poses.npz", "gt_dir")
+    preview_path = LayoutPath("preview.png")
+    fit_report_path = LayoutPath("fit_report.json")
+    fit_report_html_path = LayoutPath("fit_report.html")
+    fit_config_path = LayoutPath(FIT_CONFIG_FILE)
+    refit_report_path = LayoutPath("refit_report.json")
+    refit_config_path = LayoutPath(REFIT_CONFIG_FILE)
 
     @property
     def frames_dir(self) -> Path:
@@ -316,10 +329,6 @@ class SubjectDir:
                    for p in self.root.iterdir())
         return self.root if flat else frames
 
-    @property
-    def gt_dir(self) -> Path:
-        return self.root / GT_DIR
-
     def relative(self, path: Path) -> str:
         """``path`` (inside the subject) as ``subject.json`` names files: relative, with "/"."""
         return Path(path).relative_to(self.root).as_posix()
@@ -331,11 +340,6 @@ class SubjectDir:
     def fit_path(self, frame_id: str) -> Path:
         """Where a writer puts frame ``frame_id``'s body fit: ``frames/<id>.npz``."""
         return self.frames_dir / f"{frame_id}{FIT_SUFFIX}"
-
-    @property
-    def minimal_body_path(self) -> Path:
-        """Where a writer puts the minimal body (``minimal_body.ply``)."""
-        return self.root / f"minimal_body{MESH_SUFFIXES[0]}"
 
     def find_minimal_body(self) -> Path | None:
         """The minimal body's file (``.ply`` or ``.obj``), None without one."""
@@ -352,49 +356,38 @@ class SubjectDir:
         paths = (self.gt_dir / f"{frame_id}{suffix}" for suffix in GT_SUFFIXES)
         return next((path for path in paths if path.is_file()), None)
 
-    @property
-    def gt_topology_path(self) -> Path:
-        return self.gt_dir / GT_TOPOLOGY
+    def gt_frame_files(self) -> list[Path]:
+        """Every frame's clean posed mesh in ``gt/`` (``<id>.npz``, ``.ply`` or ``.obj``),
+        sorted by name: the shared topology, the true poses and the canonical and rest meshes
+        are not frames."""
+        if not self.gt_dir.is_dir():
+            return []
+        others = {self.gt_topology_path, self.gt_poses_path, self.gt_canonical_path,
+                  self.gt_rest_path}
+        return sorted(p for p in self.gt_dir.iterdir() if p.is_file() and p not in others
+                      and not p.name.startswith(".") and p.suffix.lower() in GT_SUFFIXES)
 
-    @property
-    def gt_canonical_path(self) -> Path:
-        return self.gt_dir / "canonical.ply"
+    @classmethod
+    def frame_meshes(cls, folder: str | Path) -> list[Path]:
+        """The frames' meshes a folder holds, sorted by name (what ``scanimate render`` shows).
 
-    @property
-    def gt_weights_path(self) -> Path:
-        return self.gt_dir / "weights.npy"
-
-    @property
-    def gt_rest_path(self) -> Path:
-        return self.gt_dir / "rest.ply"
-
-    @property
-    def gt_poses_path(self) -> Path:
-        return self.gt_dir / "poses.npz"
-
-    @property
-    def preview_path(self) -> Path:
-        return self.root / "preview.png"
-
-    @property
-    def fit_report_path(self) -> Path:
-        return self.root / "fit_report.json"
-
-    @property
-    def fit_report_html_path(self) -> Path:
-        return self.root / "fit_report.html"
-
-    @property
-    def fit_config_path(self) -> Path:
-        return self.root / FIT_CONFIG_FILE
-
-    @property
-    def refit_report_path(self) -> Path:
-        return self.root / "refit_report.json"
-
-    @property
-    def refit_config_path(self) -> Path:
-        return self.root / REFIT_CONFIG_FILE
+        A subject's ``gt/`` (beside its ``subject.json`` or ``frames/``): the clean posed meshes
+        (:meth:`gt_frame_files`). Any other folder is read as a subject: the scans of its
+        ``frames/``, or of the folder itself (``scanimate animate``'s output, a plain CAPE
+        folder), in every format :func:`~scanimate.data.meshio.read_mesh` reads, compact
+        ``.mesh.npz`` included; body fits, ``minimal_body`` and other files are left out.
+        """
+        folder = Path(folder)
+        owner = cls(folder.parent)
+        if folder.name == GT_DIR and (owner.has_meta() or (owner.root / FRAMES_DIR).is_dir()):
+            return owner.gt_frame_files()
+        subject = cls(folder)
+        frames = subject.frames_dir
+        if not frames.is_dir():
+            return []
+        skip = (None, *_NOT_FRAMES) if frames == subject.root else (None,)
+        return sorted(p for p in frames.iterdir() if p.is_file()
+                      and not p.name.startswith(".") and scan_stem(p) not in skip)
 
     # -- subject.json ---------------------------------------------------------------------
 

@@ -2,12 +2,13 @@
 [--baseline-run GLOBAL_RUN_DIR] [--res 128] [--picture DIR] [--frames N]
 [--poses per-method|shared|both] [--refit-setting KEY=VALUE]``.
 
-Poses the trained avatar for every held-out frame of the split(s) and prints D_s2m, D_n and
-Chamfer against the GT posed meshes (or the raw scans where there is no GT), next to the
-naked-body, rigged-scan and (with ``--baseline-run``) global-pose-encoding baselines. With
-``--poses both`` (the default) two tables: first the headline, each method in the frame's pose
-refined for its own surface against the frame's scan (:mod:`scanimate.eval.surface`), then
-every method in the data subject's poses (the fit's).
+Poses the trained avatar for every held-out frame of the split(s) and prints D_s2m, D_n,
+Chamfer and the between-the-legs share (:mod:`scanimate.eval.between_legs`; "-" where no frame
+has cloth between the legs) against the GT posed meshes (or the raw scans where there is no
+GT), next to the naked-body, rigged-scan and (with ``--baseline-run``) global-pose-encoding
+baselines. With ``--poses both`` (the default) two tables: first the headline, each method in
+the frame's pose refined for its own surface against the frame's scan
+(:mod:`scanimate.eval.surface`), then every method in the data subject's poses (the fit's).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from scanimate.config import RefitConfig, add_settings_option
 from scanimate.errors import ConfigError, InputError
 
 SPLIT_CHOICES = ("interp", "extrap", "both", "train")
@@ -47,9 +49,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="score each method in poses refined for its own surface "
                              "(per-method), every method in the subject's fits (shared), or "
                              "both tables, the per-method one first (default)")
-    parser.add_argument("--refit-setting", action="append", default=[], metavar="KEY=VALUE",
-                        help="a setting of the per-method pose refinement (repeatable), e.g. "
-                             "iterations=100 (see scanimate.config.RefitConfig)")
+    add_settings_option(parser, "--refit-setting", RefitConfig, "the per-method pose refinement",
+                        "iterations=100")
     parser.add_argument("--device", default="auto", help="auto, cpu or cuda[:N]")
 
 
@@ -69,7 +70,7 @@ def _check_args(args: argparse.Namespace) -> None:
 
 def _refit_config(args: argparse.Namespace):
     """The :class:`~scanimate.config.RefitConfig` of ``--refit-setting`` (checked)."""
-    from scanimate.config import RefitConfig, parse_overrides
+    from scanimate.config import parse_overrides
 
     config = parse_overrides(RefitConfig, list(args.refit_setting or []), "refit")
     if config.iterations < 0 or min(config.avatar_points, config.scan_points,

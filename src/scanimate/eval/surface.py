@@ -10,7 +10,12 @@ reference samples seeded so every method is scored on the same points):
 * ``s2m_mm``: D_s2m, mean distance (mm) from points sampled on the reference to the prediction;
 * ``normal``: D_n, mean ``1 - cos`` between the reference normal and the predicted face normal
   at the closest point;
-* ``chamfer_mm``: two-way point-to-surface Chamfer distance (mm).
+* ``chamfer_mm``: two-way point-to-surface Chamfer distance (mm);
+* ``between_legs``: the share of the reference surface in the region between the thighs within
+  10 mm of the prediction (:mod:`scanimate.eval.between_legs`, on the same reference points),
+  the region placed by the body posed in the pose the method is scored in; None where the
+  reference has no cloth there (a split's figure is the mean over the frames that have some,
+  ``between_legs_frames`` of them).
 
 Baselines, scored by the same code on the same frames, one module each in
 :mod:`scanimate.eval.baselines` (the scorer builds those of its registry that it is asked for):
@@ -44,12 +49,33 @@ import numpy as np
 from scanimate.config import RefitConfig
 from scanimate.errors import ConfigError, InputError
 from scanimate.eval.baselines import REGISTRY, BaselineInputs, TriMesh
+from scanimate.eval.baselines.base import frame_betas
+from scanimate.eval.between_legs import (
+    CM2_PER_M2,
+    MIN_AREA,
+    MIN_POINTS,
+    THRESHOLD,
+    BetweenLegsRegion,
+    between_legs,
+    sample_reference,
+)
 from scanimate.fit.surface_refine import RefineResult
 
 log = logging.getLogger(__name__)
 
 METRICS = ("s2m_mm", "normal", "chamfer_mm")
 METRIC_LABELS = {"s2m_mm": "D_s2m (mm)", "normal": "D_n", "chamfer_mm": "Chamfer (mm)"}
+BETWEEN_LEGS = "between_legs"
+"""The key of the between-the-legs share in a frame's and a method's figures (None: no cloth
+there); ``between_legs_cm2`` and ``between_legs_points`` (per frame) give the region's
+reference area and samples, ``between_legs_frames`` (per method) the frames with a share."""
+BETWEEN_LEGS_LABEL = "between legs"
+BETWEEN_LEGS_NOTE = (
+    f"between legs: share of the reference surface between the thighs (below the crotch, "
+    f"above the knees, more than {100 * BetweenLegsRegion().skin_margin:g} cm off the posed "
+    f"body) within {1000 * THRESHOLD:g} mm of the prediction, the mean over the frames with "
+    f"cloth there; - where no frame has any (scanimate.eval.between_legs)")
+"""The line under the tables that says what their between-the-legs column is."""
 BASELINES = tuple(REGISTRY)
 """The registered baselines' names, in the order they are built and listed."""
 METHOD_LABELS = {
@@ -89,6 +115,61 @@ def frame_metrics(reference: TriMesh, prediction: TriMesh, num_points: int = 200
     rep = surface_report(reference.vertices, reference.faces, prediction.vertices,
                          prediction.faces, n=num_points, seed=seed)
     return {"s2m_mm": rep.s2m_mm, "normal": rep.normal_error, "chamfer_mm": rep.chamfer_mm}
+
+
+class PosedBodies:
+    """The subject's body posed for the between-the-legs region, each pose of a frame once
+    (the poses of the last frame asked for are kept).
+
+    Args:
+        body: the subject's :class:`~scanimate.body.BodyModel`.
+        default_betas: (K,) shape for frames whose fit has none (the subject's), or None.
+    """
+
+    def __init__(self, body, default_betas: np.ndarray | None = None):
+        self.body = body
+        self.default_betas = default_betas
+        self._posed: dict[tuple, tuple[np.ndarray, TriMesh]] = {}
+
+    def __call__(self, frame, pose: np.ndarray, transl: np.ndarray
+                 ) -> tuple[np.ndarray, TriMesh]:
+        """(J, 3) posed joints (metres) and the posed body surface (world space) of ``frame``'s
+        shape in ``pose`` (72,) radians at ``transl`` (3,) metres."""
+        import torch
+
+        key = (frame.id, np.asarray(pose, dtype=np.float64).tobytes(),
+               np.asarray(transl, dtype=np.float64).tobytes())
+        if any(k[0] != frame.id for k in self._posed):
+            self._posed.clear()
+        if key not in self._posed:
+            with torch.no_grad():
+                out = self.body.forward(torch.as_tensor(pose, dtype=torch.float32)[None],
+                                        frame_betas(frame, self.default_betas),
+                                        torch.as_tensor(transl, dtype=torch.float32)[None])
+            self._posed[key] = (out.joints[0].double().numpy(), TriMesh(
+                out.vertices[0].double().numpy(), np.asarray(self.body.faces, dtype=np.int64)))
+        return self._posed[key]
+
+
+def between_legs_figures(reference: tuple[np.ndarray, float], prediction: TriMesh,
+                         joints: np.ndarray, body: TriMesh | None = None) -> dict:
+    """A frame's between-the-legs figures (:func:`scanimate.eval.between_legs.between_legs`,
+    default settings) of one prediction in the pose it is scored in.
+
+    Args:
+        reference: the reference's samples (N, 3) metres and its area (m^2), as
+            :func:`~scanimate.eval.between_legs.sample_reference` gives them.
+        prediction: the predicted mesh, world space.
+        joints: (J, 3) the body's joints posed in the pose the prediction is scored in.
+        body: the body's surface in that pose, or None.
+
+    Returns:
+        ``{"between_legs": share or None, "between_legs_cm2", "between_legs_points"}``.
+    """
+    points, area = reference
+    return between_legs(points, area, joints, prediction.vertices, prediction.faces,
+                        None if body is None else body.vertices,
+                        None if body is None else body.faces).to_json()
 
 
 def avatar_mesh(avatar, frame, resolution: int = 128, cache: dict | None = None,
@@ -206,7 +287,12 @@ def evaluate_split(
         JSON-able ``{"split", "frames": [ids], "reference": "gt"|"scan"|"mixed",
         "frame_references": {id: kind}, "poses": "per_method"|"shared" (the poses of
         ``methods``), "title": that table's title, "methods": {name: {"s2m_mm", "normal",
-        "chamfer_mm" (means over frames), "per_frame": {id: {...}}}}, ...}``; with
+        "chamfer_mm" (means over frames), "between_legs" (the mean over the frames with cloth
+        between the legs, None where none has any), "between_legs_frames" (how many),
+        "per_frame": {id: {the three, "between_legs" (None: no cloth there),
+        "between_legs_cm2", "between_legs_points"}}}}, "between_legs_settings": {...}, ...}``
+        (the between-the-legs figure of :mod:`scanimate.eval.between_legs`, its region placed
+        by the body posed in the pose each method is scored in); with
         ``poses="both"`` also ``"shared_poses": {"poses": "shared", "title", "methods"}``; with
         per-method poses ``"pose_refinement": {name: {"poses": how they were found,
         "seconds_per_frame", "kept" (frames whose refined pose was kept), "per_frame": {id:
@@ -240,6 +326,7 @@ def evaluate_split(
             global_avatar, resolution, refit,
             global_avatar.run.refined_poses() if per_method else None)
     inputs = BaselineInputs(avatar, Path(subject_dir), rig_frame, refit)
+    bodies = PosedBodies(inputs.body, inputs.betas)
     for name, kind in REGISTRY.items():
         if name not in baselines:
             continue
@@ -259,11 +346,14 @@ def evaluate_split(
     for fid in ids:
         frame = ds[fid]
         reference, references[fid] = reference_mesh(frame, ds.units)
+        samples = sample_reference(reference.vertices, reference.faces, num_points, seed)
         for name, method in methods.items():
             shared_figures = None
             if SHARED in tables:
                 prediction = method.mesh(frame, frame.pose, frame.transl)
-                shared_figures = frame_metrics(reference, prediction, num_points, seed)
+                shared_figures = _figures(reference, samples, prediction,
+                                          bodies(frame, frame.pose, frame.transl), num_points,
+                                          seed)
                 per_frame[SHARED][name][fid] = shared_figures
             if per_method:
                 result = method.refine(frame, frame.pose, frame.transl)
@@ -277,8 +367,9 @@ def evaluate_split(
                 if not same:
                     prediction = method.mesh(frame, pose, transl)
                 per_frame[PER_METHOD][name][fid] = (
-                    shared_figures if same
-                    else frame_metrics(reference, prediction, num_points, seed))
+                    shared_figures if same else _figures(
+                        reference, samples, prediction, bodies(frame, pose, transl), num_points,
+                        seed))
             if name == "ours":
                 if ours_meshes is not None:
                     ours_meshes[fid] = prediction  # the headline's: per-method when scored
@@ -291,13 +382,17 @@ def evaluate_split(
     def table(key: str) -> dict:
         return {"poses": key, "title": TABLE_TITLES[key], "methods": {
             name: {**{m: float(np.mean([v[m] for v in frames.values()])) for m in METRICS},
-                   "per_frame": frames}
+                   **_between_legs_summary(frames), "per_frame": frames}
             for name, frames in per_frame[key].items()}}
 
     result = {"split": split, "frames": ids,
               "reference": kinds.pop() if len(kinds) == 1 else "mixed",
               "frame_references": references, **table(tables[0]),
-              "resolution": resolution, "num_points": num_points, "seed": seed, **extra}
+              "resolution": resolution, "num_points": num_points, "seed": seed,
+              "between_legs_settings": {
+                  "threshold_mm": THRESHOLD * 1000.0, "min_area_cm2": MIN_AREA * CM2_PER_M2,
+                  "min_points": MIN_POINTS, "region": BetweenLegsRegion().to_json()},
+              **extra}
     if len(tables) > 1:
         result["shared_poses"] = table(SHARED)
     if per_method:
@@ -307,6 +402,23 @@ def evaluate_split(
         error_picture(picture, rows, title=split)
         result["picture"] = str(picture)
     return result
+
+
+def _figures(reference: TriMesh, samples: tuple[np.ndarray, float], prediction: TriMesh,
+             posed: tuple[np.ndarray, TriMesh], num_points: int, seed: int) -> dict:
+    """A frame's figures of one prediction: :func:`frame_metrics` and
+    :func:`between_legs_figures` (``posed``: the body's joints and surface in the pose the
+    prediction is scored in, from :class:`PosedBodies`)."""
+    return {**frame_metrics(reference, prediction, num_points, seed),
+            **between_legs_figures(samples, prediction, *posed)}
+
+
+def _between_legs_summary(frames: dict[str, dict]) -> dict:
+    """A method's between-the-legs share over a split: the mean over the frames that have
+    cloth between the legs (None where none has), and how many frames that is."""
+    shares = [f[BETWEEN_LEGS] for f in frames.values() if f.get(BETWEEN_LEGS) is not None]
+    return {BETWEEN_LEGS: float(np.mean(shares)) if shares else None,
+            "between_legs_frames": len(shares)}
 
 
 def _refinement_summary(note: str, frames: dict[str, dict]) -> dict:
@@ -328,6 +440,8 @@ def method_label(name: str) -> str:
 def _fmt(value: float | None, metric: str) -> str:
     if value is None:
         return "-"
+    if metric == BETWEEN_LEGS:
+        return f"{value:.3f}"
     return f"{value:.4f}" if metric == "normal" else f"{value:.2f}"
 
 
@@ -337,25 +451,29 @@ def _table(results_by_split: dict[str, dict], tables: dict[str, dict]) -> list[s
     splits = list(results_by_split)
     names = {n for res in tables.values() for n in res["methods"]}
     order = [n for n in METHOD_ORDER if n in names] + sorted(names - set(METHOD_ORDER))
-    header = ["method"] + [f"{s} {METRIC_LABELS[m]}" for s in splits for m in METRICS]
+    columns = (*METRICS, BETWEEN_LEGS)
+    labels = {**METRIC_LABELS, BETWEEN_LEGS: BETWEEN_LEGS_LABEL}
+    header = ["method"] + [f"{s} {labels[m]}" for s in splits for m in columns]
     lines = ["| " + " | ".join(header) + " |",
              "|" + "|".join(["---"] + ["---:"] * (len(header) - 1)) + "|"]
     for name in order:
         cells = [method_label(name)]
         for s in splits:
             figures = tables.get(s, {}).get("methods", {}).get(name)
-            cells += [_fmt(None if figures is None else figures[m], m) for m in METRICS]
+            cells += [_fmt(None if figures is None else figures.get(m), m) for m in columns]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
 
 def format_report(results_by_split: dict[str, dict]) -> str:
-    """Markdown tables: one row per method (ours first), per split its D_s2m, D_n and Chamfer
-    side by side. The headline table (the split results' ``methods``) comes first, then the
-    shared-pose table where the results hold one (``shared_poses``), each under its title
-    (results without a ``poses`` key, as older versions wrote them, get no title). A line per
-    split says how many frames and which reference were used, and how long each method's pose
-    refinement took per frame."""
+    """Markdown tables: one row per method (ours first), per split its D_s2m, D_n, Chamfer and
+    between-the-legs share side by side ("-" where no frame has cloth between the legs, or the
+    results predate the figure). The headline table (the split results' ``methods``) comes
+    first, then the shared-pose table where the results hold one (``shared_poses``), each under
+    its title (results without a ``poses`` key, as older versions wrote them, get no title). A
+    line says what the between-the-legs share is; a line per split says how many frames and
+    which reference were used, in how many frames ours had cloth between the legs (where any),
+    and how long each method's pose refinement took per frame."""
     lines: list[str] = []
     first = next(iter(results_by_split.values()), {})
     if "poses" in first:
@@ -365,9 +483,12 @@ def format_report(results_by_split: dict[str, dict]) -> str:
         shared = {s: res["shared_poses"] for s, res in results_by_split.items()
                   if "shared_poses" in res}
         lines += ["", TABLE_TITLES[SHARED] + ":", "", *_table(results_by_split, shared)]
-    lines.append("")
+    lines += ["", BETWEEN_LEGS_NOTE]
     for s, res in results_by_split.items():
         line = f"{s}: {len(res['frames'])} frame(s), reference: {res['reference']}"
+        cloth = res.get("methods", {}).get("ours", {}).get("between_legs_frames")
+        if cloth:
+            line += f"; cloth between the legs in {cloth} of them (ours' poses)"
         timed = [f"{method_label(n)} {r['seconds_per_frame']:.1f} s ({r['kept']} of "
                  f"{len(r['per_frame'])} kept)"
                  for n, r in res.get("pose_refinement", {}).items() if "per_frame" in r]

@@ -43,6 +43,7 @@ from scanimate.models.posed_scan import PosedScan, prepare_scans
 from scanimate.models.skinning import SkinningModel
 from scanimate.models.texture import TextureModel
 from scanimate.utils.io import atomic_write_text
+from scanimate.utils.layout import LayoutPath
 
 log = logging.getLogger(__name__)
 
@@ -96,21 +97,11 @@ class TrainedRun:
 
     # -- layout -----------------------------------------------------------------------------
 
-    @property
-    def config_path(self) -> Path:
-        return self.root / "config.yaml"
-
-    @property
-    def canonical_space_path(self) -> Path:
-        return self.root / "canonical.json"
-
-    @property
-    def log_dir(self) -> Path:
-        return self.root / "logs"
-
-    @property
-    def canonical_dir(self) -> Path:
-        return self.root / "canonical"
+    config_path = LayoutPath("config.yaml")
+    canonical_space_path = LayoutPath("canonical.json")
+    log_dir = LayoutPath("logs")
+    canonical_dir = LayoutPath("canonical")
+    poses_path = LayoutPath("poses.npz")
 
     def checkpoint_path(self, stage: str) -> Path:
         """``RUN/checkpoints/<stage>.pt`` for stage "skinning", "geometry" or "texture"."""
@@ -130,10 +121,6 @@ class TrainedRun:
         if not mesh.is_file() and legacy.is_file():
             mesh = legacy
         return mesh, self.canonical_dir / f"{frame_id}.keep.npz"
-
-    @property
-    def poses_path(self) -> Path:
-        return self.root / "poses.npz"
 
     def refined_poses(self) -> FramePoses | None:
         """The training frames' poses as training refined them, None for a run that kept the

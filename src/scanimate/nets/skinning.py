@@ -9,11 +9,17 @@ from torch import Tensor, nn
 
 from scanimate.body import lbs
 from scanimate.body.skeleton import NUM_JOINTS
-from scanimate.body.weight_field import body_weight_grid, sample_weight_grid
+from scanimate.body.weight_field import (
+    body_weight_grid,
+    diffused_weight_grid,
+    sample_weight_grid,
+)
 from scanimate.config import SkinningNetConfig
 from scanimate.nets.encoding import PositionalEncoding, enlarge_box, normalize_to_box
 from scanimate.nets.mlp import SkipMLP
 
+PRIOR_FIELDS = ("nearest", "diffused")
+"""The values of ``SkinningNetConfig.prior_field``."""
 PRIOR_FLOOR = 1e-6
 """Smallest prior weight before the log: a joint the body field gives 0 starts at -13.8."""
 
@@ -22,6 +28,24 @@ def add_log_prior(logits: Tensor, prior: Tensor) -> Tensor:
     """(..., 24) logits plus the log of (..., 24) prior weights (floored at PRIOR_FLOOR), so
     the softmax of the sum is the prior when the logits are 0."""
     return logits + prior.clamp_min(PRIOR_FLOOR).log()
+
+
+def prior_weight_grid(body_vertices: Tensor, body_weights: Tensor, box: Tensor,
+                      cfg: SkinningNetConfig) -> Tensor:
+    """The (nx, ny, nz, 24) body-weight grid over the (2, 3) canonical ``box`` that
+    ``cfg.prior_field`` names, from the (V, 3) canonical body and its (V, 24) weights."""
+    if cfg.prior_field == "nearest":
+        return body_weight_grid(body_vertices, body_weights, box, cfg.prior_cell,
+                                cfg.prior_neighbours)
+    if cfg.prior_field == "diffused":
+        if cfg.prior_diffusion_margin < 0 or cfg.prior_diffusion_iterations < 0:
+            raise ValueError("prior_diffusion_margin and prior_diffusion_iterations must be "
+                             ">= 0")
+        return diffused_weight_grid(body_vertices, body_weights, box, cfg.prior_cell,
+                                    cfg.prior_neighbours, cfg.prior_diffusion_margin,
+                                    cfg.prior_diffusion_iterations)
+    raise ValueError(f"prior_field must be one of {', '.join(PRIOR_FIELDS)}, got "
+                     f"{cfg.prior_field!r}")
 
 
 def _zero_last_layer(mlp: SkipMLP) -> None:
@@ -38,7 +62,8 @@ class ForwardSkinningNet(nn.Module):
             net's input is normalised by it and the body-weight grid spans it.
         cfg: sizes.
         body_vertices: (V, 3) canonical body, needed when ``cfg.forward_prior == "body"``.
-        body_weights: (V, 24) its weights, likewise.
+        body_weights: (V, 24) its weights, likewise. The grid is the one
+            ``cfg.prior_field`` names (:func:`prior_weight_grid`).
     """
 
     def __init__(self, canonical_box: Tensor, cfg: SkinningNetConfig | None = None,
@@ -53,8 +78,7 @@ class ForwardSkinningNet(nn.Module):
             if body_vertices is None or body_weights is None:
                 raise ValueError('forward_prior "body" needs the body vertices and weights')
             # Rebuilt from the body at construction, not saved: checkpoints stay small.
-            grid = body_weight_grid(body_vertices, body_weights, self.box, cfg.prior_cell,
-                                    cfg.prior_neighbours)
+            grid = prior_weight_grid(body_vertices, body_weights, self.box, cfg)
             self.register_buffer("prior_grid", grid, persistent=False)
             _zero_last_layer(self.mlp)
         elif cfg.forward_prior == "none":
@@ -131,8 +155,9 @@ class InverseSkinningNet(nn.Module):
             x: (B, N, 3) points in posed space.
             box: (B, 2, 3) posed body boxes (the margin is added here).
             code: (B, latent_dim) from :meth:`codes`.
-            prior: (B, N, 24) weights of each point's nearest posed body vertex; needed (and
-                only read) when ``cfg.inverse_prior == "body"``.
+            prior: (B, N, 24) weights of each point's nearest posed body vertex (or the
+                diffused field's, :meth:`~scanimate.models.skinning.SkinningModel.body_prior`);
+                needed (and only read) when ``cfg.inverse_prior == "body"``.
 
         Returns:
             (B, N, 24), rows sum to 1.

@@ -2,10 +2,11 @@
 
 Modes:
   * ``turntable MESH --out PNG [--views N]``: a contact sheet of N views around a mesh;
-  * ``video MESH_DIR --out MP4 [--fps F]``: every mesh of a folder (.ply, .obj or .mesh.npz,
-    e.g. written by ``scanimate animate``, or a subject's ``frames/``) in sorted order, with
-    one framing for the whole sequence; the frame rate comes from ``MESH_DIR/motion.json``
-    ("fps") unless given;
+  * ``video MESH_DIR --out MP4 [--fps F]``: every mesh of a folder (any format ``read_mesh``
+    reads, e.g. written by ``scanimate animate``; a subject folder or its ``frames/``: the
+    scans, not the fits; a subject's ``gt/``: its clean ``<id>.npz`` meshes) in sorted order,
+    with one framing for the whole sequence; the frame rate comes from
+    ``MESH_DIR/motion.json`` ("fps") unless given;
   * ``compare GT_DIR PRED_DIR --out MP4``: ground truth | prediction | prediction coloured by
     its per-vertex distance to the ground-truth surface, frames matched by sorted order.
 """
@@ -47,7 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--columns", type=int, default=4, help="views per row (default 4)")
     _common(p, (256, 320))
     p = modes.add_parser("video", help="video of a folder of meshes")
-    p.add_argument("mesh_dir", type=Path, help="folder of .ply / .obj / .mesh.npz meshes")
+    p.add_argument("mesh_dir", type=Path,
+                   help="folder of meshes (.ply / .obj / .glb / .stl / .mesh.npz), a subject "
+                        "(its scans) or a subject's gt/ (its <id>.npz meshes)")
     p.add_argument("--out", type=Path, required=True, help="output .mp4")
     p.add_argument("--fps", type=float, default=None,
                    help="frames per second (default: motion.json's, else 30)")
@@ -65,18 +68,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 # ------------------------------------------------------------------------------ inputs
 def list_meshes(folder: Path) -> list[Path]:
-    """Sorted .ply / .obj / .mesh.npz (the compact scans that ``synth`` and ``fit`` write)
-    files of a folder, hidden ones left out; InputError if it is missing or has none."""
-    from scanimate.data.meshio import MESH_SUFFIXES, SCAN_ARRAYS_SUFFIX
+    """The meshes of a folder, sorted by name, hidden ones left out
+    (:meth:`scanimate.data.subject_dir.SubjectDir.frame_meshes`): any format ``read_mesh``
+    reads (.ply, .obj, .glb, .gltf, .stl and the compact .mesh.npz scans that ``synth`` and
+    ``fit`` write); a subject folder's scans; a subject's ``gt/``: its ``<id>.npz`` clean
+    meshes. InputError if the folder is missing or has none."""
+    from scanimate.data.meshio import READ_SUFFIXES, SCAN_ARRAYS_SUFFIX
+    from scanimate.data.subject_dir import SubjectDir
 
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError("no such folder" if not folder.exists() else "not a folder", folder)
-    suffixes = (*MESH_SUFFIXES, SCAN_ARRAYS_SUFFIX)
-    files = sorted(p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")
-                   and p.name.lower().endswith(suffixes))
+    files = SubjectDir.frame_meshes(folder)
     if not files:
-        raise InputError(f"no mesh files ({', '.join(suffixes)}) in the folder", folder)
+        known = ", ".join((*READ_SUFFIXES, SCAN_ARRAYS_SUFFIX))
+        raise InputError(f"no mesh files ({known}; a subject's gt/<id>.npz) in the folder",
+                         folder)
     return files
 
 

@@ -5,7 +5,7 @@ returns local joint rotations (SMPL joints, axis-angle radians) and the root ori
 rotations are built from extrinsic x-y-z Euler angles (R = Rz Ry Rx) in the joint's rest-aligned
 frame. Sign conventions on this skeleton (y up, facing +z, left = +x):
 
-* hip flexion (thigh forwards): -x; knee flexion: +x; ankle: +x lifts the toes;
+* hip flexion (thigh forwards): -x; knee flexion: +x; ankle: +x points the toes down;
 * hip abduction: +z left, -z right; spine forward bend: +x; twist: +y turns to the left;
 * arm lowering from the T-pose: -z left, +z right; forward swing of a lowered arm: -x;
   elbow flexion (forearm forwards): -y left, +y right.
@@ -29,8 +29,34 @@ With bump(p) = (1 - cos 2 pi p) / 2 and w = 2 pi p cycles:
 * ``jacks``: jumping jacks without the jump, 2 cycles in 2.4 s: arms 75 deg down to 70 deg up,
   legs abducted 18 deg.
 
+Wide-stance motions (issue 29: legs parted, so cloth hangs between them). With
+plateau(s) = 0 at s = 0 and 1, 1 on [0.4, 0.6] (half-cosine ramps) and a hip "abducted a,
+turned out t, flexed f" meaning R = Rz(+-a) Ry(+-t) Rx(-f) (mirrored on the right); the ankles
+of the feet on the floor are set so that the foot is level whatever the leg above (:func:`_foot`):
+
+* ``sidestep``: a side step to the left, then one back to the right, 2.4 s: per step (phase s)
+  both hips abducted 3 + 25 plateau(s) deg; while the stance opens the leading foot, while it
+  closes the trailing one, lifts (hip flexion 20 deg, knee 40 deg, toes down 15 deg, times
+  sin(pi s / 0.4) on the ramps); arms lowered 70 deg rising to 50 deg, elbows 20 deg. The body
+  travels sideways (:func:`plant`; 0.66 m a step on the anny24 body at betas 0).
+* ``wide_squat``: one sumo squat in 2.0 s, depth q = bump(p): hips abducted
+  25 + 5q - 20q(1 - q) deg (the stance keeps its width within ~3 cm), turned out 30 deg, flexed
+  70q, knees 90q, feet level and turned out 30 deg; root tilts forwards 20q, spine1 5q, arms
+  raised forwards 70q with the elbows at 60q.
+* ``lunge``: a forward lunge on the left, then one on the right, 2.4 s, depth
+  q = plateau(s) with ramps of 0.35: front hip flexed 75q and abducted 8q, knee 85q, foot level;
+  back hip extended 20q and abducted 8q, knee 66q, toes pointed 50q (heel up, on the ball of the
+  foot); arms forwards 30q with the elbows at 40q. The back foot stays planted: the body
+  travels forwards (about 0.5 m on the anny24 body at betas 0) and back.
+* ``dance``: a wide-stance groove with side taps, left then right, 2.4 s: hips abducted 20 deg
+  and turned out 15 deg, both knees bouncing 30 deg bump(2s) (hips flexed half of it); the tapping
+  leg swings out to 35 deg abduction (bump(s)) with the toes pointed 25 deg and its arm rising
+  to 80 deg above horizontal; the other hand at the hip (arm 60 deg down, elbow 90 deg);
+  spine2 twists 10 deg and rolls 6 deg.
+
 Procedural motions stand on the floor: :func:`ground` lifts or lowers ``transl`` so the lowest
-ankle/foot joint stays at its rest height above y = 0.
+ankle/foot joint stays at its rest height above y = 0, and for the motions of :data:`STANCE`
+:func:`plant` moves it horizontally so that the foot on the floor does not slide.
 """
 
 from __future__ import annotations
@@ -40,10 +66,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 from scipy.spatial.transform import Rotation
 
+from scanimate.body import lbs
 from scanimate.body.skeleton import JOINT_INDEX as JI
-from scanimate.body.skeleton import NUM_JOINTS
+from scanimate.body.skeleton import NUM_JOINTS, PARENTS
 from scanimate.errors import ConfigError
 
 DEG = np.pi / 180.0
@@ -165,6 +193,106 @@ def _turn(p: float) -> tuple[Pose, tuple]:
     return pose, ("y", 60 * DEG * np.sin(w))
 
 
+def _plateau(s: float, ramp: float) -> float:
+    """0 at s = 0 and s = 1, 1 on [ramp, 1 - ramp], half-cosine ramps between (ramp <= 1/2)."""
+    u = min(s, 1.0 - s) / ramp
+    return 1.0 if u >= 1.0 else 0.5 * (1.0 - np.cos(np.pi * u))
+
+
+def _other(side: str) -> str:
+    return "right" if side == "left" else "left"
+
+
+def _leg(side: str, abduction: float, turn_out: float = 0.0, flexion: float = 0.0,
+         knee: float = 0.0) -> Pose:
+    """Hip and knee of one leg (radians, mirrored for the right): the hip flexed, turned out
+    about y, then abducted (R = Rz Ry Rx); the knee flexed."""
+    sign = 1.0 if side == "left" else -1.0
+    return {f"{side}_hip": ("xyz", -flexion, sign * turn_out, sign * abduction),
+            f"{side}_knee": ("x", knee)}
+
+
+def _foot(pose: Pose, root: tuple, side: str, turn_out: float = 0.0, point: float = 0.0) -> None:
+    """Set ``side``'s ankle so that the foot's world orientation is Ry(+-turn_out) Rx(point):
+    flat, toes turned out, then pointed down by ``point`` (radians), whatever the leg above."""
+    sign = 1.0 if side == "left" else -1.0
+    above = _rotation(root)
+    for joint in (f"{side}_hip", f"{side}_knee"):
+        if joint in pose:
+            above = above * _rotation(pose[joint])
+    world = Rotation.from_euler("xy", [point, sign * turn_out])
+    pose[f"{side}_ankle"] = ("xyz", *(above.inv() * world).as_euler("xyz"))
+
+
+def _sidestep(p: float) -> tuple[Pose, tuple]:
+    lead = "left" if p < 0.5 else "right"
+    s = (2.0 * p) % 1.0
+    abduction = (3 + 25 * _plateau(s, 0.4)) * DEG
+    # the free foot: the leading one while the stance opens, the trailing one as it closes
+    free = lead if s < 0.5 else _other(lead)
+    edge = min(s, 1.0 - s)
+    lift = np.sin(np.pi * edge / 0.4) if edge < 0.4 else 0.0
+    pose = _arms((70 - 20 * _plateau(s, 0.4)) * DEG, 0.0, 20 * DEG)
+    pose.update(_leg(_other(free), abduction))
+    pose.update(_leg(free, abduction, 0.0, 20 * DEG * lift, 40 * DEG * lift))
+    pose["spine2"] = ("z", (-4 if lead == "left" else 4) * DEG * _plateau(s, 0.4))
+    root = ("y", 0.0)
+    _foot(pose, root, _other(free))
+    _foot(pose, root, free, 0.0, 15 * DEG * lift)
+    return pose, root
+
+
+def _wide_squat(p: float) -> tuple[Pose, tuple]:
+    q = bump(p)
+    root = ("x", 20 * DEG * q)
+    pose = _arms(80 * DEG, 70 * DEG * q, 60 * DEG * q)
+    pose["spine1"] = ("x", 5 * DEG * q)
+    for side in ("left", "right"):
+        # the abduction dips at mid depth so that the stance keeps its width within ~3 cm
+        pose.update(_leg(side, (25 + 5 * q - 20 * q * (1 - q)) * DEG, 30 * DEG, 70 * DEG * q,
+                         90 * DEG * q))
+        _foot(pose, root, side, 30 * DEG)
+    return pose, root
+
+
+def _lunge(p: float) -> tuple[Pose, tuple]:
+    front = "left" if p < 0.5 else "right"
+    back = _other(front)
+    q = _plateau((2.0 * p) % 1.0, 0.35)
+    root = ("y", 0.0)
+    pose = _arms(75 * DEG, 30 * DEG * q, 40 * DEG * q)
+    pose.update(_leg(front, 8 * DEG * q, 0.0, 75 * DEG * q, 85 * DEG * q))
+    # back knee and toes chosen so that both feet reach the floor at full depth
+    pose.update(_leg(back, 8 * DEG * q, 0.0, -20 * DEG * q, 66 * DEG * q))
+    _foot(pose, root, front)
+    _foot(pose, root, back, 0.0, 50 * DEG * q)
+    return pose, root
+
+
+def _dance(p: float) -> tuple[Pose, tuple]:
+    free = "left" if p < 0.5 else "right"
+    s = (2.0 * p) % 1.0
+    b = bump((2.0 * s) % 1.0)
+    tap = bump(s)
+    sign = 1.0 if free == "left" else -1.0
+    root = ("y", 0.0)
+    pose = _arms(60 * DEG, 20 * DEG, 90 * DEG)
+    pose[f"{free}_shoulder"] = ("zx", -sign * (60 - 140 * tap) * DEG, -20 * DEG)
+    pose[f"{free}_elbow"] = ("y", -sign * (90 - 60 * tap) * DEG)
+    pose["spine2"] = ("yz", sign * 10 * DEG * tap, -sign * 6 * DEG * tap)
+    pose.update(_leg(_other(free), 20 * DEG, 15 * DEG, 15 * DEG * b, 30 * DEG * b))
+    pose.update(_leg(free, (20 + 15 * tap) * DEG, 15 * DEG, 15 * DEG * b, 30 * DEG * b))
+    _foot(pose, root, _other(free), 15 * DEG)
+    _foot(pose, root, free, 15 * DEG, 25 * DEG * tap)
+    return pose, root
+
+
+def _sidestep_stance(p: float) -> str:
+    lead = "left" if p < 0.5 else "right"
+    s = (2.0 * p) % 1.0
+    return _other(lead) if s < 0.4 else lead if s > 0.6 else "both"
+
+
 PROCEDURAL: dict[str, tuple[float, Callable[[float], tuple[Pose, tuple]]]] = {
     "walk": (2.5, _walk),
     "squat": (2.5, _squat),
@@ -174,12 +302,27 @@ PROCEDURAL: dict[str, tuple[float, Callable[[float], tuple[Pose, tuple]]]] = {
     "bend": (2.5, _bend),
     "jacks": (2.4, _jacks),
     "turn": (1.6, _turn),
+    "sidestep": (2.4, _sidestep),
+    "wide_squat": (2.0, _wide_squat),
+    "lunge": (2.4, _lunge),
+    "dance": (2.4, _dance),
 }
+STANCE: dict[str, Callable[[float], str]] = {
+    "sidestep": _sidestep_stance, "wide_squat": lambda p: "both",
+    "lunge": lambda p: "right" if p < 0.5 else "left",
+    "dance": lambda p: "right" if p < 0.5 else "left",
+}
+"""The planted foot ("left", "right" or "both") at a phase, for the motions whose feet would
+otherwise slide (:func:`plant`)."""
+
+
+def _rotation(spec: tuple) -> Rotation:
+    axes, *angles = spec
+    return Rotation.from_euler(axes, angles)
 
 
 def _rotvec(spec: tuple) -> np.ndarray:
-    axes, *angles = spec
-    return Rotation.from_euler(axes, angles).as_rotvec()
+    return _rotation(spec).as_rotvec()
 
 
 def procedural_pose(name: str, phase: float) -> np.ndarray:
@@ -190,6 +333,11 @@ def procedural_pose(name: str, phase: float) -> np.ndarray:
     for joint, spec in joints.items():
         pose[JI[joint]] = _rotvec(spec)
     return pose.reshape(-1)
+
+
+def _phases(n_frames: int) -> np.ndarray:
+    """(N,) phases of the samples of :func:`procedural_clip`."""
+    return (np.arange(n_frames) + 0.3) / n_frames
 
 
 def procedural_clip(name: str, n_frames: int, floor_height: float) -> MotionClip:
@@ -203,7 +351,7 @@ def procedural_clip(name: str, n_frames: int, floor_height: float) -> MotionClip
     duration, _ = PROCEDURAL[name]
     # a 0.3-step offset: motions that pass through the same poses going and coming back
     # (squat down/up, f(p) = f(1 - p)) then never repeat a pose exactly
-    phases = (np.arange(n_frames) + 0.3) / n_frames
+    phases = _phases(n_frames)
     poses = np.stack([procedural_pose(name, p) for p in phases])
     trans = np.zeros((n_frames, 3))
     trans[:, 1] = -floor_height
@@ -223,6 +371,42 @@ def ground(poses: np.ndarray, trans: np.ndarray, posed_joints: np.ndarray,
     low = posed_joints[:, feet, 1].min(1)
     out = np.array(trans, dtype=np.float64, copy=True)
     out[:, 1] += rest_low - low
+    return out
+
+
+def posed_joints(poses: np.ndarray, rest_joints: np.ndarray) -> np.ndarray:
+    """(N, 24, 3) joints of (N, 72) poses (root rotation included, no translation), metres."""
+    pose = torch.as_tensor(np.asarray(poses, dtype=np.float64))
+    _, joints = lbs.pose_transforms(pose, torch.as_tensor(rest_joints), PARENTS)
+    return joints.numpy()
+
+
+def plant(name: str, trans: np.ndarray, rest_joints: np.ndarray, substeps: int = 8) -> np.ndarray:
+    """Translations (N, 3) of the samples of :func:`procedural_clip` whose x and z keep the
+    planted foot still: the body travels as its feet step.
+
+    Each gap between two samples is cut into ``substeps`` steps; over each step the foot that
+    :data:`STANCE` plants at its mid phase (its ankle; "both": the mean of the two ankles) keeps
+    its horizontal world position. Sample 0 and every y are kept; motions not in
+    :data:`STANCE` come back unchanged.
+
+    Args:
+        trans: (N, 3) metres, from :func:`procedural_clip` (after :func:`ground`);
+        rest_joints: (24, 3) metres.
+    """
+    out = np.array(trans, dtype=np.float64, copy=True)
+    if name not in STANCE or len(out) < 2:
+        return out
+    n = len(out)
+    fine = _phases(n)[0] + np.arange((n - 1) * substeps + 1) / (n * substeps)
+    joints = posed_joints(np.stack([procedural_pose(name, p) for p in fine]), rest_joints)
+    ankles = {"left": [JI["left_ankle"]], "right": [JI["right_ankle"]],
+              "both": [JI["left_ankle"], JI["right_ankle"]]}
+    shift = np.zeros((len(fine), 2))
+    for i, phase in enumerate(0.5 * (fine[1:] + fine[:-1])):
+        idx = ankles[STANCE[name](phase)]
+        shift[i + 1] = shift[i] + (joints[i, idx].mean(0) - joints[i + 1, idx].mean(0))[[0, 2]]
+    out[:, [0, 2]] += shift[::substeps]
     return out
 
 

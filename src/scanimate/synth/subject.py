@@ -21,9 +21,8 @@ import numpy as np
 import torch
 
 from scanimate import __version__
-from scanimate.body import lbs
 from scanimate.body.loaders import load_body_model
-from scanimate.body.skeleton import PARENTS, VITRUVIAN_HIP_DEGREES
+from scanimate.body.skeleton import VITRUVIAN_HIP_DEGREES
 from scanimate.data.subject_dir import SubjectDir, SubjectMeta
 from scanimate.errors import ConfigError
 from scanimate.synth import layout as L
@@ -59,8 +58,10 @@ PRESETS: dict[str, Preset] = {
     "tiny": Preset("tiny", "anny24-small", ("longsleeve", "shorts"),
                    (("walk", 5), ("arms", 5)), (("kick", 3),), cell_mm=10.0, workers=1),
 }
-LOOSE_TRAIN = (("walk", 16), ("jacks", 12), ("bend", 12))
-LOOSE_EXTRAP = (("kick", 12), ("turn", 10))  # kicks and fast turns: where cloth lags most
+# wide-stance moves in both splits (issue 29): cloth hanging between parted legs
+LOOSE_TRAIN = (("walk", 16), ("jacks", 12), ("bend", 12), ("sidestep", 12), ("wide_squat", 10))
+LOOSE_EXTRAP = (("kick", 12), ("turn", 10),  # kicks and fast turns: where cloth lags most
+                ("lunge", 12), ("dance", 12))
 for _name, _garments in (("loose", ("tshirt", "dress")),
                          ("loose-skirt", ("tshirt", "cloth_skirt")),
                          ("loose-trousers", ("tshirt", "wide_trousers"))):
@@ -154,15 +155,17 @@ def draw_betas(seed: int, num_betas: int, std: np.ndarray | None = None) -> np.n
 
 
 def load_clips(cfg: SynthConfig, body, clothed: ClothedBody) -> list[tuple[M.MotionClip, str]]:
-    """Sample every motion; procedural ones are put on the floor. Returns (clip, role)."""
+    """Sample every motion; procedural ones are put on the floor (and travel as their feet
+    step, :func:`scanimate.synth.motions.plant`). Returns (clip, role)."""
     floor = float(clothed.rest_vertices[:, 1].min())
     out = []
     for role, items in (("train", cfg.train), ("extrap", cfg.extrap)):
         for name, count in items:
             if M.is_procedural(name):
                 clip = M.procedural_clip(name, count, floor)
-                joints = posed_joints(clip.poses, clothed.rest_joints)
+                joints = M.posed_joints(clip.poses, clothed.rest_joints)
                 clip.trans = M.ground(clip.poses, clip.trans, joints, clothed.rest_joints)
+                clip.trans = M.plant(name, clip.trans, clothed.rest_joints)
             else:
                 clip = M.file_clip(name, count, body, name=_seq_name(name))
             out.append((clip, role))
@@ -172,13 +175,6 @@ def load_clips(cfg: SynthConfig, body, clothed: ClothedBody) -> list[tuple[M.Mot
 def _seq_name(token: str) -> str:
     stem = Path(token).stem if Path(token).suffix else token
     return "".join(c if c.isalnum() or c in "-_" else "-" for c in stem).strip("-_") or "motion"
-
-
-def posed_joints(poses: np.ndarray, rest_joints: np.ndarray) -> np.ndarray:
-    """(N, 24, 3) joints of (N, 72) poses (root rotation included, no translation), metres."""
-    pose = torch.as_tensor(np.asarray(poses, dtype=np.float64))
-    _, joints = lbs.pose_transforms(pose, torch.as_tensor(rest_joints), PARENTS)
-    return joints.numpy()
 
 
 def frame_jobs(cfg: SynthConfig, clips, clothed: ClothedBody) -> list[FrameJob]:

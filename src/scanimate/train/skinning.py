@@ -45,11 +45,11 @@ class Batch:
     box: Tensor  # (B, 2, 3)
     transforms: Tensor  # (B, 24, 4, 4)
     points: Tensor  # (B, N, 3) scan samples, posed space
-    nearest_weights: Tensor  # (B, N, 24)
+    nearest_weights: Tensor  # (B, N, 24) body prior at the points (E_S's target, g^s's prior)
     body_idx: Tensor  # (Vb,) body vertices used
     body_posed: Tensor  # (B, Vb, 3)
     corners: Tensor  # (B, T, 3, 3)
-    corner_weights: Tensor | None  # (B, T, 3, 24) their nearest body weights (g^s's prior)
+    corner_weights: Tensor | None  # (B, T, 3, 24) their body prior (g^s's prior)
     keep: Tensor  # (B, T) smoothness mask
 
 
@@ -99,20 +99,25 @@ def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig
     The draws (:func:`draw_samples`) are made on the CPU from ``scans``; the points, their
     nearest body weights (a device-side search on a GPU) and the triangles are gathered from
     ``on_device``, the same scans on the model's device (:meth:`PosedScan.to`, made once by
-    the caller; default: ``scans`` moved here)."""
+    the caller; default: ``scans`` moved here). With ``prior_field = "diffused"`` the points'
+    and corners' body weights are :meth:`SkinningModel.body_prior`'s instead."""
     device = model.canonical_body.device
     weights = model.body_weights
     if on_device is None:
         on_device = [s.to(device) for s in scans]
     draws = draw_samples(scans, weights.shape[0], cfg, seed, iteration).to(device)
+    diffused = model.prior_field == "diffused"
     pts, near, corners, corner_w, keep = [], [], [], [], []
     for s, face, bary, tri in zip(on_device, draws.faces, draws.bary, draws.triangles,
                                   strict=True):
         p = barycentric_points(s.vertices, s.faces, face, bary)
         pts.append(p)
-        near.append(s.nearest_body_weights(weights, p))
+        near.append(model.body_prior(s, p) if diffused else s.nearest_body_weights(weights, p))
         corners.append(s.vertices[s.faces[tri]])
-        if model.inverse_net.uses_prior:
+        if model.inverse_net.uses_prior and diffused:
+            corner_w.append(model.body_prior(s, corners[-1].reshape(-1, 3))
+                            .reshape(*corners[-1].shape[:2], -1))
+        elif model.inverse_net.uses_prior:
             corner_w.append(weights[s.vertex_nearest_body()[s.faces[tri]]])
         keep.append(~s.concave_faces[tri] if cfg.concave_exclusion else
                     torch.ones(cfg.smooth_triangles, dtype=torch.bool, device=device))
