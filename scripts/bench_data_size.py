@@ -370,7 +370,7 @@ def write_threshold(result: dict, path: Path, log) -> None:
                  "ratio times its error on the full training set; scanimate info warns below "
                  "it. Null: not measured yet (no warning).",
         **{k: t[k] for k in ("min_training_frames", "ratio", "metric", "split", "encoding")},
-        "measured": {"subject": result["subject"], "preset": result["preset"],
+        "measured": {"subject": Path(result["subject"]).name, "preset": result["preset"],
                      "overrides": result["overrides"], "draws": result["seeds"],
                      "full_training_frames": t["full_training_frames"],
                      "full_error": t["full_error"], "errors_by_frames": t["errors_by_frames"],

@@ -422,10 +422,10 @@ class FitConfig:
     points (its floor when it has one) is re-fitted, and rejected if still so."""
     check_far: float = 0.05
     """A scan point farther than this (m) from the fitted body is unexplained."""
-    check_far_share: float = 0.1
+    check_far_share: float = 0.07
     """A fit whose share of unexplained scan points exceeds the folder's median by this much is
     re-fitted, and rejected if still so."""
-    check_region_share: float = 0.5
+    check_region_share: float = 0.3
     """The same, of the scan points nearest one body region (an arm, a leg, the torso)."""
     check_jump: float = 0.06
     """A frame whose root-relative joints lie on average this far (m) from both neighbouring
