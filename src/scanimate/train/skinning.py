@@ -99,8 +99,9 @@ def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig
     The draws (:func:`draw_samples`) are made on the CPU from ``scans``; the points, their
     nearest body weights (a device-side search on a GPU) and the triangles are gathered from
     ``on_device``, the same scans on the model's device (:meth:`PosedScan.to`, made once by
-    the caller; default: ``scans`` moved here). With ``prior_field = "diffused"`` the points'
-    and corners' body weights are :meth:`SkinningModel.body_prior`'s instead."""
+    the caller; default: ``scans`` moved here). The points' body weights are
+    :meth:`SkinningModel.body_prior`'s; the corners' are their scan vertices' nearest body
+    vertex's (computed once per scan), or ``body_prior``'s with ``prior_field = "diffused"``."""
     device = model.canonical_body.device
     weights = model.body_weights
     if on_device is None:
@@ -112,7 +113,7 @@ def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig
                                   strict=True):
         p = barycentric_points(s.vertices, s.faces, face, bary)
         pts.append(p)
-        near.append(model.body_prior(s, p) if diffused else s.nearest_body_weights(weights, p))
+        near.append(model.body_prior(s, p))
         corners.append(s.vertices[s.faces[tri]])
         if model.inverse_net.uses_prior and diffused:
             corner_w.append(model.body_prior(s, corners[-1].reshape(-1, 3))
