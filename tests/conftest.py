@@ -14,7 +14,7 @@ from scanimate.body import load_body_model
 from scanimate.data.meshio import Mesh, write_mesh
 
 
-def make_body_subject(root, num_frames=6, seed=0):
+def make_body_subject(root, num_frames=6, seed=0, pose_scale=0.25):
     body = load_body_model("anny24-small")
     rng = np.random.default_rng(seed)
     frames = root / "frames"
@@ -22,7 +22,7 @@ def make_body_subject(root, num_frames=6, seed=0):
     ids = []
     for i in range(num_frames):
         pose = np.zeros(72)
-        pose[3:] = rng.normal(0, 0.25, 69)
+        pose[3:] = rng.normal(0, pose_scale, 69)
         pose[:3] = rng.normal(0, 0.2, 3)
         pose[16 * 3 + 2] -= 0.6 * i / num_frames  # left shoulder moves through the frames
         transl = rng.normal(0, 0.1, 3)

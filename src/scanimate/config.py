@@ -328,6 +328,20 @@ class PoseRefineConfig:
     difference of their corrections (same units as ``stay``)."""
     neighbour_gap: int = 4
     """Frames of one sequence whose frame numbers differ by at most this are neighbours."""
+    method: str = "gradient"
+    """How the corrections move: "gradient" (the surface term at the carried scan points steps
+    them with f, from ``start`` on) or "refit" (at each share of ``refit_at`` the avatar as it
+    stands, f with g^c, is posed against every training scan and each frame's pose and
+    translation refined for it, the energy of ``scanimate refit``; the frames are sampled
+    with those poses from then on)."""
+    refit_at: tuple[float, ...] = (0.5,)
+    """Shares of the geometry stage's iterations at which the "refit" rounds run."""
+    refit_iterations: int = 150
+    """Adam steps per frame in a "refit" round."""
+    refit_resolution: int = 64
+    """Cells per axis (about) of the surface extracted for each frame in a "refit" round."""
+    refit_points: int = 3000
+    """Points drawn on that surface (and on the scan each step) in a "refit" round."""
 
 
 @dataclass

@@ -4,10 +4,12 @@ movable scans' canonicalisation) against plain references."""
 import numpy as np
 import pytest
 import torch
+from torch import nn
 
 from scanimate.body import lbs
 from scanimate.config import PoseRefineConfig, load_config
 from scanimate.errors import ConfigError
+from scanimate.mesh.distance import MeshDistance
 from scanimate.models.frame_poses import FramePoses
 from scanimate.train.pose_refine import (
     MovableScan,
@@ -35,6 +37,28 @@ def test_refinement_wanted_follows_the_setting_and_the_subject():
     assert not refinement_wanted(PoseRefineConfig(enabled="never"), fitted=True)
     with pytest.raises(ConfigError, match="poses.enabled"):
         refinement_wanted(PoseRefineConfig(enabled="on"), fitted=True)
+    with pytest.raises(ConfigError, match="poses.method"):
+        refinement_wanted(PoseRefineConfig(enabled="always", method="both"), fitted=True)
+    with pytest.raises(ConfigError, match="poses.refit_at"):
+        refinement_wanted(PoseRefineConfig(enabled="always", method="refit", refit_at=(1.0,)),
+                          fitted=True)
+    with pytest.raises(ConfigError, match="poses.refit_at"):
+        refinement_wanted(PoseRefineConfig(enabled="always", method="refit", refit_at=()),
+                          fitted=True)
+
+
+def test_refit_rounds_run_at_their_shares_of_the_stage():
+    corrections = PoseCorrections(torch.zeros(1, 72), torch.zeros(1, 3), np.zeros((0, 2)))
+    scan = MovableScan(torch.zeros(3, 3), torch.full((3, 24), 1 / 24),
+                       torch.tensor([[0, 1, 2]]))
+
+    def at(cfg):
+        return PoseRefiner(corrections, [scan], torch.zeros(24, 3), list(range(-1, 23)),
+                           torch.zeros(72), cfg).refit_iterations(450)
+
+    assert at(PoseRefineConfig(method="refit", refit_at=(0.6, 0.3, 0.3))) == [135, 270]
+    assert at(PoseRefineConfig(method="refit", refit_at=(0.0,))) == [0]
+    assert at(PoseRefineConfig(method="gradient")) == []
 
 
 def test_presets_keep_the_fits_unless_asked():
@@ -115,3 +139,73 @@ def test_frame_poses_round_trip(tmp_path):
     with pytest.raises(ValueError, match="pose must be"):
         FramePoses(["a"], np.zeros((2, 72)), np.zeros((1, 3)), np.zeros((1, 72)),
                    np.zeros((1, 3)))
+
+
+class ExactAvatar(nn.Module):
+    """The body subject's own surface as a 'geometry model': the canonical minimal body
+    pushed out by 1 cm (its scans are the posed body pushed out by 1 cm)."""
+
+    def __init__(self, body_vertices, faces, margin=0.15):
+        super().__init__()
+        self.dist = MeshDistance(body_vertices.double().numpy(), faces)
+        lo, hi = body_vertices.min(0).values - margin, body_vertices.max(0).values + margin
+        self.register_buffer("box", torch.stack([lo, hi]))
+
+    def sdf(self, x, features, forward_net):
+        return self.dist(x.double()).float() - 0.01
+
+
+class NearestWeights(nn.Module):
+    def __init__(self, body_vertices, weights):
+        super().__init__()
+        self.v, self.w = body_vertices, weights
+
+    def forward(self, x):
+        return self.w[torch.cdist(x[0], self.v).argmin(1)][None]
+
+
+def test_refit_round_brings_perturbed_fits_towards_the_truth(tmp_path):
+    """A "refit" round fits each frame's pose to its scan with the avatar's posed surface: with
+    the subject's exact surface as the avatar, perturbed fits come back near the truth."""
+    from tests.conftest import make_body_subject
+    from tests.runs import skinning_setup
+
+    body_subject = make_body_subject(tmp_path / "s", pose_scale=0.1)  # plausible poses
+
+    cfg = load_config("fast", ["poses.method=refit", "poses.refit_iterations=150",
+                               "poses.refit_resolution=64"])
+    _, subject, space, scans = skinning_setup(body_subject, cfg)
+    canon = subject.canonical_body(space.pose)
+    faces = np.asarray(subject.body.faces)
+    weights = subject.body.tensor("weights")
+    rng = np.random.default_rng(1)
+    truth = np.stack([f.pose for f in subject.frames])
+    truth_t = np.stack([f.transl for f in subject.frames])
+    fit = truth + np.concatenate([rng.normal(0, 0.02, (len(truth), 3)),
+                                  rng.normal(0, 0.08, (len(truth), 69))], axis=1)
+    fit_t = truth_t + rng.normal(0, 0.01, truth_t.shape)
+    movable = [MovableScan(torch.as_tensor(f.scan.vertices, dtype=torch.float32),
+                           s.nearest_body_weights(weights, s.vertices), s.faces, None,
+                           torch.as_tensor(np.asarray(f.scan.faces)))
+               for f, s in zip(subject.frames, scans, strict=True)]
+    refiner = PoseRefiner(PoseCorrections(torch.as_tensor(fit, dtype=torch.float32),
+                                          torch.as_tensor(fit_t, dtype=torch.float32),
+                                          np.zeros((0, 2))), movable, subject.rest_joints(),
+                          subject.body.parents, torch.as_tensor(space.pose, dtype=torch.float32),
+                          cfg.poses)
+    figures = refiner.refit_round(ExactAvatar(canon, faces), NearestWeights(canon, weights))
+    pose, transl = refiner.corrections.refined()
+
+    def joints(p, t):  # (N, 24, 3) posed joints, metres
+        out = subject.body.forward(torch.as_tensor(p, dtype=torch.float32), None,
+                                   torch.as_tensor(t, dtype=torch.float32))
+        return out.joints.double().numpy()
+
+    true_joints = joints(truth, truth_t)
+
+    def mpjpe(p, t):  # mm
+        return 1000 * np.linalg.norm(joints(p, t) - true_joints, axis=-1).mean()
+
+    assert figures["kept"] == len(truth)
+    assert figures["after_mm"] < 0.3 * figures["before_mm"]
+    assert mpjpe(pose, transl) < 0.5 * mpjpe(fit, fit_t)

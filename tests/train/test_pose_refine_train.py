@@ -1,6 +1,7 @@
 """A tiny subject trained from perturbed fits: the refined training poses end nearer the
 truth than the perturbed fits they started from, and the run keeps them."""
 
+import json
 import shutil
 
 import numpy as np
@@ -53,3 +54,36 @@ def test_refined_poses_are_nearer_the_truth_than_the_perturbed_fits(perturbed_ru
                        for i, f in enumerate(poses.ids)])
     assert after < before, (after, before)
     assert t_after < t_before, (t_after, t_before)
+
+
+@pytest.fixture(scope="module")
+def refit_run(perturbed_run, tmp_path_factory):
+    """The perturbed subject's geometry stage trained again with ``poses.method=refit`` (one
+    short round at half the stage), on the skinning stage of :func:`perturbed_run`."""
+    run, _ = perturbed_run
+    root = tmp_path_factory.mktemp("pose_refit") / "run"
+    (root / "checkpoints").mkdir(parents=True)
+    shutil.copy(run.checkpoint_path("skinning"), root / "checkpoints")
+    shutil.copy(run.canonical_space_path, root)
+    shutil.copytree(run.canonical_dir, root / run.canonical_dir.name)
+    code = main(["train", run.cfg.subject, "--out", str(root), "--quiet", "--resume",
+                 "--stages", "geometry", "poses.enabled=always", "poses.method=refit",
+                 "poses.refit_at=[0.5]", "poses.refit_iterations=40",
+                 "poses.refit_resolution=32", "poses.refit_points=1000",
+                 "skinning.pretrain.epochs=2", "skinning.joint.epochs=2",
+                 "geometry.iterations=60"])
+    assert code == 0
+    return TrainedRun.open(root)
+
+
+def test_refit_method_runs_its_round_and_keeps_the_poses_it_found(refit_run):
+    """The round runs at its share of the stage, lowers the scans' distance to the avatar's
+    posed surface, and the run keeps the poses it found (the frames sampled with them)."""
+    poses = refit_run.refined_poses()
+    assert poses is not None and len(poses.ids) == 6
+    assert poses.rotation_change_degrees().max() > 0.1  # the round moved them
+    summary = json.loads(refit_run.summary_path("geometry").read_text())["poses"]
+    assert summary["method"] == "refit"
+    (round_,) = summary["refit_rounds"]
+    assert round_["iteration"] == 30 and round_["frames"] == 6
+    assert round_["after_mm"] < round_["before_mm"]

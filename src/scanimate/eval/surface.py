@@ -220,7 +220,10 @@ def _avatar_method(avatar, resolution: int, refit: RefitConfig | None, start_pos
     """An avatar as a scored method: posed by marching cubes, refined with
     :func:`scanimate.animate.refine.avatar_refiner` from the run's refined training pose of a
     frame where it has one (``start_poses``: :class:`~scanimate.models.frame_poses.FramePoses`
-    or None), else from the given pose. ``cache``: the per-method meshes, by frame id."""
+    or None), from the given pose moved by the corrections of the training frames around it
+    (:meth:`~scanimate.models.frame_poses.FramePoses.start`, neighbours as the run's
+    ``poses.neighbour_gap`` says) for a frame between them, else from the given pose.
+    ``cache``: the per-method meshes, by frame id."""
     refiner = None
 
     def mesh(frame, pose, transl):
@@ -232,9 +235,9 @@ def _avatar_method(avatar, resolution: int, refit: RefitConfig | None, start_pos
             from scanimate.animate.refine import avatar_refiner
 
             refiner = avatar_refiner(avatar, refit)
-        start = None if start_poses is None else start_poses.get(frame.id)
-        if start is not None:
-            pose, transl = start
+        if start_poses is not None:
+            pose, transl = start_poses.start(frame.id, pose, transl,
+                                             avatar.cfg.poses.neighbour_gap)
         return refiner.refine(frame.scan, pose, transl)
 
     return _Method(mesh, refine, AVATAR_POSE_NOTE)

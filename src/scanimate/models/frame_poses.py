@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from scanimate.data.subject_dir import parse_frame_id
 from scanimate.errors import InputError
 from scanimate.utils.io import atomic_save_npz
 
@@ -51,6 +52,54 @@ class FramePoses:
         except ValueError:
             return None
         return self.pose[row].copy(), self.transl[row].copy()
+
+    def nearby_correction(self, frame_id: str, gap: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The correction (refined minus fitted: (72,) axis-angle radians, (3,) metres) that the
+        training frames around a frame of a sequence were given: interpolated linearly in frame
+        number between the nearest training frame before it and the nearest after it, or the
+        one of them there is, among the frames of its sequence (by
+        :func:`~scanimate.data.subject_dir.parse_frame_id`) at most ``gap`` frame numbers away;
+        None where there is none (another sequence, a larger gap) or for a training frame."""
+        if frame_id in self.ids or gap < 1:
+            return None
+        seq, index = parse_frame_id(frame_id)
+        before: tuple[int, int] | None = None
+        after: tuple[int, int] | None = None
+        for row, fid in enumerate(self.ids):
+            s, i = parse_frame_id(fid)
+            if s != seq or abs(i - index) > gap:
+                continue
+            if i < index and (before is None or i > before[0]):
+                before = (i, row)
+            if i > index and (after is None or i < after[0]):
+                after = (i, row)
+        found = [n for n in (before, after) if n is not None]
+        if not found:
+            return None
+        if len(found) == 1:
+            share, rows = [1.0], [found[0][1]]
+        else:
+            t = (index - before[0]) / (after[0] - before[0])
+            share, rows = [1.0 - t, t], [before[1], after[1]]
+        pairs = list(zip(share, rows, strict=True))
+        pose = sum(w * (self.pose[r] - self.fit_pose[r]) for w, r in pairs)
+        transl = sum(w * (self.transl[r] - self.fit_transl[r]) for w, r in pairs)
+        return np.asarray(pose, dtype=np.float64), np.asarray(transl, dtype=np.float64)
+
+    def start(self, frame_id: str, pose: np.ndarray, transl: np.ndarray, gap: int
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Where to start refining a frame whose fit is ``pose`` (72,) and ``transl`` (3,):
+        a training frame's refined pose; another frame's fit moved by its
+        :meth:`nearby_correction`; the fit itself where neither applies."""
+        own = self.get(frame_id)
+        if own is not None:
+            return own
+        near = self.nearby_correction(frame_id, gap)
+        pose = np.asarray(pose, dtype=np.float64)
+        transl = np.asarray(transl, dtype=np.float64)
+        if near is None:
+            return pose.copy(), transl.copy()
+        return pose + near[0], transl + near[1]
 
     def rotation_change_degrees(self) -> np.ndarray:
         """(N,) largest change of any joint's axis-angle vector (degrees) from the fit."""

@@ -89,8 +89,10 @@ def run(args: argparse.Namespace) -> int:
     ds = SubjectDataset(subject_dir)
     ids = _frame_ids(ds, args.split, args.frames)
     refitter = Refitter(avatar, config)
-    # frames the run refined while training start from its refined poses, the rest from the fit
+    # frames the run refined while training start from its refined poses, frames between them
+    # from the fit moved by their neighbours' corrections, the rest from the fit
     refined = avatar.run.refined_poses()
+    gap = avatar.cfg.poses.neighbour_gap
     bar = None
     if not args.quiet:
         from scanimate.utils.progress import progress_bar
@@ -100,8 +102,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         for fid in ids:
             frame = ds[fid]
-            start = None if refined is None else refined.get(fid)
-            pose, transl = (frame.pose, frame.transl) if start is None else start
+            pose, transl = (frame.pose, frame.transl) if refined is None else \
+                refined.start(fid, frame.pose, frame.transl, gap)
             res = refitter.refit_frame(frame.scan, pose, transl)
             fits.append(RefinedFit(fid, res.pose, res.transl / UNITS[frame.units], frame.betas,
                                    frame.pose_path))

@@ -212,7 +212,10 @@ def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[Can
 
     ``poses``: refine the training frames' poses with the surface
     (:mod:`scanimate.train.pose_refine`); from its start iteration on, a frame of the batch is
-    sampled from its scan carried with its corrected pose, and the corrections step with f."""
+    sampled from its scan carried with its corrected pose, and the corrections step with f
+    (method "gradient"), or at its "refit" rounds every frame's pose is refined for the
+    avatar as it stands and the frames are sampled with those poses from then on (each
+    round's figures appended to ``poses.rounds``)."""
     device = model.box.device
     forward_net.requires_grad_(False)
     total = max(1, cfg.iterations)
@@ -226,12 +229,20 @@ def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[Can
         opt = JointOptimizer(opt, poses.optimizer())
         module = nn.ModuleDict({"sdf": model.sdf_net, "poses": poses.corrections})
         pose_start = poses.start_iteration(total)
+    refit_at = [] if poses is None else poses.refit_iterations(total)
+    if refit_at:  # the "refit" method: the corrections move in rounds, not with f's steps
+        pose_start = total + 1
     if optimizer_state is not None:
         opt.load_state_dict(optimizer_state["optimizer"])
         sched.load_state_dict(optimizer_state["scheduler"])
+    if refit_at and start_iteration > refit_at[0]:  # resumed after a round: its poses
+        scans = poses.all_samples()
     box = model.box.cpu()
     last: dict[str, float] = {}
     for it in range(start_iteration, total):
+        if it in refit_at:
+            poses.rounds.append({"iteration": it, **poses.refit_round(model, forward_net)})
+            scans = poses.all_samples()
         share = iteration_share(seed, it, len(scans), cfg.batch_frames)
         moving = it >= pose_start
         if poses is not None:

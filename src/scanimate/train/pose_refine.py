@@ -24,6 +24,14 @@ the corrections honest:
 The corrections stay at zero for the first ``start`` share of the stage's iterations, while
 the surface takes its shape from the fits. They are stepped by a row-wise Adam that moves only
 the frames of the current batch (a frame not in the batch keeps its correction exactly).
+
+With ``method`` "refit" the corrections are not stepped by that gradient. Instead, at each share
+of ``refit_at`` of the stage's iterations, the avatar as it stands (the zero level set of f for
+the frame's pose, skinned by g^c) is posed against every training frame's raw scan and the
+frame's pose and translation refined for it (:class:`scanimate.fit.surface_refine.SurfaceRefiner`,
+the energy of ``scanimate refit``: the posed surface against the scan, the fit's pose prior and
+a pull towards the start); the frames are sampled from their scans carried with those poses
+from then on.
 """
 
 from __future__ import annotations
@@ -36,10 +44,11 @@ import torch
 from torch import Tensor, nn
 
 from scanimate.body import lbs
-from scanimate.config import PoseRefineConfig
+from scanimate.config import PoseRefineConfig, RefitConfig
 from scanimate.data.subject_dir import parse_frame_id
 from scanimate.errors import ConfigError
-from scanimate.mesh.normals import face_areas_torch, face_normals_torch
+from scanimate.fit.surface_refine import SkinnedSamples, SurfaceRefiner
+from scanimate.mesh.normals import face_areas_torch, face_normals, face_normals_torch
 from scanimate.nets.pose_encoding import joint_rotation_features
 from scanimate.train.geometry import CanonicalSamples
 
@@ -54,6 +63,11 @@ def refinement_wanted(cfg: PoseRefineConfig, fitted: bool) -> bool:
         raise ConfigError(f"poses.enabled must be auto, always or never, not {cfg.enabled!r}")
     if not 0.0 <= cfg.start <= 1.0:
         raise ConfigError("poses.start must be a share of the iterations, in [0, 1]")
+    if cfg.method not in ("gradient", "refit"):
+        raise ConfigError(f"poses.method must be gradient or refit, not {cfg.method!r}")
+    if cfg.method == "refit" and (not cfg.refit_at or
+                                  not all(0.0 <= a < 1.0 for a in cfg.refit_at)):
+        raise ConfigError("poses.refit_at must be shares of the iterations, each in [0, 1)")
     return cfg.enabled == "always" or (cfg.enabled == "auto" and fitted)
 
 
@@ -219,6 +233,53 @@ class MovableScan:
     weights: Tensor
     faces: Tensor
     extra: CanonicalSamples | None = None
+    scan_faces: Tensor | None = None
+    """(F', 3) int64 every triangle of the raw scan (what a "refit" round fits the avatar to;
+    None: ``faces``)."""
+
+
+@dataclass
+class _WorldScan:
+    """A raw scan as :meth:`SurfaceRefiner.refine` reads it: vertices (V, 3) metres, faces."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+
+
+@torch.no_grad()
+def avatar_surface_samples(model, forward_net: nn.Module, pose: np.ndarray, count: int,
+                           resolution: int, seed: int = 0) -> SkinnedSamples | None:
+    """``count`` points drawn by area on the zero level set of the geometry model's f for a
+    (72,) ``pose`` (radians), extracted on about ``resolution``^3 cells of the canonical box
+    (its largest connected piece), with their unit normals and g^c's forward weights, on the
+    model's device; None while that surface is empty.
+
+    Args:
+        model: the :class:`scanimate.models.geometry.GeometryModel` being trained.
+        forward_net: g^c, (1, N, 3) canonical points -> (1, N, J) weights.
+    """
+    from scanimate.mesh.extract import drop_floating_pieces, extract_mesh
+    from scanimate.mesh.sampling import sample_surface
+
+    device = model.box.device
+    feats = joint_rotation_features(torch.as_tensor(pose, dtype=torch.float32)[None]).to(device)
+
+    def fn(points: Tensor) -> Tensor:
+        return model.sdf(points.to(device)[None].float(), feats, forward_net)[0].cpu()
+
+    was_training = model.training
+    model.eval()
+    verts, faces, _ = extract_mesh(fn, model.box.cpu().numpy(), resolution=resolution,
+                                   coarse=max(8, resolution // 4), torch_input=True)
+    model.train(was_training)
+    if len(faces) == 0:
+        return None
+    verts, faces = drop_floating_pieces(verts, faces)
+    points, face = sample_surface(verts, faces, count, seed)
+    normals = face_normals(verts, faces, unit=True)[face]
+    x = torch.as_tensor(points, dtype=torch.float32, device=device)
+    return SkinnedSamples(x, torch.as_tensor(normals, dtype=torch.float32, device=device),
+                          forward_net(x[None])[0])
 
 
 class PoseRefiner:
@@ -242,6 +303,8 @@ class PoseRefiner:
         self.rest_joints = torch.as_tensor(rest_joints, dtype=torch.float32)
         self.parents = parents
         self.canonical_pose = torch.as_tensor(canonical_pose, dtype=torch.float32)
+        self.rounds: list[dict] = []
+        """The figures of the "refit" rounds run so far (:meth:`refit_round`)."""
 
     def optimizer(self) -> RowAdam:
         lr = torch.cat([torch.full((72,), self.cfg.lr), torch.full((3,), self.cfg.lr_transl)])
@@ -283,3 +346,90 @@ class PoseRefiner:
 
     def penalty(self, rows: Tensor) -> Tensor:
         return self.corrections.penalty(rows, self.cfg.stay, self.cfg.smooth)
+
+    def refit_iterations(self, total: int) -> list[int]:
+        """The iterations (sorted, distinct) of a ``total``-iteration stage at whose start a
+        "refit" round runs; none for the "gradient" method."""
+        if self.cfg.method != "refit":
+            return []
+        return sorted({min(total - 1, max(0, int(round(a * total)))) for a in self.cfg.refit_at})
+
+    def refit_config(self) -> RefitConfig:
+        """The settings of a "refit" round's :class:`SurfaceRefiner` (``scanimate refit``'s
+        energy with this run's iterations, resolution and points)."""
+        c = self.cfg
+        return RefitConfig(iterations=c.refit_iterations, resolution=c.refit_resolution,
+                           avatar_points=c.refit_points, scan_points=c.refit_points)
+
+    def refit_round(self, model, forward_net: nn.Module, rows: Sequence[int] | None = None
+                    ) -> dict[str, float]:
+        """One "refit" round: frames ``rows`` (default all) refined for the avatar as it
+        stands, each from its current corrected pose, and their corrections set to the result
+        (a frame whose refinement did not lower the energy keeps its correction). With several
+        processes each refines its share of the rows and the corrections are summed across
+        them. Returns the round's figures: frames, kept, the scans' median distance to the
+        posed surface before and after (mm, means over the frames), seconds.
+
+        Args:
+            model: the geometry model; forward_net: g^c.
+        """
+        import time
+
+        from scanimate.train import distributed as D
+
+        t0 = time.perf_counter()
+        cfg = self.refit_config()
+        rank, size = D.world()
+        rows = list(range(len(self.scans))) if rows is None else [int(r) for r in rows]
+        mine = rows[rank::size]
+        device = model.box.device
+
+        def samples_for(pose: np.ndarray) -> SkinnedSamples:
+            found = avatar_surface_samples(model, forward_net, pose, cfg.avatar_points,
+                                           cfg.resolution, cfg.seed)
+            if found is None:
+                raise ValueError("the surface is empty")
+            return found
+
+        refiner = SurfaceRefiner(samples_for, self.rest_joints.to(device), self.parents,
+                                 self.canonical_pose.to(device), cfg)
+        fit_pose = self.corrections.fit_pose
+        fit_transl = self.corrections.fit_transl
+        new = torch.zeros_like(self.corrections.delta)
+        picked = torch.zeros(len(new), dtype=new.dtype, device=new.device)
+        figures = torch.zeros(3, dtype=torch.float64)
+        for row in mine:
+            scan = self.scans[row]
+            faces = scan.faces if scan.scan_faces is None else scan.scan_faces
+            with torch.no_grad():
+                pose, transl = self.corrections(torch.tensor([row]))
+            try:
+                out = refiner.refine(_WorldScan(scan.world.double().numpy(), faces.numpy()),
+                                     pose[0].cpu().numpy(), transl[0].cpu().numpy())
+            except ValueError:  # an empty surface: the frame keeps its correction
+                new[row] = self.corrections.delta[row].detach()
+                picked[row] = 1.0
+                continue
+            p = torch.as_tensor(out.pose, dtype=new.dtype, device=new.device)
+            t = torch.as_tensor(out.transl, dtype=new.dtype, device=new.device)
+            new[row, :72] = p - fit_pose[row].to(new.device)
+            new[row, 72:] = t - fit_transl[row].to(new.device)
+            picked[row] = 1.0
+            figures += torch.tensor([float(out.kept), out.before_mm, out.after_mm],
+                                    dtype=torch.float64)
+        new, picked = D.sum_across(new).to(new.device), D.sum_across(picked).to(new.device)
+        figures = D.sum_across(figures).cpu()
+        with torch.no_grad():
+            chosen = picked > 0
+            self.corrections.delta[chosen] = new[chosen]
+        n = max(1, len(rows))
+        return {"frames": len(rows), "kept": int(figures[0].item()),
+                "before_mm": float(figures[1].item()) / n,
+                "after_mm": float(figures[2].item()) / n,
+                "seconds": time.perf_counter() - t0}
+
+    @torch.no_grad()
+    def all_samples(self) -> list[CanonicalSamples]:
+        """Every frame's :meth:`samples` with its current correction, held fixed (no gradient
+        to the corrections)."""
+        return [self.samples(row) for row in range(len(self.scans))]

@@ -328,7 +328,9 @@ def pose_refiner(run: TrainedRun, subject: Subject, space: CanonicalSpace, skin:
         if region is not None:
             faces = faces[outside_hands_feet(c.vertices.cpu()[faces], body_canonical, region)]
         scans.append(MovableScan(torch.as_tensor(frame.scan.vertices, dtype=torch.float32),
-                                 c.weights.detach().float().cpu(), faces, extra))
+                                 c.weights.detach().float().cpu(), faces, extra,
+                                 torch.as_tensor(np.asarray(frame.scan.faces),
+                                                 dtype=torch.int64)))
     fit_pose = np.stack([np.asarray(f.pose, dtype=np.float32) for f in subject.frames])
     fit_transl = np.stack([np.asarray(f.transl, dtype=np.float32) for f in subject.frames])
     corrections = PoseCorrections(torch.as_tensor(fit_pose), torch.as_tensor(fit_transl),
@@ -362,10 +364,14 @@ def finish_pose_refinement(run: TrainedRun, subject: Subject, refiner) -> dict:
             colors = frame.scan.colors
             write_mesh(mesh_path, Mesh(verts, np.asarray(frame.scan.faces), colors))
     rot, moved = poses.rotation_change_degrees(), poses.translation_change_mm()
-    return {"frames": len(poses.ids), "max_joint_change_deg_mean": float(rot.mean()),
-            "max_joint_change_deg_max": float(rot.max()),
-            "transl_change_mm_mean": float(moved.mean()),
-            "transl_change_mm_max": float(moved.max())}
+    out = {"frames": len(poses.ids), "method": refiner.cfg.method,
+           "max_joint_change_deg_mean": float(rot.mean()),
+           "max_joint_change_deg_max": float(rot.max()),
+           "transl_change_mm_mean": float(moved.mean()),
+           "transl_change_mm_max": float(moved.max())}
+    if refiner.rounds:
+        out["refit_rounds"] = refiner.rounds
+    return out
 
 
 def geometry_schedule(cfg: GeometryConfig, space: CanonicalSpace) -> GeometryConfig:
