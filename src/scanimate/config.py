@@ -36,7 +36,8 @@ REFIT_CONFIG_FILE = "refit_config.yaml"
 LEGACY_KEYS = ("preset", "skinning.net.forward_box_margin", "geometry.box_margin")
 """Keys that runs written by earlier versions carry and this one no longer reads: dropped when
 such a run's ``config.yaml`` is read (its canonical boxes come from its checkpoints)."""
-LEGACY_DEFAULTS = {"geometry.pose_map_sees": "ancestors", "poses.enabled": "never"}
+LEGACY_DEFAULTS = {"geometry.pose_map_sees": "ancestors", "poses.enabled": "never",
+                   "poses.method": "gradient"}
 """Keys whose default differs from what runs written before the key existed did: filled in
 when such a run's ``config.yaml`` lacks them, so its configuration says what it ran."""
 
@@ -308,11 +309,10 @@ class PoseRefineConfig:
     surface in the geometry stage (docs/method.md#poses-refined-in-training). Not in the
     paper, whose poses are fixed."""
 
-    enabled: str = "never"
+    enabled: str = "auto"
     """"auto": refine when the subject's fits came from ``scanimate fit`` (its
-    ``subject.json`` says so), not for given fits; "always" / "never" force it. Off by
-    default: on the default subject's fitted bodies it has not yet beaten the fixed fits
-    (see the benchmark notes)."""
+    ``subject.json`` says so), not for given fits; "always" / "never" force it (the paper
+    preset: "never")."""
     start: float = 0.2
     """Share of the geometry stage's iterations before the poses move (the surface first
     takes a shape from the fitted poses)."""
@@ -328,7 +328,7 @@ class PoseRefineConfig:
     difference of their corrections (same units as ``stay``)."""
     neighbour_gap: int = 4
     """Frames of one sequence whose frame numbers differ by at most this are neighbours."""
-    method: str = "gradient"
+    method: str = "refit"
     """How the corrections move: "gradient" (the surface term at the carried scan points steps
     them with f, from ``start`` on) or "refit" (at each share of ``refit_at`` the avatar as it
     stands, f with g^c, is posed against every training scan and each frame's pose and
@@ -336,9 +336,9 @@ class PoseRefineConfig:
     with those poses from then on)."""
     refit_at: tuple[float, ...] = (0.5,)
     """Shares of the geometry stage's iterations at which the "refit" rounds run."""
-    refit_iterations: int = 150
+    refit_iterations: int = 300
     """Adam steps per frame in a "refit" round."""
-    refit_resolution: int = 64
+    refit_resolution: int = 96
     """Cells per axis (about) of the surface extracted for each frame in a "refit" round."""
     refit_points: int = 3000
     """Points drawn on that surface (and on the scan each step) in a "refit" round."""

@@ -61,10 +61,22 @@ def test_refit_rounds_run_at_their_shares_of_the_stage():
     assert at(PoseRefineConfig(method="gradient")) == []
 
 
-def test_presets_keep_the_fits_unless_asked():
-    assert load_config("fast").poses.enabled == "never"
+def test_fast_preset_refines_fitted_bodies_and_the_paper_keeps_its_fits():
+    fast = load_config("fast").poses
+    assert (fast.enabled, fast.method) == ("auto", "refit")
+    assert refinement_wanted(fast, fitted=True) and not refinement_wanted(fast, fitted=False)
     assert load_config("paper").poses.enabled == "never"
-    assert load_config("fast", ["poses.enabled=auto"]).poses.enabled == "auto"
+    assert load_config("fast", ["poses.enabled=never"]).poses.enabled == "never"
+
+
+def test_a_run_written_before_the_method_existed_reads_as_the_gradient_method():
+    from scanimate.config import from_yaml, to_yaml
+
+    text = to_yaml(load_config("fast", ["poses.enabled=always"]))
+    old = "\n".join(line for line in text.splitlines() if "method:" not in line)
+    assert "method:" in text and "method:" not in old
+    assert from_yaml(old).poses.method == "gradient"
+    assert from_yaml(text).poses.method == "refit"
 
 
 def test_row_adam_moves_only_the_chosen_rows():

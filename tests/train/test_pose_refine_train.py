@@ -34,7 +34,7 @@ def perturbed_run(body_subject, tmp_path_factory):
         np.savez(path, **data)
     run_dir = root / "run"
     code = main(["train", str(subject), "--out", str(run_dir), "--quiet",
-                 "--stages", "skinning,geometry", "poses.enabled=always",
+                 "--stages", "skinning,geometry", "poses.enabled=always", "poses.method=gradient",
                  "skinning.pretrain.epochs=2", "skinning.joint.epochs=2",
                  "geometry.iterations=150"])
     assert code == 0
