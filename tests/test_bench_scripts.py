@@ -103,3 +103,22 @@ def test_bench_animate_rejects_tiny_res(tmp_path):
                            str(tmp_path), "--res", "8"], env=env, capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 2 and "--res must be >= 16" in proc.stderr
+
+
+def test_bench_pose_round_json(body_subject, tmp_path):
+    run = tmp_path / "run"
+    _run(["-m", "scanimate", "train", body_subject, "--out", run, "--preset", "fast",
+          "--quiet", "--stages", "skinning,geometry", *TINY, "skinning.pretrain.epochs=1",
+          "skinning.joint.epochs=1", "geometry.iterations=5", "poses.refit_iterations=20",
+          "poses.refit_resolution=24", "poses.refit_points=300"], tmp_path)
+    out = tmp_path / "round.json"
+    stdout = _run([SCRIPTS / "bench_pose_round.py", "--run", run, "--frames", 2, "--json", out],
+                  tmp_path)
+    result = json.loads(out.read_text())
+    assert result["frames"] == 2 and result["iterations"] == 20
+    assert result["resolution"] == 24 and result["threads"] == 1
+    for key in ("extract_s_per_frame", "optimise_sequential_s_per_frame",
+                "optimise_side_by_side_s_per_frame"):
+        assert math.isfinite(result[key]) and result[key] > 0, key
+    assert result["largest_pose_difference_rad"] < 1e-6  # the same poses either way
+    assert "side by side" in stdout

@@ -200,12 +200,17 @@ class SurfaceRefiner:
                  + cfg.w_limits * limit_penalty(pose, self.lo, self.hi) + cfg.w_stay * stay)
         return total, median
 
-    def refine(self, scan, pose: np.ndarray, transl: np.ndarray) -> RefineResult:
+    def refine(self, scan, pose: np.ndarray, transl: np.ndarray,
+               samples: SkinnedSamples | None = None) -> RefineResult:
         """Refine one frame: ``scan`` (a mesh with ``vertices`` (V, 3) and ``faces``) in world
-        space (metres), the starting (72,) ``pose`` (radians) and (3,) ``transl`` (metres)."""
+        space (metres), the starting (72,) ``pose`` (radians) and (3,) ``transl`` (metres);
+        ``samples``: the surface's samples for the frame, drawn beforehand (default:
+        ``samples_for(pose)``). Refinements of different frames may run in threads of their
+        own at the same time (each on one CPU thread)."""
         t0 = time.perf_counter()
         cfg, dev = self.cfg, self.device
-        samples = self.samples_for(np.asarray(pose, dtype=np.float32))
+        if samples is None:
+            samples = self.samples_for(np.asarray(pose, dtype=np.float32))
         target = self._target(scan)
         points = torch.as_tensor(target.points, device=dev)
         rng = np.random.default_rng(cfg.seed + 1)

@@ -47,7 +47,7 @@ from scanimate.body import lbs
 from scanimate.config import PoseRefineConfig, RefitConfig
 from scanimate.data.subject_dir import parse_frame_id
 from scanimate.errors import ConfigError
-from scanimate.fit.surface_refine import SkinnedSamples, SurfaceRefiner
+from scanimate.fit.surface_refine import RefineResult, SkinnedSamples, SurfaceRefiner
 from scanimate.mesh.normals import face_areas_torch, face_normals, face_normals_torch
 from scanimate.nets.pose_encoding import joint_rotation_features
 from scanimate.train.geometry import CanonicalSamples
@@ -282,6 +282,23 @@ def avatar_surface_samples(model, forward_net: nn.Module, pose: np.ndarray, coun
                           forward_net(x[None])[0])
 
 
+def _side_by_side(fn, jobs: list, device: torch.device) -> list:
+    """``[fn(job) for job in jobs]``, on the CPU in as many threads as torch has (each job on
+    one thread: small tensors, a second thread per job costs more than it gives); in order."""
+    workers = min(len(jobs), torch.get_num_threads()) if device.type == "cpu" else 1
+    if workers <= 1:
+        return [fn(job) for job in jobs]
+    from concurrent.futures import ThreadPoolExecutor
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            return list(pool.map(fn, jobs))
+    finally:
+        torch.set_num_threads(threads)
+
+
 class PoseRefiner:
     """Everything the geometry loop needs to move the training poses.
 
@@ -398,18 +415,27 @@ class PoseRefiner:
         new = torch.zeros_like(self.corrections.delta)
         picked = torch.zeros(len(new), dtype=new.dtype, device=new.device)
         figures = torch.zeros(3, dtype=torch.float64)
+        # the surfaces first, one frame after another with every thread (f on a grid), then
+        # the frames' small optimisations side by side, one CPU thread each
+        jobs = []
         for row in mine:
-            scan = self.scans[row]
-            faces = scan.faces if scan.scan_faces is None else scan.scan_faces
             with torch.no_grad():
                 pose, transl = self.corrections(torch.tensor([row]))
+            pose, transl = pose[0].cpu().numpy(), transl[0].cpu().numpy()
             try:
-                out = refiner.refine(_WorldScan(scan.world.double().numpy(), faces.numpy()),
-                                     pose[0].cpu().numpy(), transl[0].cpu().numpy())
+                jobs.append((row, pose, transl, samples_for(pose)))
             except ValueError:  # an empty surface: the frame keeps its correction
                 new[row] = self.corrections.delta[row].detach()
                 picked[row] = 1.0
-                continue
+
+        def run(job) -> RefineResult:
+            row, pose, transl, samples = job
+            scan = self.scans[row]
+            faces = scan.faces if scan.scan_faces is None else scan.scan_faces
+            return refiner.refine(_WorldScan(scan.world.double().numpy(), faces.numpy()),
+                                  pose, transl, samples)
+
+        for (row, _, _, _), out in zip(jobs, _side_by_side(run, jobs, device), strict=True):
             p = torch.as_tensor(out.pose, dtype=new.dtype, device=new.device)
             t = torch.as_tensor(out.transl, dtype=new.dtype, device=new.device)
             new[row, :72] = p - fit_pose[row].to(new.device)
