@@ -463,7 +463,10 @@ class RefitConfig:
     scan_pool: int = 30000
     """Scan vertices kept (spread at random) as the scan's target points."""
     iterations: int = 300
-    """Adam steps per frame."""
+    """Adam steps per frame and pass."""
+    passes: int = 2
+    """Times the refinement runs, each pass drawing the surface again at the pose the last one
+    reached (a pose-dependent surface changes with it) and starting its Adam afresh there."""
     lr: float = 0.015
     """Adam's step for the pose (radians)."""
     lr_transl: float = 0.01
@@ -483,6 +486,15 @@ class RefitConfig:
     """Cells per axis (about) of the canonical surface's extraction."""
     seed: int = 0
     """Seed of the surface and scan point draws."""
+
+    def problem(self) -> str | None:
+        """What is wrong with these settings, in a few words; None when nothing is."""
+        if self.iterations < 0 or self.passes < 1 or min(
+                self.avatar_points, self.scan_points, self.scan_pool) < 100 or \
+                self.resolution < 16:
+            return ("iterations must be >= 0, passes >= 1, the point counts >= 100 and "
+                    "resolution >= 16")
+        return None
 
     def to_json(self) -> dict:
         """The settings as a JSON-ready dict (what the refit's ``refit.json`` records)."""

@@ -83,3 +83,44 @@ def test_refit_keeps_the_start_when_nothing_improves(avatar):
     np.testing.assert_array_equal(res.pose, poses[0])
     np.testing.assert_array_equal(res.transl, transl[0])
     assert res.after_mm == res.before_mm
+
+
+def test_each_pass_draws_the_surface_again_at_the_pose_the_last_one_reached(avatar):
+    from scanimate.animate.refine import avatar_refiner
+
+    poses, transl = random_poses(1, seed=5)
+    true_pose, true_transl = poses[0], transl[0]
+    scan_mesh = avatar.pose_mesh(true_pose, true_transl, resolution=128)
+    start = true_pose.copy()
+    start[3 * ELBOW + 1] += 0.3
+    drawn = []
+    results = {}
+    for passes in (1, 2):
+        cfg = RefitConfig(avatar_points=800, scan_points=800, iterations=40, resolution=64,
+                          w_stay=0.0, w_prior=0.0, sigma=0.02, passes=passes)
+        refiner = avatar_refiner(avatar, cfg)
+        draw = refiner.samples_for
+
+        def counted(pose, draw=draw):
+            drawn.append(np.array(pose))
+            return draw(pose)
+
+        refiner.samples_for = counted
+        drawn.clear()
+        results[passes] = refiner.refine(Mesh(scan_mesh.vertices, scan_mesh.faces), start,
+                                         true_transl)
+        assert len(drawn) == passes
+        np.testing.assert_allclose(drawn[0], start, atol=1e-6)
+    one, two = results[1], results[2]
+    np.testing.assert_allclose(drawn[1], one.pose, atol=1e-6)  # the second from the first's
+    assert two.before_mm == pytest.approx(one.before_mm)
+    assert two.kept and two.after_mm <= one.after_mm + 1e-6
+    err = [_endpoint_error(avatar, r.pose, r.transl, true_pose, true_transl)
+           for r in (one, two)]
+    assert err[1] < err[0], err
+
+
+def test_refit_settings_say_what_is_wrong():
+    assert RefitConfig().problem() is None
+    assert "passes >= 1" in RefitConfig(passes=0).problem()
+    assert RefitConfig(resolution=8).problem() is not None

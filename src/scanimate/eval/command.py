@@ -73,10 +73,8 @@ def _refit_config(args: argparse.Namespace):
     from scanimate.config import parse_overrides
 
     config = parse_overrides(RefitConfig, list(args.refit_setting or []), "refit")
-    if config.iterations < 0 or min(config.avatar_points, config.scan_points,
-                                    config.scan_pool) < 100 or config.resolution < 16:
-        raise ConfigError("--refit-setting: iterations must be >= 0, the point counts >= 100 "
-                          "and resolution >= 16")
+    if config.problem():
+        raise ConfigError(f"--refit-setting: {config.problem()}")
     return config
 
 

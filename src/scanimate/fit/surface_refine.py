@@ -204,14 +204,29 @@ class SurfaceRefiner:
                samples: SkinnedSamples | None = None) -> RefineResult:
         """Refine one frame: ``scan`` (a mesh with ``vertices`` (V, 3) and ``faces``) in world
         space (metres), the starting (72,) ``pose`` (radians) and (3,) ``transl`` (metres);
-        ``samples``: the surface's samples for the frame, drawn beforehand (default:
-        ``samples_for(pose)``). Refinements of different frames may run in threads of their
-        own at the same time (each on one CPU thread)."""
+        ``samples``: the surface's samples for the frame at that pose, drawn beforehand
+        (default: ``samples_for(pose)``). ``passes`` times: the surface drawn at the pose so
+        far (the first pass: ``samples``), then ``iterations`` Adam steps from that pose, kept
+        when they lower the energy. Refinements of different frames may run in threads of
+        their own at the same time (each on one CPU thread)."""
+        t0 = time.perf_counter()
+        target = self._target(scan)
+        before, kept = None, False
+        for k in range(max(1, self.cfg.passes)):
+            if k > 0 or samples is None:
+                samples = self.samples_for(np.asarray(pose, dtype=np.float32))
+            out = self._one_pass(target, pose, transl, samples)
+            before = out.before_mm if before is None else before
+            kept = kept or out.kept
+            pose, transl = out.pose, out.transl
+        return RefineResult(out.pose, out.transl, before, out.after_mm, kept,
+                            time.perf_counter() - t0)
+
+    def _one_pass(self, target: E.ScanTarget, pose: np.ndarray, transl: np.ndarray,
+                  samples: SkinnedSamples) -> RefineResult:
+        """One pass of :meth:`refine` from ``pose`` and ``transl`` with ``samples``."""
         t0 = time.perf_counter()
         cfg, dev = self.cfg, self.device
-        if samples is None:
-            samples = self.samples_for(np.asarray(pose, dtype=np.float32))
-        target = self._target(scan)
         points = torch.as_tensor(target.points, device=dev)
         rng = np.random.default_rng(cfg.seed + 1)
         fixed = points[torch.as_tensor(rng.choice(len(points), min(len(points),

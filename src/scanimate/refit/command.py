@@ -79,10 +79,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("run directory not found", args.run)
     config = parse_overrides(RefitConfig, list(args.overrides or []), "refit")
     check_output_dir(args.out, args.force)  # refuse before any work
-    if config.iterations < 0 or min(config.avatar_points, config.scan_points,
-                                    config.scan_pool) < 100 or config.resolution < 16:
-        raise InputError("refit settings: iterations must be >= 0, the point counts >= 100 "
-                         "and resolution >= 16")
+    if config.problem():
+        raise InputError(f"refit settings: {config.problem()}")
     t0 = time.perf_counter()
     avatar = Avatar(args.run, resolve_device(args.device), subject_dir=args.data)
     subject_dir = Path(args.data) if args.data else avatar.subject.root

@@ -376,7 +376,7 @@ class PoseRefiner:
         energy with this run's iterations, resolution and points)."""
         c = self.cfg
         return RefitConfig(iterations=c.refit_iterations, resolution=c.refit_resolution,
-                           avatar_points=c.refit_points, scan_points=c.refit_points)
+                           avatar_points=c.refit_points, scan_points=c.refit_points, passes=1)
 
     def refit_round(self, model, forward_net: nn.Module, rows: Sequence[int] | None = None
                     ) -> dict[str, float]:
