@@ -334,8 +334,9 @@ class PoseRefineConfig:
     stands, f with g^c, is posed against every training scan and each frame's pose and
     translation refined for it, the energy of ``scanimate refit``; the frames are sampled
     with those poses from then on)."""
-    refit_at: tuple[float, ...] = (0.5,)
-    """Shares of the geometry stage's iterations at which the "refit" rounds run."""
+    refit_at: tuple[float, ...] = (0.3, 0.6)
+    """Shares of the geometry stage's iterations at which the "refit" rounds run (each round
+    refines from the poses the last one found, with the avatar trained further)."""
     refit_iterations: int = 300
     """Adam steps per frame in a "refit" round."""
     refit_resolution: int = 96

@@ -58,6 +58,7 @@ def test_refit_rounds_run_at_their_shares_of_the_stage():
 
     assert at(PoseRefineConfig(method="refit", refit_at=(0.6, 0.3, 0.3))) == [135, 270]
     assert at(PoseRefineConfig(method="refit", refit_at=(0.0,))) == [0]
+    assert at(PoseRefineConfig()) == [135, 270]  # the default: two rounds
     assert at(PoseRefineConfig(method="gradient")) == []
 
 
