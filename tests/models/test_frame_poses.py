@@ -37,16 +37,19 @@ def test_nearby_correction_is_none_beyond_the_gap_in_another_sequence_or_for_a_t
     assert poses.nearby_correction("walk_0002", gap=0) is None
 
 
-def test_start_takes_the_refined_pose_the_moved_fit_or_the_fit():
+def test_starts_are_the_refined_pose_the_moved_fit_and_the_fit_or_the_fit():
     poses = _poses()
-    own_pose, own_transl = poses.start("walk_0004", np.zeros(72), np.zeros(3), gap=4)
+    ((own_pose, own_transl),) = poses.starts("walk_0004", np.zeros(72), np.zeros(3), gap=4)
     np.testing.assert_allclose(own_pose, poses.pose[1])
     np.testing.assert_allclose(own_transl, poses.transl[1])
     fit = np.linspace(-1.0, 1.0, 72)
-    moved, moved_transl = poses.start("walk_0002", fit, np.ones(3), gap=4)
+    (moved, moved_transl), (again, again_transl) = poses.starts("walk_0002", fit, np.ones(3),
+                                                                gap=4)
     np.testing.assert_allclose(moved, fit + 0.2)
     np.testing.assert_allclose(moved_transl, np.ones(3) + 0.02)
-    kept, _ = poses.start("kick_0001", fit, np.ones(3), gap=4)
+    np.testing.assert_allclose(again, fit)  # the fit, second
+    np.testing.assert_allclose(again_transl, np.ones(3))
+    ((kept, _),) = poses.starts("kick_0001", fit, np.ones(3), gap=4)
     np.testing.assert_allclose(kept, fit)
     kept[0] = 5.0  # a copy, not the caller's array
     assert fit[0] == -1.0

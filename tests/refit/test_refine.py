@@ -124,3 +124,25 @@ def test_refit_settings_say_what_is_wrong():
     assert RefitConfig().problem() is None
     assert "passes >= 1" in RefitConfig(passes=0).problem()
     assert RefitConfig(resolution=8).problem() is not None
+
+
+def test_refine_best_keeps_the_start_that_ends_with_least_energy(avatar):
+    from scanimate.animate.refine import avatar_refiner
+
+    poses, transl = random_poses(1, seed=5)
+    true_pose, true_transl = poses[0], transl[0]
+    scan = Mesh(*(lambda m: (m.vertices, m.faces))(avatar.pose_mesh(true_pose, true_transl,
+                                                                    resolution=128)))
+    far = true_pose.copy()
+    far[3 * ELBOW + 1] += 1.2  # the elbow 69 degrees off: no refinement brings it back
+    cfg = RefitConfig(avatar_points=800, scan_points=800, iterations=30, resolution=64,
+                      w_stay=0.0, w_prior=0.0, passes=1)
+    refiner = avatar_refiner(avatar, cfg)
+    alone = [refiner.refine(scan, p, true_transl) for p in (far, true_pose)]
+    best = refiner.refine_best(scan, [(far, true_transl), (true_pose, true_transl)])
+    assert alone[1].energy < alone[0].energy
+    assert best.start == 1 and best.energy == pytest.approx(alone[1].energy)
+    np.testing.assert_allclose(best.pose, alone[1].pose)
+    assert best.before_mm == pytest.approx(alone[0].before_mm)  # the first start's
+    with pytest.raises(ValueError, match="no starting pose"):
+        refiner.refine_best(scan, [])

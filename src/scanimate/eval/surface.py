@@ -221,8 +221,9 @@ def _avatar_method(avatar, resolution: int, refit: RefitConfig | None, start_pos
     :func:`scanimate.animate.refine.avatar_refiner` from the run's refined training pose of a
     frame where it has one (``start_poses``: :class:`~scanimate.models.frame_poses.FramePoses`
     or None), from the given pose moved by the corrections of the training frames around it
-    (:meth:`~scanimate.models.frame_poses.FramePoses.start`, neighbours as the run's
-    ``poses.neighbour_gap`` says) for a frame between them, else from the given pose.
+    and from the given pose, the better of the two kept, for a frame between them
+    (:meth:`~scanimate.models.frame_poses.FramePoses.starts`, neighbours as the run's
+    ``poses.neighbour_gap`` says), else from the given pose.
     ``cache``: the per-method meshes, by frame id."""
     refiner = None
 
@@ -235,10 +236,9 @@ def _avatar_method(avatar, resolution: int, refit: RefitConfig | None, start_pos
             from scanimate.animate.refine import avatar_refiner
 
             refiner = avatar_refiner(avatar, refit)
-        if start_poses is not None:
-            pose, transl = start_poses.start(frame.id, pose, transl,
-                                             avatar.cfg.poses.neighbour_gap)
-        return refiner.refine(frame.scan, pose, transl)
+        starts = [(pose, transl)] if start_poses is None else start_poses.starts(
+            frame.id, pose, transl, avatar.cfg.poses.neighbour_gap)
+        return refiner.refine_best(frame.scan, starts)
 
     return _Method(mesh, refine, AVATAR_POSE_NOTE)
 

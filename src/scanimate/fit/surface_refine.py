@@ -134,7 +134,9 @@ def _one_thread_on_cpu(device: torch.device) -> Iterator[None]:
 class RefineResult:
     """One frame's refinement: pose (72,) radians and transl (3,) metres (the start's when the
     refinement did not lower the energy, ``kept`` False); the scan's median distance to the
-    skinned surface (mm) at the start and at the end; seconds."""
+    skinned surface (mm) at the start and at the end; seconds; the energy at the end (on the
+    last pass's fixed draw of scan points, comparable between refinements of one scan);
+    ``start``: which of :meth:`SurfaceRefiner.refine_best`'s starts it came from."""
 
     pose: np.ndarray
     transl: np.ndarray
@@ -142,13 +144,16 @@ class RefineResult:
     after_mm: float
     kept: bool
     seconds: float
+    energy: float = float("nan")
+    start: int = 0
 
     def to_json(self) -> dict:
         """The figures and the pose, JSON-ready (pose and transl as lists)."""
         return {"pose": [round(float(x), 6) for x in self.pose],
                 "transl": [round(float(x), 6) for x in self.transl],
                 "before_mm": round(self.before_mm, 4), "after_mm": round(self.after_mm, 4),
-                "kept": self.kept, "seconds": round(self.seconds, 3)}
+                "kept": self.kept, "seconds": round(self.seconds, 3),
+                "energy": round(float(self.energy), 6), "start": self.start}
 
 
 class SurfaceRefiner:
@@ -220,7 +225,21 @@ class SurfaceRefiner:
             kept = kept or out.kept
             pose, transl = out.pose, out.transl
         return RefineResult(out.pose, out.transl, before, out.after_mm, kept,
-                            time.perf_counter() - t0)
+                            time.perf_counter() - t0, out.energy)
+
+    def refine_best(self, scan, starts: Sequence[tuple[np.ndarray, np.ndarray]]
+                    ) -> RefineResult:
+        """:meth:`refine` from each (72,) pose and (3,) translation of ``starts`` in turn; the
+        result of least energy (its ``start``: the index of its start; ``before_mm``: the
+        first start's; ``seconds``: all of them)."""
+        if not starts:
+            raise ValueError("no starting pose")
+        t0 = time.perf_counter()
+        results = [self.refine(scan, p, t) for p, t in starts]
+        k = min(range(len(results)), key=lambda i: results[i].energy)
+        best = results[k]
+        return RefineResult(best.pose, best.transl, results[0].before_mm, best.after_mm,
+                            best.kept, time.perf_counter() - t0, best.energy, k)
 
     def _one_pass(self, target: E.ScanTarget, pose: np.ndarray, transl: np.ndarray,
                   samples: SkinnedSamples) -> RefineResult:
@@ -264,4 +283,4 @@ class SurfaceRefiner:
             out_t = np.array(transl, dtype=np.float64).reshape(-1)
         return RefineResult(out_p, out_t, 1000.0 * float(m0.item()),
                             1000.0 * float((m1 if kept else m0).item()), kept,
-                            time.perf_counter() - t0)
+                            time.perf_counter() - t0, float((e1 if kept else e0).item()))

@@ -86,20 +86,22 @@ class FramePoses:
         transl = sum(w * (self.transl[r] - self.fit_transl[r]) for w, r in pairs)
         return np.asarray(pose, dtype=np.float64), np.asarray(transl, dtype=np.float64)
 
-    def start(self, frame_id: str, pose: np.ndarray, transl: np.ndarray, gap: int
-              ) -> tuple[np.ndarray, np.ndarray]:
-        """Where to start refining a frame whose fit is ``pose`` (72,) and ``transl`` (3,):
-        a training frame's refined pose; another frame's fit moved by its
-        :meth:`nearby_correction`; the fit itself where neither applies."""
+    def starts(self, frame_id: str, pose: np.ndarray, transl: np.ndarray, gap: int
+               ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The poses to refine a frame whose fit is ``pose`` (72,) and ``transl`` (3,) from,
+        best guess first: a training frame's refined pose; for a frame between training
+        frames its fit moved by their :meth:`nearby_correction` and the fit itself (a
+        neighbour's correction can lead a refinement astray, the fit then does better);
+        otherwise the fit alone."""
         own = self.get(frame_id)
         if own is not None:
-            return own
+            return [own]
+        fit = (np.asarray(pose, dtype=np.float64).copy(),
+               np.asarray(transl, dtype=np.float64).copy())
         near = self.nearby_correction(frame_id, gap)
-        pose = np.asarray(pose, dtype=np.float64)
-        transl = np.asarray(transl, dtype=np.float64)
         if near is None:
-            return pose.copy(), transl.copy()
-        return pose + near[0], transl + near[1]
+            return [fit]
+        return [(fit[0] + near[0], fit[1] + near[1]), fit]
 
     def rotation_change_degrees(self) -> np.ndarray:
         """(N,) largest change of any joint's axis-angle vector (degrees) from the fit."""

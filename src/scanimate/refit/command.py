@@ -88,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
     ids = _frame_ids(ds, args.split, args.frames)
     refitter = Refitter(avatar, config)
     # frames the run refined while training start from its refined poses, frames between them
-    # from the fit moved by their neighbours' corrections, the rest from the fit
+    # from the fit moved by their neighbours' corrections and from the fit (the better kept),
+    # the rest from the fit
     refined = avatar.run.refined_poses()
     gap = avatar.cfg.poses.neighbour_gap
     bar = None
@@ -100,9 +101,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         for fid in ids:
             frame = ds[fid]
-            pose, transl = (frame.pose, frame.transl) if refined is None else \
-                refined.start(fid, frame.pose, frame.transl, gap)
-            res = refitter.refit_frame(frame.scan, pose, transl)
+            starts = [(frame.pose, frame.transl)] if refined is None else \
+                refined.starts(fid, frame.pose, frame.transl, gap)
+            res = refitter.refit_best(frame.scan, starts)
             fits.append(RefinedFit(fid, res.pose, res.transl / UNITS[frame.units], frame.betas,
                                    frame.pose_path))
             frames[fid] = {"scan_to_avatar_mm": [round(res.before_mm, 3),

@@ -39,3 +39,8 @@ class Refitter:
         """Refine one frame: ``scan`` (a :class:`~scanimate.data.meshio.Mesh`) in world space
         (metres), the starting (72,) ``pose`` (radians) and (3,) ``transl`` (metres)."""
         return self.refiner.refine(scan, pose, transl)
+
+    def refit_best(self, scan, starts) -> RefitResult:
+        """Refine one frame from each (pose, transl) of ``starts`` (as :meth:`refit_frame`)
+        and keep the result of least energy (``start``: its index)."""
+        return self.refiner.refine_best(scan, starts)
