@@ -263,6 +263,10 @@ class GeometryConfig:
     """Steps instead of ``iterations`` for a subject whose cloth hangs between the legs (its
     run's canonical space took ``canonical.bridged_hip_degrees``: a skirt, a dress), whose
     hem, a step from the cloth's radius to the leg's, takes longer to fit; None: the same."""
+    refined_iterations: int | None = None
+    """At least this many steps when the run refines its training poses (``poses.enabled``):
+    each refit round moves the canonical scans, and f needs steps after the last one to learn
+    the sharper surface they now agree on; None: no more than ``iterations``."""
     batch_frames: int = 4
     surface_points: int = 5000
     box_points: int = 2000

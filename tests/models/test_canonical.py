@@ -113,6 +113,12 @@ def test_the_run_picks_straight_legs_for_a_skirt_only(tmp_path, skirt):
     cfg.geometry.bridged_iterations = 3 * cfg.geometry.iterations
     steps = geometry_schedule(cfg.geometry, space).iterations
     assert steps == (3 if skirt else 1) * cfg.geometry.iterations
+    # refined training poses: at least refined_iterations (a skirt keeps its longer schedule)
+    cfg.geometry.refined_iterations = 2 * cfg.geometry.iterations
+    steps = geometry_schedule(cfg.geometry, space, refined=True).iterations
+    assert steps == (3 if skirt else 2) * cfg.geometry.iterations
+    assert geometry_schedule(cfg.geometry, space).iterations == \
+        (3 if skirt else 1) * cfg.geometry.iterations
     # the paper's setting never changes the pose
     cfg.canonical.bridged_hip_degrees = None
     space = TrainedRun(tmp_path / "run2", cfg, root).canonical_space(subject)

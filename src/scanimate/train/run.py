@@ -260,7 +260,7 @@ def train_geometry_stage(run: TrainedRun, subject: Subject, resume: bool, progre
     torch.manual_seed(cfg.seed + 2)
     model = run.build_geometry(subject, space).to(device)
     body = body_samples(subject, space)
-    geo = geometry_schedule(cfg.geometry, space)
+    geo = geometry_schedule(cfg.geometry, space, refiner is not None)
 
     def train_fn(start, opt_state, on_step, checkpoint, every):
         return train_geometry(model, skin.forward_net, scans, body, geo,
@@ -374,12 +374,18 @@ def finish_pose_refinement(run: TrainedRun, subject: Subject, refiner) -> dict:
     return out
 
 
-def geometry_schedule(cfg: GeometryConfig, space: CanonicalSpace) -> GeometryConfig:
+def geometry_schedule(cfg: GeometryConfig, space: CanonicalSpace,
+                      refined: bool = False) -> GeometryConfig:
     """``cfg`` with ``bridged_iterations`` for its ``iterations`` when the run's canonical
-    space was chosen for cloth between the legs (and the key is set); else ``cfg`` itself."""
+    space was chosen for cloth between the legs (and the key is set), and at least
+    ``refined_iterations`` when the run refines its training poses (``refined``, and the key
+    is set); else ``cfg`` itself."""
+    steps = cfg.iterations
     if space.bridged and cfg.bridged_iterations is not None:
-        return dataclasses.replace(cfg, iterations=int(cfg.bridged_iterations))
-    return cfg
+        steps = int(cfg.bridged_iterations)
+    if refined and cfg.refined_iterations is not None:
+        steps = max(steps, int(cfg.refined_iterations))
+    return cfg if steps == cfg.iterations else dataclasses.replace(cfg, iterations=steps)
 
 
 @torch.no_grad()
