@@ -146,3 +146,15 @@ def test_refine_best_keeps_the_start_that_ends_with_least_energy(avatar):
     assert best.before_mm == pytest.approx(alone[0].before_mm)  # the first start's
     with pytest.raises(ValueError, match="no starting pose"):
         refiner.refine_best(scan, [])
+
+
+def test_a_result_without_an_energy_is_still_strict_json():
+    import json
+
+    from scanimate.fit.surface_refine import RefineResult
+
+    res = RefineResult(np.zeros(72), np.zeros(3), 2.0, 1.0, True, 0.5)
+    assert res.to_json()["energy"] is None
+    json.dumps(res.to_json(), allow_nan=False)
+    assert RefineResult(np.zeros(72), np.zeros(3), 2.0, 1.0, True, 0.5,
+                        0.25).to_json()["energy"] == 0.25

@@ -153,7 +153,8 @@ class RefineResult:
                 "transl": [round(float(x), 6) for x in self.transl],
                 "before_mm": round(self.before_mm, 4), "after_mm": round(self.after_mm, 4),
                 "kept": self.kept, "seconds": round(self.seconds, 3),
-                "energy": round(float(self.energy), 6), "start": self.start}
+                "energy": round(float(self.energy), 6) if math.isfinite(self.energy) else None,
+                "start": self.start}
 
 
 class SurfaceRefiner:
