@@ -36,7 +36,7 @@ def perturbed_run(body_subject, tmp_path_factory):
     code = main(["train", str(subject), "--out", str(run_dir), "--quiet",
                  "--stages", "skinning,geometry", "poses.enabled=always", "poses.method=gradient",
                  "skinning.pretrain.epochs=2", "skinning.joint.epochs=2",
-                 "geometry.iterations=150"])
+                 "geometry.iterations=150", "geometry.refined_iterations=null"])
     assert code == 0
     return TrainedRun.open(run_dir), truth
 
@@ -71,7 +71,7 @@ def refit_run(perturbed_run, tmp_path_factory):
                  "poses.refit_at=[0.5]", "poses.refit_iterations=40",
                  "poses.refit_resolution=32", "poses.refit_points=1000",
                  "skinning.pretrain.epochs=2", "skinning.joint.epochs=2",
-                 "geometry.iterations=60"])
+                 "geometry.iterations=60", "geometry.refined_iterations=80"])
     assert code == 0
     return TrainedRun.open(root)
 
@@ -85,5 +85,6 @@ def test_refit_method_runs_its_round_and_keeps_the_poses_it_found(refit_run):
     summary = json.loads(refit_run.summary_path("geometry").read_text())["poses"]
     assert summary["method"] == "refit"
     (round_,) = summary["refit_rounds"]
-    assert round_["iteration"] == 30 and round_["frames"] == 6
+    # at half of the refined run's 80 steps (geometry.refined_iterations), not of 60
+    assert round_["iteration"] == 40 and round_["frames"] == 6
     assert round_["after_mm"] < round_["before_mm"]
