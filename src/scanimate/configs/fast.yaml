@@ -52,7 +52,7 @@ geometry:
   bridged_iterations: 1500
   # training poses refined (fitted bodies): the refit rounds move the canonical scans, and f
   # needs steps after them to learn the sharper surface they agree on
-  refined_iterations: 900
+  refined_iterations: 1350
   # so few steps: twice the rate with one late decay (as the texture stage), and the normal
   # term weighted down, since the noisy scan normals leave it a floor that otherwise outweighs
   # the surface term |f| and slows the fit of sharp features such as a skirt's hem
