@@ -15,9 +15,7 @@ import torch
 
 from scanimate.config import RefitConfig
 from scanimate.fit.prior import PosePrior
-from scanimate.fit.surface_refine import SkinnedSamples, SurfaceRefiner
-from scanimate.mesh.normals import face_normals
-from scanimate.mesh.sampling import sample_surface
+from scanimate.fit.surface_refine import SkinnedSamples, SurfaceRefiner, sample_mesh_surface
 
 
 @torch.no_grad()
@@ -36,12 +34,8 @@ def sample_avatar_surface(avatar, pose: np.ndarray, count: int, resolution: int 
 
         raise InputError("the avatar's surface is empty for this pose (untrained geometry?)",
                          avatar.run_dir)
-    points, face = sample_surface(verts, faces, count, seed)
-    normals = face_normals(verts, faces, unit=True)[face]
-    dev = avatar.device
-    x = torch.as_tensor(points, dtype=torch.float32, device=dev)
-    return SkinnedSamples(x, torch.as_tensor(normals, dtype=torch.float32, device=dev),
-                          avatar.skinning_weights(x))
+    return sample_mesh_surface(verts, faces, count, seed, avatar.skinning_weights,
+                               avatar.device)
 
 
 def avatar_refiner(avatar, config: RefitConfig | None = None,

@@ -38,7 +38,8 @@ from scanimate.body import lbs
 from scanimate.config import RefitConfig
 from scanimate.fit import energy as E
 from scanimate.fit.prior import PosePrior, joint_limits, limit_penalty
-from scanimate.mesh.normals import face_areas, vertex_normals
+from scanimate.mesh.normals import face_areas, face_normals, vertex_normals
+from scanimate.mesh.sampling import sample_surface
 
 
 @dataclass
@@ -74,6 +75,20 @@ def pose_samples(samples: SkinnedSamples, pose: Tensor, transl: Tensor, rest_joi
     """
     return lbs.canonical_to_world(samples.points[None], samples.weights, pose, transl,
                                   rest_joints, parents, canonical_pose, samples.normals[None])
+
+
+def sample_mesh_surface(vertices: np.ndarray, faces: np.ndarray, count: int, seed: int,
+                        weights_of: Callable[[Tensor], Tensor], device: torch.device
+                        ) -> SkinnedSamples:
+    """``count`` points drawn by area inside the triangles of a canonical mesh ((V, 3) metres,
+    (F, 3) faces, F >= 1), with their faces' unit normals and the weights ``weights_of`` gives
+    them ((S, 3) points -> (S, J)), on ``device``: for a surface whose skinning is a field
+    (an avatar's g^c) rather than per-vertex weights (:func:`sample_skinned_mesh`)."""
+    points, face = sample_surface(vertices, faces, count, seed)
+    normals = face_normals(vertices, faces, unit=True)[face]
+    x = torch.as_tensor(points, dtype=torch.float32, device=device)
+    return SkinnedSamples(x, torch.as_tensor(normals, dtype=torch.float32, device=device),
+                          weights_of(x))
 
 
 def sample_skinned_mesh(vertices: Tensor, faces: Tensor, weights: Tensor, count: int,
@@ -216,7 +231,14 @@ class SurfaceRefiner:
         when they lower the energy. Refinements of different frames may run in threads of
         their own at the same time (each on one CPU thread)."""
         t0 = time.perf_counter()
-        target = self._target(scan)
+        out = self._refine(self._target(scan), pose, transl, samples)
+        out.seconds = time.perf_counter() - t0  # the scan's target points included
+        return out
+
+    def _refine(self, target: E.ScanTarget, pose: np.ndarray, transl: np.ndarray,
+                samples: SkinnedSamples | None) -> RefineResult:
+        """:meth:`refine` against a scan's target points, built once by the caller."""
+        t0 = time.perf_counter()
         before, kept = None, False
         for k in range(max(1, self.cfg.passes)):
             if k > 0 or samples is None:
@@ -236,7 +258,8 @@ class SurfaceRefiner:
         if not starts:
             raise ValueError("no starting pose")
         t0 = time.perf_counter()
-        results = [self.refine(scan, p, t) for p, t in starts]
+        target = self._target(scan)  # once for every start
+        results = [self._refine(target, p, t, None) for p, t in starts]
         k = min(range(len(results)), key=lambda i: results[i].energy)
         best = results[k]
         return RefineResult(best.pose, best.transl, results[0].before_mm, best.after_mm,

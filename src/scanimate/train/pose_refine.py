@@ -47,8 +47,13 @@ from scanimate.body import lbs
 from scanimate.config import PoseRefineConfig, RefitConfig
 from scanimate.data.subject_dir import parse_frame_id
 from scanimate.errors import ConfigError
-from scanimate.fit.surface_refine import RefineResult, SkinnedSamples, SurfaceRefiner
-from scanimate.mesh.normals import face_areas_torch, face_normals, face_normals_torch
+from scanimate.fit.surface_refine import (
+    RefineResult,
+    SkinnedSamples,
+    SurfaceRefiner,
+    sample_mesh_surface,
+)
+from scanimate.mesh.normals import face_areas_torch, face_normals_torch
 from scanimate.nets.pose_encoding import joint_rotation_features
 from scanimate.train.geometry import CanonicalSamples
 
@@ -259,7 +264,6 @@ def avatar_surface_samples(model, forward_net: nn.Module, pose: np.ndarray, coun
         forward_net: g^c, (1, N, 3) canonical points -> (1, N, J) weights.
     """
     from scanimate.mesh.extract import drop_floating_pieces, extract_mesh
-    from scanimate.mesh.sampling import sample_surface
 
     device = model.box.device
     feats = joint_rotation_features(torch.as_tensor(pose, dtype=torch.float32)[None]).to(device)
@@ -275,11 +279,8 @@ def avatar_surface_samples(model, forward_net: nn.Module, pose: np.ndarray, coun
     if len(faces) == 0:
         return None
     verts, faces = drop_floating_pieces(verts, faces)
-    points, face = sample_surface(verts, faces, count, seed)
-    normals = face_normals(verts, faces, unit=True)[face]
-    x = torch.as_tensor(points, dtype=torch.float32, device=device)
-    return SkinnedSamples(x, torch.as_tensor(normals, dtype=torch.float32, device=device),
-                          forward_net(x[None])[0])
+    return sample_mesh_surface(verts, faces, count, seed, lambda x: forward_net(x[None])[0],
+                               device)
 
 
 def _side_by_side(fn, jobs: list, device: torch.device) -> list:
