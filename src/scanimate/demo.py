@@ -257,7 +257,7 @@ def _training_poses_summary(out: Path) -> str:
     return (f" Training refined the {r['frames']} training frames' poses with the avatar: "
             f"against the truth, MPJPE {r['mpjpe_mm'][0]:.1f} -> {r['mpjpe_mm'][1]:.1f} mm, "
             f"rotation error {r['rotation_deg'][0]:.1f} -> {r['rotation_deg'][1]:.1f} degrees "
-            f"(fit -> refined).")
+            f"(fit -> refined); how far each frame moved: `run/poses_report.html`.")
 
 
 def _poses_summary(out: Path) -> str:

@@ -88,3 +88,25 @@ def test_refit_method_runs_its_round_and_keeps_the_poses_it_found(refit_run):
     # at half of the refined run's 80 steps (geometry.refined_iterations), not of 60
     assert round_["iteration"] == 40 and round_["frames"] == 6
     assert round_["after_mm"] < round_["before_mm"]
+
+
+def test_the_run_reports_each_training_frames_move_from_its_fit(refit_run):
+    """``poses_report.json`` has every training frame with how far training moved it (the same
+    figures as ``poses.npz``), the round's per-frame distances (whose mean is the round's
+    figure), and the page and its picture are written beside it."""
+    poses = refit_run.refined_poses()
+    report = json.loads(refit_run.pose_report_path.read_text())
+    assert sorted(f["id"] for f in report["frames"]) == sorted(poses.ids)
+    moved = dict(zip(poses.ids, poses.rotation_change_degrees(), strict=True))
+    for frame in report["frames"]:
+        assert frame["max_joint_change_deg"] == pytest.approx(moved[frame["id"]], abs=0.01)
+    changes = [f["max_joint_change_deg"] for f in report["frames"]]
+    assert changes == sorted(changes, reverse=True)
+    (round_,) = report["rounds"]
+    before = [f["scan_to_avatar_mm"][0][0] for f in report["frames"]]
+    after = [f["scan_to_avatar_mm"][0][1] for f in report["frames"]]
+    assert np.mean(before) == pytest.approx(round_["before_mm"], abs=0.01)
+    assert np.mean(after) == pytest.approx(round_["after_mm"], abs=0.01)
+    page = refit_run.pose_report_html_path.read_text()
+    assert "poses_overlay.png" in page and poses.ids[0] in page
+    assert (refit_run.root / "poses_overlay.png").stat().st_size > 1000

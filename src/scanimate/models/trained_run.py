@@ -14,6 +14,8 @@ Layout::
     RUN/canonical/<id>.keep.npz    keep: (F,) bool, triangles kept by the distortion filter
     RUN/poses.npz                  training frames' refined and fitted poses (a run that
                                    refined them: scanimate.models.frame_poses.FramePoses)
+    RUN/poses_report.json|.html    how far training moved each frame from its fit, with
+                                   poses_overlay.png (scanimate.train.pose_report)
     RUN/<stage>.json               losses and timings of each stage
     RUN/logs/                      TensorBoard event files
 
@@ -102,6 +104,8 @@ class TrainedRun:
     log_dir = LayoutPath("logs")
     canonical_dir = LayoutPath("canonical")
     poses_path = LayoutPath("poses.npz")
+    pose_report_path = LayoutPath("poses_report.json")
+    pose_report_html_path = LayoutPath("poses_report.html")
 
     def checkpoint_path(self, stage: str) -> Path:
         """``RUN/checkpoints/<stage>.pt`` for stage "skinning", "geometry" or "texture"."""

@@ -322,6 +322,9 @@ class PoseRefiner:
         self.parents = parents
         self.canonical_pose = torch.as_tensor(canonical_pose, dtype=torch.float32)
         self.rounds: list[dict] = []
+        self.round_distances: list[np.ndarray] = []
+        """Per refit round, (N, 2) each frame's scan-to-avatar median distance before and after
+        the round (mm; NaN for a frame the round did not refine), for the pose report."""
         """The figures of the "refit" rounds run so far (:meth:`refit_round`)."""
 
     def optimizer(self) -> RowAdam:
@@ -416,6 +419,7 @@ class PoseRefiner:
         new = torch.zeros_like(self.corrections.delta)
         picked = torch.zeros(len(new), dtype=new.dtype, device=new.device)
         figures = torch.zeros(3, dtype=torch.float64)
+        distances = torch.zeros(len(new), 2, dtype=torch.float64)
         # the surfaces first, one frame after another with every thread (f on a grid), then
         # the frames' small optimisations side by side, one CPU thread each
         jobs = []
@@ -444,8 +448,16 @@ class PoseRefiner:
             picked[row] = 1.0
             figures += torch.tensor([float(out.kept), out.before_mm, out.after_mm],
                                     dtype=torch.float64)
+            distances[row] = torch.tensor([out.before_mm, out.after_mm], dtype=torch.float64)
         new, picked = D.sum_across(new).to(new.device), D.sum_across(picked).to(new.device)
         figures = D.sum_across(figures).cpu()
+        distances = D.sum_across(distances).cpu().numpy()
+        refined_rows = np.zeros(len(new), dtype=bool)
+        refined_rows[[row for row, _, _, _ in jobs]] = True
+        refined_rows = D.sum_across(torch.as_tensor(refined_rows, dtype=torch.float64)
+                                    ).cpu().numpy() > 0
+        distances[~refined_rows] = np.nan
+        self.round_distances.append(distances)
         with torch.no_grad():
             chosen = picked > 0
             self.corrections.delta[chosen] = new[chosen]

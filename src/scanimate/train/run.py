@@ -340,7 +340,8 @@ def pose_refiner(run: TrainedRun, subject: Subject, space: CanonicalSpace, skin:
 
 
 def finish_pose_refinement(run: TrainedRun, subject: Subject, refiner) -> dict:
-    """Write the refined poses and the canonical scans carried with them (rank 0); returns
+    """Write the refined poses, their report (:mod:`scanimate.train.pose_report`) and the
+    canonical scans carried with them (rank 0); returns
     the summary of how far the poses moved. A resumed, already finished stage has its poses
     on disk already: they are read back, not overwritten with the start's."""
     from scanimate.data.meshio import Mesh, write_mesh
@@ -356,7 +357,11 @@ def finish_pose_refinement(run: TrainedRun, subject: Subject, refiner) -> dict:
                        refiner.corrections.fit_pose.double().numpy(),
                        refiner.corrections.fit_transl.double().numpy())
     if D.is_main():
+        from scanimate.train.pose_report import write_pose_report
+
         run.save_refined_poses(poses)
+        write_pose_report(run, poses, subject, refiner.cfg.method, refiner.rounds,
+                          refiner.round_distances)
         for row, frame in enumerate(subject.frames):
             mesh_path, _ = run.canonical_scan_paths(frame.id)
             with torch.no_grad():
