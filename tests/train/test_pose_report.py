@@ -37,4 +37,6 @@ def test_each_frame_has_its_largest_joint_change_and_translation_most_moved_firs
 def test_a_run_without_rounds_reports_the_changes_alone():
     report = report_dict(_poses(), "gradient", [], [])
     assert all(f["scan_to_avatar_mm"] == [] for f in report["frames"])
-    assert "none (the gradient method)" in report_html(report)
+    assert "none (the gradient method" in report_html(report)
+    resumed = report_dict(_poses(), "refit", [], [])
+    assert "none recorded" in report_html(resumed)

@@ -120,6 +120,10 @@ def report_html(report: dict) -> str:
         f"<li>round {k + 1} at step {r['iteration']}: {r['kept']} of {r['frames']} frames "
         f"changed, scan to avatar {r['before_mm']:.2f} &rarr; {r['after_mm']:.2f} mm (mean of "
         f"the frames' medians), {r['seconds']:.0f} s</li>" for k, r in enumerate(rounds))
+    none = ("<li>none (the gradient method moves the poses with f's steps)</li>"
+            if report["method"] == "gradient" else
+            "<li>none recorded (a run resumed after its rounds keeps their poses, not their "
+            "figures)</li>")
     s = report["summary"]
     joints = ", ".join(f"{html.escape(k)} {v:.1f}&deg;"
                        for k, v in sorted(s["joint_change_deg_mean"].items(),
@@ -132,7 +136,7 @@ table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 8px;te
 subject's <code>fit_report.html</code>) is where each frame started; training moved the largest
 joint of a frame by {s['max_joint_change_deg_mean']:.1f}&deg; on average and the translation by
 {s['transl_change_mm_mean']:.1f} mm. Joints moved most, mean over the frames: {joints}.</p>
-<h2>Rounds</h2><ul>{round_rows or '<li>none (the gradient method)</li>'}</ul>
+<h2>Rounds</h2><ul>{round_rows or none}</ul>
 <h2>The frames moved most: fit and refined body over the scan</h2>
 <img src="poses_overlay.png" style="max-width:100%">
 <h2>Per frame (most moved first)</h2><table><tr><th>frame</th><th>largest joint change
