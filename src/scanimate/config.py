@@ -343,9 +343,9 @@ class PoseRefineConfig:
     refines from the poses the last one found, with the avatar trained further)."""
     refit_iterations: int = 300
     """Adam steps per frame in a "refit" round."""
-    refit_resolution: int = 96
+    refit_resolution: int = 144
     """Cells per axis (about) of the surface extracted for each frame in a "refit" round."""
-    refit_points: int = 3000
+    refit_points: int = 6000
     """Points drawn on that surface (and on the scan each step) in a "refit" round."""
 
 
@@ -461,8 +461,11 @@ class RefitConfig:
     refit``'s ``key=value`` overrides, and ``scanimate eval``'s per-method poses (distances in
     metres)."""
 
-    avatar_points: int = 3000
-    """Points drawn on the avatar's canonical surface (held for the whole optimisation)."""
+    avatar_points: int = 12000
+    """Points drawn on the avatar's canonical surface (held for the whole optimisation). The
+    scan-to-avatar term measures each scan point against its nearest sample (point to plane,
+    plus a share of the tangential offset), so sparse samples bias the pose; docs/method.md#refit
+    says what more of them bought."""
     scan_points: int = 3000
     """Scan points drawn afresh each iteration for the scan-to-avatar term."""
     scan_pool: int = 30000
@@ -487,7 +490,7 @@ class RefitConfig:
     w_stay: float = 0.01
     """Pull towards the starting pose, per squared radian (root rotation excluded): the joints
     a scan barely shows keep the start's rotation."""
-    resolution: int = 96
+    resolution: int = 144
     """Cells per axis (about) of the canonical surface's extraction."""
     seed: int = 0
     """Seed of the surface and scan point draws."""
