@@ -26,8 +26,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="config overrides, e.g. skinning.joint.epochs=5 seed=1")
 
 
-def stage_report(stage: str, summary: dict, canonical_dir: Path) -> str:
-    """One line per finished stage: its time and main figures."""
+def stage_report(stage: str, summary: dict, run) -> str:
+    """One line per finished stage of ``run`` (a :class:`~scanimate.models.trained_run.
+    TrainedRun`): its time and main figures."""
+    canonical_dir = run.canonical_dir
     if stage == "skinning":
         times = ", ".join(f"{k} {v:.1f} s" for k, v in summary["times"].items())
         return (f"skinning done ({times}); kept scan area "
@@ -39,7 +41,8 @@ def stage_report(stage: str, summary: dict, canonical_dir: Path) -> str:
     if poses:
         line += (f"; {poses['frames']} training poses refined (largest joint change "
                  f"{poses['max_joint_change_deg_mean']:.1f} deg on average, translation "
-                 f"{poses['transl_change_mm_mean']:.1f} mm)")
+                 f"{poses['transl_change_mm_mean']:.1f} mm; per frame: "
+                 f"{run.pose_report_html_path})")
     return line
 
 
@@ -117,5 +120,5 @@ def run(args: argparse.Namespace) -> int:
                                  logger=logger)
         logger.close()
         if D.is_main():
-            print(stage_report(stage, summary, run_.canonical_dir))
+            print(stage_report(stage, summary, run_))
     return 0
