@@ -322,10 +322,10 @@ class PoseRefiner:
         self.parents = parents
         self.canonical_pose = torch.as_tensor(canonical_pose, dtype=torch.float32)
         self.rounds: list[dict] = []
+        """The figures of the "refit" rounds run so far (:meth:`refit_round`)."""
         self.round_distances: list[np.ndarray] = []
         """Per refit round, (N, 2) each frame's scan-to-avatar median distance before and after
         the round (mm; NaN for a frame the round did not refine), for the pose report."""
-        """The figures of the "refit" rounds run so far (:meth:`refit_round`)."""
 
     def optimizer(self) -> RowAdam:
         lr = torch.cat([torch.full((72,), self.cfg.lr), torch.full((3,), self.cfg.lr_transl)])
