@@ -63,7 +63,7 @@ def fit_pictures(result: FitResult, body: BodyModel, count: int = PICTURE_FRAMES
                  ) -> dict[str, np.ndarray]:
     """``fit_overlay.png``: for ``count`` frames spread over the sequence, the scan, the fitted
     body, and the two together (the body red, the scan grey)."""
-    from scanimate.render.raster import contact_sheet, render
+    from scanimate.render.raster import contact_sheet, render, render_body_over_scan
 
     picks = np.unique(np.round(np.linspace(0, len(result.fits) - 1,
                                            min(count, len(result.fits)))).astype(int))
@@ -78,13 +78,10 @@ def fit_pictures(result: FitResult, body: BodyModel, count: int = PICTURE_FRAMES
                                  ).vertices[0].numpy().astype(np.float64)
         box = np.stack([np.minimum(scan.vertices.min(0), verts.min(0)),
                         np.maximum(scan.vertices.max(0), verts.max(0))])
-        both_v = np.concatenate([scan.vertices, verts])
-        both_f = np.concatenate([scan.faces, body.faces + len(scan.vertices)])
-        both_c = np.concatenate([np.full((len(scan.vertices), 3), 0.8),
-                                 np.tile([0.85, 0.2, 0.2], (len(verts), 1))])
         tiles += [render(scan.vertices, scan.faces, scan.colors, (200, 280), 0.5, box),
                   render(verts, body.faces, None, (200, 280), 0.5, box),
-                  render(both_v, both_f, both_c, (200, 280), 0.5, box)]
+                  render_body_over_scan(scan.vertices, scan.faces, verts, body.faces,
+                                        (200, 280), 0.5, box)]
         labels += [f"{fit.file.id} scan", f"fit ({fit.outside_mm:.1f} mm out)", "body over scan"]
     return {"fit_overlay.png": contact_sheet(tiles, labels, columns=6)}
 

@@ -103,10 +103,14 @@ class FramePoses:
             return [fit]
         return [(fit[0] + near[0], fit[1] + near[1]), fit]
 
+    def joint_change_degrees(self) -> np.ndarray:
+        """(N, 24) change of each joint's axis-angle vector from the fit, degrees."""
+        delta = (self.pose - self.fit_pose).reshape(len(self.ids), 24, 3)
+        return np.degrees(np.linalg.norm(delta, axis=-1))
+
     def rotation_change_degrees(self) -> np.ndarray:
         """(N,) largest change of any joint's axis-angle vector (degrees) from the fit."""
-        delta = (self.pose - self.fit_pose).reshape(len(self.ids), 24, 3)
-        return np.degrees(np.linalg.norm(delta, axis=-1).max(axis=1))
+        return self.joint_change_degrees().max(axis=1)
 
     def translation_change_mm(self) -> np.ndarray:
         """(N,) change of the translation from the fit, millimetres."""

@@ -128,6 +128,24 @@ def render(
     return image
 
 
+def render_body_over_scan(
+    scan_vertices: np.ndarray,
+    scan_faces: np.ndarray,
+    body_vertices: np.ndarray,
+    body_faces: np.ndarray,
+    size: tuple[int, int] = (240, 320),
+    yaw: float = 0.0,
+    bounds: np.ndarray | None = None,
+) -> np.ndarray:
+    """:func:`render` of a body ((V, 3) metres, (F, 3) faces) drawn red together with a scan
+    drawn grey, so the body shows where it lies outside the scan; returns (H, W, 3) uint8."""
+    verts = np.concatenate([scan_vertices, body_vertices])
+    faces = np.concatenate([scan_faces, np.asarray(body_faces) + len(scan_vertices)])
+    colors = np.concatenate([np.full((len(scan_vertices), 3), 0.8),
+                             np.tile([0.85, 0.2, 0.2], (len(body_vertices), 1))])
+    return render(verts, faces, colors, size, yaw, bounds)
+
+
 def contact_sheet(
     tiles: Sequence[np.ndarray], labels: Sequence[str], columns: int = 4
 ) -> np.ndarray:

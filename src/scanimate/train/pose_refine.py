@@ -419,7 +419,7 @@ class PoseRefiner:
         new = torch.zeros_like(self.corrections.delta)
         picked = torch.zeros(len(new), dtype=new.dtype, device=new.device)
         figures = torch.zeros(3, dtype=torch.float64)
-        distances = torch.zeros(len(new), 2, dtype=torch.float64)
+        distances = torch.zeros(len(new), 3, dtype=torch.float64)  # before, after, refined
         # the surfaces first, one frame after another with every thread (f on a grid), then
         # the frames' small optimisations side by side, one CPU thread each
         jobs = []
@@ -448,16 +448,13 @@ class PoseRefiner:
             picked[row] = 1.0
             figures += torch.tensor([float(out.kept), out.before_mm, out.after_mm],
                                     dtype=torch.float64)
-            distances[row] = torch.tensor([out.before_mm, out.after_mm], dtype=torch.float64)
+            distances[row] = torch.tensor([out.before_mm, out.after_mm, 1.0],
+                                          dtype=torch.float64)
         new, picked = D.sum_across(new).to(new.device), D.sum_across(picked).to(new.device)
         figures = D.sum_across(figures).cpu()
         distances = D.sum_across(distances).cpu().numpy()
-        refined_rows = np.zeros(len(new), dtype=bool)
-        refined_rows[[row for row, _, _, _ in jobs]] = True
-        refined_rows = D.sum_across(torch.as_tensor(refined_rows, dtype=torch.float64)
-                                    ).cpu().numpy() > 0
-        distances[~refined_rows] = np.nan
-        self.round_distances.append(distances)
+        distances[distances[:, 2] == 0, :2] = np.nan
+        self.round_distances.append(distances[:, :2])
         with torch.no_grad():
             chosen = picked > 0
             self.corrections.delta[chosen] = new[chosen]

@@ -36,14 +36,13 @@ def report_dict(poses: FramePoses, method: str, rounds: list[dict],
             the round, mm (NaN for a frame the round did not refine), rows in ``poses.ids``'s
             order.
     """
-    delta = (poses.pose - poses.fit_pose).reshape(len(poses.ids), 24, 3)
-    angles = np.degrees(np.linalg.norm(delta, axis=-1))
+    angles = poses.joint_change_degrees()
     moved = poses.translation_change_mm()
     frames = []
     for row, fid in enumerate(poses.ids):
         joint = int(angles[row].argmax())
         entry = {"id": fid, "max_joint_change_deg": round(float(angles[row, joint]), 2),
-                 "joint": JOINT_NAMES[joint] if joint < len(JOINT_NAMES) else str(joint),
+                 "joint": JOINT_NAMES[joint],
                  "root_change_deg": round(float(angles[row, 0]), 2),
                  "transl_change_mm": round(float(moved[row]), 2),
                  "scan_to_avatar_mm": [[_mm(d[row, 0]), _mm(d[row, 1])] for d in distances]}
@@ -56,8 +55,8 @@ def report_dict(poses: FramePoses, method: str, rounds: list[dict],
         "summary": {"frames": len(poses.ids),
                     "max_joint_change_deg_mean": round(float(angles.max(axis=1).mean()), 2),
                     "transl_change_mm_mean": round(float(moved.mean()), 2),
-                    "joint_change_deg_mean": {JOINT_NAMES[j]: round(float(joint_mean[j]), 2)
-                                              for j in range(min(24, len(JOINT_NAMES)))}},
+                    "joint_change_deg_mean": {name: round(float(joint_mean[j]), 2)
+                                              for j, name in enumerate(JOINT_NAMES)}},
         "rounds": rounds,
     }
 
@@ -75,7 +74,7 @@ def report_pictures(poses: FramePoses, subject, count: int = PICTURE_FRAMES
         poses: the refined and fitted poses; subject: the training
             :class:`scanimate.data.subject.Subject` (its frames in ``poses.ids``'s order).
     """
-    from scanimate.render.raster import contact_sheet, render
+    from scanimate.render.raster import contact_sheet, render_body_over_scan
 
     order = np.argsort(-poses.rotation_change_degrees())[:count]
     betas = torch.as_tensor(np.asarray(subject.betas), dtype=torch.float32)
@@ -92,11 +91,8 @@ def report_pictures(poses: FramePoses, subject, count: int = PICTURE_FRAMES
         box = np.stack([np.minimum(scan.vertices.min(0), np.minimum(*[v.min(0) for v in verts])),
                         np.maximum(scan.vertices.max(0), np.maximum(*[v.max(0) for v in verts]))])
         for name, v in zip(("fit", "refined"), verts, strict=True):
-            both_v = np.concatenate([scan.vertices, v])
-            both_f = np.concatenate([scan.faces, faces + len(scan.vertices)])
-            both_c = np.concatenate([np.full((len(scan.vertices), 3), 0.8),
-                                     np.tile([0.85, 0.2, 0.2], (len(v), 1))])
-            tiles.append(render(both_v, both_f, both_c, (200, 280), 0.5, box))
+            tiles.append(render_body_over_scan(scan.vertices, scan.faces, v, faces, (200, 280),
+                                               0.5, box))
             labels.append(f"{poses.ids[int(row)]} {name}")
     return {"poses_overlay.png": contact_sheet(tiles, labels, columns=4)}
 
