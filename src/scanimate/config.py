@@ -286,6 +286,11 @@ class GeometryConfig:
     """"none" (paper): f learns the whole surface from its initial sphere. "body" (impl): f is
     the minimal canonical body's signed distance plus a learned correction that starts at 0
     (:mod:`scanimate.mesh.distance`), so the hands, feet and face start exact."""
+    motion_lags: tuple[float, ...] = ()
+    """docs/method.md#recent-motion, opt-in (impl): f also sees the body's motion over these
+    lags (seconds; e.g. (0.2, 0.4)): each joint's rotation change and the root's turn and
+    travel since ``t - l`` (:mod:`scanimate.nets.motion_encoding`). Empty (the paper): the
+    current pose alone."""
     replace_hands_feet: bool = False
     """docs/method.md#hands-and-feet, optional (impl): the canonical scans' hands and feet, which
     scanners capture badly, are swapped for the minimal body's before sampling."""

@@ -88,3 +88,32 @@ def test_on_a_gpu_the_body_prior_is_searched_there_and_gives_the_hosts_values():
 
     on_gpu = gpu.sdf(x.cuda(), feats.cuda(), uniform).cpu()
     assert torch.allclose(on_gpu, on_host, atol=1e-5)
+
+
+def test_a_model_that_sees_the_motion_takes_it_after_the_pose_and_a_still_body_without_one():
+    from dataclasses import replace
+
+    from scanimate.models.geometry import GeometryModel
+    from scanimate.nets.motion_encoding import MOTION_DIM
+
+    torch.manual_seed(0)
+    v, f = sphere_body()
+    cfg = replace(small_geometry_config("body"), motion_lags=(0.2, 0.4))
+    model = GeometryModel(canonical_box(v), cfg, v, f)
+    assert model.sdf_net.cfg.cond_dim == 92 + 2 * MOTION_DIM
+    w = torch.full((1, 5, 24), 1.0 / 24)
+    feats = 0.1 * torch.randn(1, 23, 4)
+    motion = torch.randn(1, 2, MOTION_DIM)
+    cond = model.encode(w, feats, motion)
+    assert torch.equal(cond[..., :92], model.pose_encoding(w, feats))
+    assert torch.equal(model.encode(w, feats), model.encode(w, feats, torch.zeros_like(motion)))
+    x = torch.rand(1, 50, 3) * 0.8 - 0.4
+    with torch.no_grad():  # the geometric init gives every conditioning input zero weight
+        assert torch.equal(model.sdf(x, feats, UniformWeights(), motion),
+                           model.sdf(x, feats, UniformWeights()))
+    plain = GeometryModel(canonical_box(v), small_geometry_config("body"), v, f)
+    assert plain.sdf_net.cfg.cond_dim == 92 and plain.motion_encoding is None
+    with pytest.raises(ValueError, match="does not see the motion"):
+        plain.encode(w, feats, motion)
+    with pytest.raises(ValueError, match="positive seconds"):
+        GeometryModel(canonical_box(v), replace(cfg, motion_lags=(0.2, 0.0)), v, f)

@@ -108,3 +108,48 @@ def test_body_prior_learns_the_offset_of_a_larger_surface(precision):
     with torch.no_grad():
         on_clothing = model.sdf(0.33 * probe, feats, fnet)
     assert on_clothing.abs().mean() < 0.005  # started at 0.03
+
+
+def _train_two_motions(motion_lags):
+    """f trained on two frames in the same pose whose surfaces differ (radius 0.33 m while
+    still, 0.36 m right after the body moved): returns |f| (m) on each frame's surface, in
+    its own motion, after training."""
+    from dataclasses import replace
+
+    from scanimate.models.geometry import GeometryModel
+    from scanimate.nets.motion_encoding import MOTION_DIM
+    from scanimate.train.geometry import geometry_losses, total_geometry_loss
+
+    torch.manual_seed(0)
+    v, f = sphere_body(0.3)
+    cfg = replace(small_geometry_config("body"), motion_lags=motion_lags)
+    model = GeometryModel(canonical_box(v), cfg, v, f)
+    opt = torch.optim.Adam(model.sdf_net.parameters(), lr=cfg.lr)
+    g = torch.Generator().manual_seed(0)
+    feats = torch.zeros(2, 23, 4)
+    motion = torch.zeros(2, len(motion_lags) or 1, MOTION_DIM)
+    motion[1, :, -3:] = torch.tensor([0.0, 0.0, -0.3])  # frame 1: the root was 0.3 m behind
+    motion = motion if motion_lags else None
+    radii = torch.tensor([0.33, 0.36])[:, None, None]
+    fnet = UniformWeights()
+    for _ in range(150):
+        n = torch.nn.functional.normalize(torch.randn(2, 200, 3, generator=g), dim=-1)
+        surface = radii * n
+        box = torch.rand(2, 64, 3, generator=g) * 1.4 - 0.7
+        near = surface + 0.05 * torch.randn(2, 200, 3, generator=g)
+        terms = geometry_losses(model, fnet, surface, n, box, near, feats, motion)
+        opt.zero_grad()
+        total_geometry_loss(terms, cfg).backward()
+        opt.step()
+    probe = torch.nn.functional.normalize(torch.randn(2, 200, 3, generator=g), dim=-1)
+    with torch.no_grad():
+        return model.sdf(radii * probe, feats, fnet, motion).abs().mean(-1)
+
+
+def test_a_surface_that_sees_the_motion_learns_what_the_pose_alone_cannot():
+    """Two frames in one pose, two surfaces: the pose-only f can only lie between them (about
+    15 mm off each on average), while f with the recent motion as input fits each frame's own."""
+    with_motion = _train_two_motions((0.2,))
+    pose_only = _train_two_motions(())
+    assert pose_only.sum() > 0.025, pose_only  # the two surfaces lie 30 mm apart
+    assert (with_motion < 0.005).all(), with_motion

@@ -78,6 +78,7 @@ class Avatar:
         self.canonical_pose = torch.as_tensor(self.space.pose, dtype=torch.float32)
         self.precision = resolve_precision(precision or self.cfg.precision, self.device)
         self._memos: dict[tuple[int, int, int], NodeMemo] = {}
+        self._frame_motions: dict[tuple[str, float], dict] = {}
         self.net_chunk = POINT_CHUNK  # points per call of the nets
 
     @property
@@ -102,6 +103,47 @@ class Avatar:
         return joint_rotation_features(torch.as_tensor(pose, dtype=torch.float32)[None]).to(
             self.device)
 
+    @property
+    def motion_lags(self) -> tuple[float, ...]:
+        """The lags (seconds) of the recent motion the surface sees; empty: the pose alone."""
+        return tuple(self.geometry.motion_lags)
+
+    def sequence_motions(self, poses: np.ndarray, transls: np.ndarray, fps: float
+                         ) -> list[np.ndarray | None]:
+        """Per frame of a motion ((T, 72) poses, (T, 3) translations in metres, ``fps``) the
+        (L, 99) recent motion the surface sees (docs/method.md#recent-motion), or Nones when it
+        sees the pose alone: what the ``motions`` arguments below take."""
+        if not self.motion_lags:
+            return [None] * len(poses)
+        from scanimate.models.geometry import sequence_motions
+
+        times = np.arange(len(poses), dtype=np.float64) / float(fps)
+        return list(sequence_motions(np.asarray(poses), np.asarray(transls), times,
+                                     self.motion_lags).numpy())
+
+    def frame_motion(self, frame, subject_dir: str | Path | None = None) -> np.ndarray | None:
+        """The (L, 99) recent motion of a subject's frame (a
+        :class:`~scanimate.data.dataset.Frame`) from the fits of the frames before it in its
+        sequence, in ``subject_dir`` (default: the run's subject); None when the surface sees
+        the pose alone or the folder has no such frame. Computed once per folder."""
+        if not self.motion_lags:
+            return None
+        from scanimate.models.geometry import frame_unit, subject_motions
+
+        root = Path(subject_dir if subject_dir is not None else self.subject.root).resolve()
+        key = (str(root), frame_unit(frame))
+        if key not in self._frame_motions:
+            self._frame_motions[key] = subject_motions(root, self.motion_lags, key[1])
+        found = self._frame_motions[key].get(frame.id)
+        return None if found is None else found.numpy()
+
+    def _motion(self, motion: np.ndarray | torch.Tensor | None) -> torch.Tensor | None:
+        """(1, L, 99) recent motion on the avatar's device, None for none (a surface that sees
+        the motion then takes a body that held still)."""
+        if motion is None:
+            return None
+        return torch.as_tensor(motion, dtype=torch.float32)[None].to(self.device)
+
     def _pose_independent(self, x: torch.Tensor) -> torch.Tensor:
         """(M, 3) canonical points -> (M, J) g^c weights, with the body's distance (m) as an
         extra last column when the geometry has the body prior."""
@@ -109,15 +151,17 @@ class Avatar:
         return w[0] if d is None else torch.cat([w[0], d[0, :, None]], dim=1)
 
     @torch.no_grad()
-    def sdf_function(self, pose: np.ndarray):
-        """points (M, 3) canonical -> (M,) signed distance (m) for a (72,) pose, float32 and
-        differentiable in the points (the projection's Newton step; the pose encoding's
-        weights held fixed), the box's faces counted as outside."""
+    def sdf_function(self, pose: np.ndarray, motion: np.ndarray | None = None):
+        """points (M, 3) canonical -> (M,) signed distance (m) for a (72,) pose (and its
+        (L, 99) recent motion, for a surface that sees it), float32 and differentiable in
+        the points (the projection's Newton step; the pose encoding's weights held fixed),
+        the box's faces counted as outside."""
         feats = self._pose_features(pose)
+        moving = self._motion(motion)
 
         def fn(points: torch.Tensor) -> torch.Tensor:
             x = points.to(self.device, torch.float32)
-            values = self.geometry.sdf(x[None], feats, self.forward_net)[0].cpu()
+            values = self.geometry.sdf(x[None], feats, self.forward_net, moving)[0].cpu()
             return self._cap_box_faces(points, values)
 
         return fn
@@ -134,11 +178,13 @@ class Avatar:
 
     @torch.no_grad()
     def grid_values(self, poses: list[np.ndarray], points: list[np.ndarray],
-                    memo: NodeMemo) -> list[np.ndarray]:
+                    memo: NodeMemo, motions: list | None = None) -> list[np.ndarray]:
         """f at the grid nodes of several poses in one batch: (M_k, 3) canonical points of
         pose k -> (M_k,) signed distances (m). The pose-independent terms come from ``memo``,
-        the pose encodings are made per pose, and the SDF net runs over all the points
-        together in :attr:`net_chunk` chunks, in :attr:`precision`."""
+        the pose encodings are made per pose (with pose k's (L, 99) recent motion
+        ``motions[k]`` where given), and the SDF net runs over all the points together in
+        :attr:`net_chunk` chunks, in :attr:`precision`."""
+        motions = [None] * len(poses) if motions is None else list(motions)
         sizes = [len(p) for p in points]
         on_host = torch.from_numpy(np.concatenate(points).astype(np.float32))
         x = on_host.to(self.device)
@@ -146,9 +192,10 @@ class Avatar:
         body_prior = self.geometry.body_distance is not None
         w, d = (terms[:, :-1], terms[:, -1]) if body_prior else (terms, None)
         conds, start = [], 0
-        for pose, size in zip(poses, sizes, strict=True):
-            conds.append(self.geometry.pose_encoding(w[None, start:start + size],
-                                                     self._pose_features(pose))[0])
+        for pose, motion, size in zip(poses, motions, sizes, strict=True):
+            conds.append(self.geometry.encode(w[None, start:start + size],
+                                              self._pose_features(pose),
+                                              self._motion(motion))[0])
             start += size
         cond = torch.cat(conds)
         parts = []
@@ -163,7 +210,8 @@ class Avatar:
 
     @torch.no_grad()
     def canonical_mesh(self, pose: np.ndarray, resolution: int = 128, coarse: int = 32,
-                       drop_floating: bool = True, project_steps: int = 1):
+                       drop_floating: bool = True, project_steps: int = 1,
+                       motion: np.ndarray | None = None):
         """Zero level set of f(., p(theta)) in the canonical box: (V,3), (F,3), stats.
 
         The grid has about ``resolution``^3 cells, shaped as cubes (:func:`cubic_cells`), and
@@ -173,23 +221,25 @@ class Avatar:
         body is one closed piece; :func:`scanimate.mesh.extract.drop_floating_pieces`).
         ``project_steps`` Newton steps then move the marching-cubes vertices onto the zero level
         set (at most half a cell each), in float32 and differentiating everything, so
-        they lie on f's float32 zero level set whatever :attr:`precision` the grid used."""
+        they lie on f's float32 zero level set whatever :attr:`precision` the grid used.
+        ``motion``: the pose's (L, 99) recent motion, for a surface that sees it."""
         return self.canonical_meshes([pose], resolution, coarse, drop_floating,
-                                     project_steps)[0]
+                                     project_steps, [motion])[0]
 
     @torch.no_grad()
     def canonical_meshes(self, poses: list[np.ndarray], resolution: int = 128, coarse: int = 32,
-                         drop_floating: bool = True, project_steps: int = 1) -> list[tuple]:
+                         drop_floating: bool = True, project_steps: int = 1,
+                         motions: list | None = None) -> list[tuple]:
         """:meth:`canonical_mesh` of several poses, their grids evaluated in lockstep: each
         level's nodes of every pose go through the SDF net in one batch
         (:meth:`grid_values`), so that a GPU gets large batches; the meshes are those of
         :meth:`canonical_mesh` pose by pose (up to the rounding of a different batching)."""
-        grids = self._evaluated_grids(poses, resolution, coarse)
-        return self._finish_canonical(grids, poses, drop_floating, project_steps)
+        grids = self._evaluated_grids(poses, resolution, coarse, motions)
+        return self._finish_canonical(grids, poses, drop_floating, project_steps, motions)
 
     @torch.no_grad()
-    def _evaluated_grids(self, poses: list[np.ndarray], resolution: int, coarse: int
-                         ) -> tuple[list, float]:
+    def _evaluated_grids(self, poses: list[np.ndarray], resolution: int, coarse: int,
+                         motions: list | None = None) -> tuple[list, float]:
         """Every level of the poses' extractions but marching cubes: per pose its extraction
         generator and the values of its finest level, not yet sent; and half a cell (m)."""
         cells, coarse_cells = cubic_cells(self.box, resolution, coarse)
@@ -197,20 +247,23 @@ class Avatar:
         memo = self.node_memo(cells)
         poses = list(poses)
         steps = [extraction_steps(self.box, cells, coarse_cells) for _ in poses]
-        values = self.grid_values(poses, [next(s) for s in steps], memo)
+        values = self.grid_values(poses, [next(s) for s in steps], memo, motions)
         for _ in range(levels - 1):
             values = self.grid_values(poses, [st.send(v) for st, v in zip(steps, values,
-                                                                          strict=True)], memo)
+                                                                          strict=True)], memo,
+                                      motions)
         half_cell = 0.5 * float(np.min((self.box[1] - self.box[0]) / np.asarray(cells)))
         return list(zip(steps, values, strict=True)), half_cell
 
     def _finish_canonical(self, grids: tuple[list, float], poses: list[np.ndarray],
-                          drop_floating: bool, project_steps: int) -> list[tuple]:
+                          drop_floating: bool, project_steps: int,
+                          motions: list | None = None) -> list[tuple]:
         """Marching cubes of :meth:`_evaluated_grids`' finest levels, then the floating pieces
         dropped and the vertices projected (see :meth:`canonical_mesh`)."""
         pending, half_cell = grids
+        motions = [None] * len(poses) if motions is None else list(motions)
         out = []
-        for pose, (step, values) in zip(poses, pending, strict=True):
+        for pose, motion, (step, values) in zip(poses, motions, pending, strict=True):
             try:
                 step.send(values)
                 raise RuntimeError("the extraction asked for another level")
@@ -219,7 +272,8 @@ class Avatar:
             if drop_floating:
                 verts, faces = drop_floating_pieces(verts, faces)
             if project_steps > 0 and len(verts):
-                verts = project_to_level_set(verts, self.sdf_function(pose), project_steps,
+                verts = project_to_level_set(verts, self.sdf_function(pose, motion),
+                                             project_steps,
                                              max_step=half_cell)
             out.append((verts, faces, stats))
         return out
@@ -248,51 +302,59 @@ class Avatar:
                          dim=1)[0]
 
     @torch.no_grad()
-    def colors(self, canonical_vertices: np.ndarray, pose: np.ndarray) -> np.ndarray | None:
+    def colors(self, canonical_vertices: np.ndarray, pose: np.ndarray,
+               motion: np.ndarray | None = None) -> np.ndarray | None:
         """(V, 3) vertex colours in [0, 1] from the texture field (None without one)."""
         if self.texture is None:
             return None
         feats = self._pose_features(pose)
+        moving = self._motion(motion)
         x = torch.as_tensor(canonical_vertices, dtype=torch.float32, device=self.device)[None]
         n = self.net_chunk
-        out = [self.texture(self.geometry, self.forward_net, x[:, s:s + n], feats)
+        out = [self.texture(self.geometry, self.forward_net, x[:, s:s + n], feats, moving)
                for s in range(0, x.shape[1], n)]
         return torch.cat(out, dim=1)[0].cpu().numpy().astype(np.float32)
 
     def pose_mesh(self, pose: np.ndarray, transl: np.ndarray, resolution: int = 128,
-                  coarse: int = 32) -> PosedMesh:
-        """The clothed avatar in one pose."""
-        return self.pose_meshes([pose], [transl], resolution, coarse)[0]
+                  coarse: int = 32, motion: np.ndarray | None = None) -> PosedMesh:
+        """The clothed avatar in one pose (with its (L, 99) recent ``motion``, for a surface
+        that sees it: :meth:`sequence_motions`)."""
+        return self.pose_meshes([pose], [transl], resolution, coarse, [motion])[0]
 
     def pose_meshes(self, poses: list[np.ndarray], transls: list[np.ndarray],
-                    resolution: int = 128, coarse: int = 32) -> list[PosedMesh]:
+                    resolution: int = 128, coarse: int = 32, motions: list | None = None
+                    ) -> list[PosedMesh]:
         """The clothed avatar in several poses, their grids evaluated together
-        (:meth:`canonical_meshes`)."""
-        grids = self._evaluated_grids(list(poses), resolution, coarse)
-        return self._finish_posed(grids, list(poses), list(transls))
+        (:meth:`canonical_meshes`); ``motions``: each pose's recent motion or None."""
+        grids = self._evaluated_grids(list(poses), resolution, coarse, motions)
+        return self._finish_posed(grids, list(poses), list(transls), motions)
 
     def stream_meshes(self, poses: list[np.ndarray], transls: list[np.ndarray],
                       resolution: int = 128, coarse: int = 32, batch: int = 1,
-                      overlap: bool | None = None) -> Iterator[PosedMesh]:
+                      overlap: bool | None = None, motions: list | None = None
+                      ) -> Iterator[PosedMesh]:
         """:meth:`pose_meshes` of consecutive groups of ``batch`` poses, yielded one mesh at a
         time in order. With ``overlap`` (default: on a GPU) a second thread finishes each
         group (marching cubes on the CPU, projection, skinning, colours) while the next
-        group's grids are evaluated; the meshes are the same either way."""
+        group's grids are evaluated; the meshes are the same either way. ``motions``: each
+        pose's recent motion (:meth:`sequence_motions`) or None."""
         poses, transls, size = list(poses), list(transls), max(1, batch)
+        motions = [None] * len(poses) if motions is None else list(motions)
         if overlap is None:
             overlap = self.device.type == "cuda"
-        groups = [(poses[s:s + size], transls[s:s + size]) for s in range(0, len(poses), size)]
+        groups = [(poses[s:s + size], transls[s:s + size], motions[s:s + size])
+                  for s in range(0, len(poses), size)]
         if not overlap:
-            for ps, ts in groups:
-                yield from self.pose_meshes(ps, ts, resolution, coarse)
+            for ps, ts, ms in groups:
+                yield from self.pose_meshes(ps, ts, resolution, coarse, ms)
             return
         from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(1, thread_name_prefix="scanimate-finish") as pool:
             pending = None
-            for ps, ts in groups:
+            for ps, ts, ms in groups:
                 job = pool.submit(self._finish_posed,
-                                  self._evaluated_grids(ps, resolution, coarse), ps, ts)
+                                  self._evaluated_grids(ps, resolution, coarse, ms), ps, ts, ms)
                 if pending is not None:
                     yield from pending.result()
                 pending = job
@@ -300,16 +362,19 @@ class Avatar:
                 yield from pending.result()
 
     def _finish_posed(self, grids: tuple[list, float], poses: list[np.ndarray],
-                      transls: list[np.ndarray]) -> list[PosedMesh]:
+                      transls: list[np.ndarray], motions: list | None = None
+                      ) -> list[PosedMesh]:
         """:meth:`_finish_canonical`, then each mesh skinned, placed and coloured."""
+        motions = [None] * len(poses) if motions is None else list(motions)
         with torch.no_grad():  # grad mode is per thread: say it here too
-            canonical = self._finish_canonical(grids, poses, True, 1)
+            canonical = self._finish_canonical(grids, poses, True, 1, motions)
             meshes = []
-            for pose, transl, (verts, faces, stats) in zip(poses, transls, canonical,
-                                                           strict=True):
+            for pose, transl, motion, (verts, faces, stats) in zip(poses, transls, motions,
+                                                                   canonical, strict=True):
                 if len(faces) == 0:
                     raise InputError("the avatar's surface is empty for this pose (untrained "
                                      "geometry?)")
                 world = self.skin(verts, pose, transl)
-                meshes.append(PosedMesh(world, faces, verts, self.colors(verts, pose), stats))
+                meshes.append(PosedMesh(world, faces, verts, self.colors(verts, pose, motion),
+                                        stats))
         return meshes

@@ -83,7 +83,9 @@ def run(args: argparse.Namespace) -> int:
     bar = progress_bar(total=len(motion), desc="animate", disable=args.quiet, mininterval=1.0)
     overlap = {"auto": None, "on": True, "off": False}[args.overlap]
     meshes = avatar.stream_meshes(list(motion.poses), list(motion.trans), resolution=args.res,
-                                  batch=batch, overlap=overlap)
+                                  batch=batch, overlap=overlap,
+                                  motions=avatar.sequence_motions(motion.poses, motion.trans,
+                                                                  motion.fps))
     for i, posed in enumerate(meshes):
         _write_frame(out, i, posed, args, sequence)
         evals.append(posed.stats.evaluations)

@@ -10,6 +10,8 @@ use it.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import torch
 
@@ -20,15 +22,17 @@ from scanimate.fit.surface_refine import SkinnedSamples, SurfaceRefiner, sample_
 
 @torch.no_grad()
 def sample_avatar_surface(avatar, pose: np.ndarray, count: int, resolution: int = 96,
-                          seed: int = 0) -> SkinnedSamples:
+                          seed: int = 0, motion: np.ndarray | None = None) -> SkinnedSamples:
     """``count`` points drawn uniformly (by area) on the avatar's canonical surface for a
-    (72,) ``pose``, extracted on about ``resolution``^3 cells, with their normals and g^c's
-    weights, on the avatar's device.
+    (72,) ``pose`` (and the frame's (L, 99) recent ``motion``, for a surface that sees it),
+    extracted on about ``resolution``^3 cells, with their normals and g^c's weights, on the
+    avatar's device.
 
     Args:
         avatar: a :class:`scanimate.animate.avatar.Avatar`.
     """
-    verts, faces, _ = avatar.canonical_mesh(np.asarray(pose, dtype=np.float32), resolution)
+    verts, faces, _ = avatar.canonical_mesh(np.asarray(pose, dtype=np.float32), resolution,
+                                            motion=motion)
     if len(faces) == 0:
         from scanimate.errors import InputError
 
@@ -36,6 +40,20 @@ def sample_avatar_surface(avatar, pose: np.ndarray, count: int, resolution: int 
                          avatar.run_dir)
     return sample_mesh_surface(verts, faces, count, seed, avatar.skinning_weights,
                                avatar.device)
+
+
+def avatar_samples_for(avatar, config: RefitConfig, motion: np.ndarray | None = None
+                       ) -> Callable[[np.ndarray], SkinnedSamples]:
+    """(72,) pose -> :func:`sample_avatar_surface` at that pose with ``config``'s points,
+    resolution and seed (and a frame's (L, 99) recent ``motion``, for a surface that sees
+    it): what a :class:`~scanimate.fit.surface_refine.SurfaceRefiner` draws a frame's
+    surface with."""
+
+    def samples_for(pose: np.ndarray) -> SkinnedSamples:
+        return sample_avatar_surface(avatar, pose, config.avatar_points, config.resolution,
+                                     config.seed, motion)
+
+    return samples_for
 
 
 def avatar_refiner(avatar, config: RefitConfig | None = None,
@@ -46,9 +64,6 @@ def avatar_refiner(avatar, config: RefitConfig | None = None,
     ``config.resolution``)."""
     cfg = config or RefitConfig()
     dev = avatar.device
-
-    def samples_for(pose: np.ndarray) -> SkinnedSamples:
-        return sample_avatar_surface(avatar, pose, cfg.avatar_points, cfg.resolution, cfg.seed)
-
-    return SurfaceRefiner(samples_for, avatar.rest_joints.to(dev, torch.float32),
+    return SurfaceRefiner(avatar_samples_for(avatar, cfg),
+                          avatar.rest_joints.to(dev, torch.float32),
                           avatar.subject.body.parents, avatar.canonical_pose.to(dev), cfg, prior)

@@ -173,16 +173,20 @@ def between_legs_figures(reference: tuple[np.ndarray, float], prediction: TriMes
 
 
 def avatar_mesh(avatar, frame, resolution: int = 128, cache: dict | None = None,
-                pose: np.ndarray | None = None, transl: np.ndarray | None = None) -> TriMesh:
+                pose: np.ndarray | None = None, transl: np.ndarray | None = None,
+                subject_dir: str | Path | None = None) -> TriMesh:
     """The avatar posed with a frame's fit (or with ``pose`` (72,) radians and ``transl`` (3,)
     metres when given), world space (marching cubes at ``resolution``), with its colours when
     it has a texture field. ``cache``: meshes by frame id of this avatar at this resolution
     and in these poses, read where present and filled otherwise (one pose per frame for the
-    surface figures, the colours and the video)."""
+    surface figures, the colours and the video). A surface that sees the recent motion gets
+    the frame's, from the fits of ``subject_dir`` (default: the run's subject;
+    :meth:`~scanimate.animate.avatar.Avatar.frame_motion`)."""
     if cache is not None and frame.id in cache:
         return cache[frame.id]
     posed = avatar.pose_mesh(frame.pose if pose is None else pose,
-                             frame.transl if transl is None else transl, resolution=resolution)
+                             frame.transl if transl is None else transl, resolution=resolution,
+                             motion=avatar.frame_motion(frame, subject_dir))
     mesh = TriMesh(posed.vertices, posed.faces, posed.colors, posed.canonical_vertices)
     if cache is not None:
         cache[frame.id] = mesh
@@ -216,7 +220,8 @@ class _Method:
 
 
 def _avatar_method(avatar, resolution: int, refit: RefitConfig | None, start_poses,
-                   cache: dict | None = None) -> _Method:
+                   cache: dict | None = None, subject_dir: str | Path | None = None
+                   ) -> _Method:
     """An avatar as a scored method: posed by marching cubes, refined with
     :func:`scanimate.animate.refine.avatar_refiner` from the run's refined training pose of a
     frame where it has one (``start_poses``: :class:`~scanimate.models.frame_poses.FramePoses`
@@ -224,21 +229,24 @@ def _avatar_method(avatar, resolution: int, refit: RefitConfig | None, start_pos
     and from the given pose, the better of the two kept, for a frame between them
     (:meth:`~scanimate.models.frame_poses.FramePoses.starts`, neighbours as the run's
     ``poses.neighbour_gap`` says), else from the given pose.
-    ``cache``: the per-method meshes, by frame id."""
+    ``cache``: the per-method meshes, by frame id. A surface that sees the recent motion is
+    posed and refined with the frame's, from the fits of ``subject_dir``."""
     refiner = None
 
     def mesh(frame, pose, transl):
-        return avatar_mesh(avatar, frame, resolution, None, pose, transl)
+        return avatar_mesh(avatar, frame, resolution, None, pose, transl, subject_dir)
 
     def refine(frame, pose, transl):
         nonlocal refiner
-        if refiner is None:
-            from scanimate.animate.refine import avatar_refiner
+        from scanimate.animate.refine import avatar_refiner, avatar_samples_for
 
+        if refiner is None:
             refiner = avatar_refiner(avatar, refit)
         starts = [(pose, transl)] if start_poses is None else start_poses.starts(
             frame.id, pose, transl, avatar.cfg.poses.neighbour_gap)
-        return refiner.refine_best(frame.scan, starts)
+        motion = avatar.frame_motion(frame, subject_dir)
+        draw = None if motion is None else avatar_samples_for(avatar, refiner.cfg, motion)
+        return refiner.refine_best(frame.scan, starts, draw)
 
     return _Method(mesh, refine, AVATAR_POSE_NOTE)
 
@@ -317,7 +325,8 @@ def evaluate_split(
     ids = select_frames(ds.ids, max_frames)
     per_method = PER_METHOD in tables
     methods: dict[str, _Method] = {"ours": _avatar_method(
-        avatar, resolution, refit, avatar.run.refined_poses() if per_method else None)}
+        avatar, resolution, refit, avatar.run.refined_poses() if per_method else None,
+        subject_dir=subject_dir)}
     extra: dict = {}
     if global_avatar is not None:
         encoding = global_avatar.cfg.geometry.pose_encoding
@@ -327,7 +336,8 @@ def evaluate_split(
         extra["global_encoding_run"] = {"pose_encoding": encoding}
         methods["global_encoding"] = _avatar_method(
             global_avatar, resolution, refit,
-            global_avatar.run.refined_poses() if per_method else None)
+            global_avatar.run.refined_poses() if per_method else None,
+            subject_dir=subject_dir)
     inputs = BaselineInputs(avatar, Path(subject_dir), rig_frame, refit)
     bodies = PosedBodies(inputs.body, inputs.betas)
     for name, kind in REGISTRY.items():

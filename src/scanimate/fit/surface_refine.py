@@ -222,27 +222,34 @@ class SurfaceRefiner:
         return total, median
 
     def refine(self, scan, pose: np.ndarray, transl: np.ndarray,
-               samples: SkinnedSamples | None = None) -> RefineResult:
+               samples: SkinnedSamples | None = None,
+               samples_for: Callable[[np.ndarray], SkinnedSamples] | None = None
+               ) -> RefineResult:
         """Refine one frame: ``scan`` (a mesh with ``vertices`` (V, 3) and ``faces``) in world
         space (metres), the starting (72,) ``pose`` (radians) and (3,) ``transl`` (metres);
         ``samples``: the surface's samples for the frame at that pose, drawn beforehand
         (default: ``samples_for(pose)``). ``passes`` times: the surface drawn at the pose so
         far (the first pass: ``samples``), then ``iterations`` Adam steps from that pose, kept
         when they lower the energy. Refinements of different frames may run in threads of
-        their own at the same time (each on one CPU thread)."""
+        their own at the same time (each on one CPU thread). ``samples_for``: this frame's
+        own drawer of the surface, instead of the refiner's (a surface that sees the frame's
+        recent motion)."""
         t0 = time.perf_counter()
-        out = self._refine(self._target(scan), pose, transl, samples)
+        out = self._refine(self._target(scan), pose, transl, samples, samples_for)
         out.seconds = time.perf_counter() - t0  # the scan's target points included
         return out
 
     def _refine(self, target: E.ScanTarget, pose: np.ndarray, transl: np.ndarray,
-                samples: SkinnedSamples | None) -> RefineResult:
+                samples: SkinnedSamples | None,
+                samples_for: Callable[[np.ndarray], SkinnedSamples] | None = None
+                ) -> RefineResult:
         """:meth:`refine` against a scan's target points, built once by the caller."""
         t0 = time.perf_counter()
         before, kept = None, False
+        draw = samples_for or self.samples_for
         for k in range(max(1, self.cfg.passes)):
             if k > 0 or samples is None:
-                samples = self.samples_for(np.asarray(pose, dtype=np.float32))
+                samples = draw(np.asarray(pose, dtype=np.float32))
             out = self._one_pass(target, pose, transl, samples)
             before = out.before_mm if before is None else before
             kept = kept or out.kept
@@ -250,16 +257,17 @@ class SurfaceRefiner:
         return RefineResult(out.pose, out.transl, before, out.after_mm, kept,
                             time.perf_counter() - t0, out.energy)
 
-    def refine_best(self, scan, starts: Sequence[tuple[np.ndarray, np.ndarray]]
+    def refine_best(self, scan, starts: Sequence[tuple[np.ndarray, np.ndarray]],
+                    samples_for: Callable[[np.ndarray], SkinnedSamples] | None = None
                     ) -> RefineResult:
         """:meth:`refine` from each (72,) pose and (3,) translation of ``starts`` in turn; the
         result of least energy (its ``start``: the index of its start; ``before_mm``: the
-        first start's; ``seconds``: all of them)."""
+        first start's; ``seconds``: all of them; ``samples_for`` as :meth:`refine` takes)."""
         if not starts:
             raise ValueError("no starting pose")
         t0 = time.perf_counter()
         target = self._target(scan)  # once for every start
-        results = [self._refine(target, p, t, None) for p, t in starts]
+        results = [self._refine(target, p, t, None, samples_for) for p, t in starts]
         k = min(range(len(results)), key=lambda i: results[i].energy)
         best = results[k]
         return RefineResult(best.pose, best.transl, results[0].before_mm, best.after_mm,

@@ -16,6 +16,7 @@ from torch import Tensor, nn
 from scanimate.config import GeometryConfig
 from scanimate.mesh.distance import MeshDistance
 from scanimate.mesh.distance_torch import TorchMeshDistance
+from scanimate.nets.motion_encoding import MotionEncoding, motion_features
 from scanimate.nets.pose_encoding import GlobalPoseEncoding, LocalPoseEncoding, ancestor_map
 from scanimate.nets.sdf import SDFNet
 
@@ -52,13 +53,21 @@ class GeometryModel(nn.Module):
         self.register_buffer("scale", (0.5 * (hi - lo)).max().float())
         if cfg.pose_encoding == "local":
             # a run's saved map (the state dict's pose_encoding.pose_map) replaces this one
-            self.pose_encoding = LocalPoseEncoding(
-                ancestor_map(levels=cfg.pose_map_levels, sees=cfg.pose_map_sees))
+            pose_map = ancestor_map(levels=cfg.pose_map_levels, sees=cfg.pose_map_sees)
+            self.pose_encoding = LocalPoseEncoding(pose_map)
         elif cfg.pose_encoding == "global":
+            pose_map = None
             self.pose_encoding = GlobalPoseEncoding()
         else:
             raise ValueError(f"pose_encoding must be 'local' or 'global', "
                              f"got {cfg.pose_encoding!r}")
+        lags = tuple(float(lag) for lag in cfg.motion_lags)
+        if any(not lag > 0 for lag in lags):
+            raise ValueError(f"geometry.motion_lags must be positive seconds, got {lags}")
+        self.motion_lags = lags
+        self.motion_encoding = MotionEncoding(len(lags), pose_map) if lags else None
+        if self.motion_encoding is not None:
+            net_cfg = replace(net_cfg, cond_dim=net_cfg.cond_dim + self.motion_encoding.out_dim)
         self.sdf_net = SDFNet(net_cfg)
 
     def normalize(self, x: Tensor) -> Tensor:
@@ -102,16 +111,34 @@ class GeometryModel(nn.Module):
             grad = grad + direction
         return (f, grad) if create_graph else (f.detach(), grad.detach())
 
-    def condition(self, x: Tensor, features: Tensor, forward_net: nn.Module) -> Tensor:
-        """(B, N, 92) pose encoding of canonical points (B, N, 3) for (B, 23, 4) features."""
+    def encode(self, weights: Tensor, features: Tensor, motion: Tensor | None = None) -> Tensor:
+        """f's conditioning (B, N, C) from the points' (B, N, J) g^c weights, the (B, 23, 4)
+        pose features and, when the model sees the recent motion, its (B, L, 99) motion
+        features (:func:`scanimate.nets.motion_encoding.motion_features`; None: a body that
+        held still). C is 92 for the pose alone, 92 + 99 L with the motion."""
+        cond = self.pose_encoding(weights, features)
+        if self.motion_encoding is None:
+            if motion is not None:
+                raise ValueError("this geometry model does not see the motion "
+                                 "(geometry.motion_lags is empty)")
+            return cond
+        if motion is None:
+            motion = self.motion_encoding.still(features.shape[0], features.device)
+        return torch.cat([cond, self.motion_encoding(weights, motion)], dim=-1)
+
+    def condition(self, x: Tensor, features: Tensor, forward_net: nn.Module,
+                  motion: Tensor | None = None) -> Tensor:
+        """(B, N, C) conditioning of canonical points (B, N, 3) for (B, 23, 4) features and
+        the optional (B, L, 99) motion (:meth:`encode`)."""
         with torch.no_grad():
             w = forward_net(x)
-        return self.pose_encoding(w, features)
+        return self.encode(w, features, motion)
 
-    def sdf(self, x: Tensor, features: Tensor, forward_net: nn.Module) -> Tensor:
+    def sdf(self, x: Tensor, features: Tensor, forward_net: nn.Module,
+            motion: Tensor | None = None) -> Tensor:
         """Signed distance in metres at (B, N, 3) canonical points -> (B, N), differentiable
         in ``x`` (the pose encoding's weights held fixed)."""
-        cond = self.condition(x, features, forward_net)
+        cond = self.condition(x, features, forward_net, motion)
         return self.normalized_sdf(self.normalize(x), cond)[0][..., 0] * self.scale
 
     def pose_independent_terms(self, x: Tensor, forward_net: nn.Module
@@ -127,20 +154,69 @@ class GeometryModel(nn.Module):
         return w, d
 
     def sdf_from_terms(self, x: Tensor, features: Tensor, weights: Tensor,
-                       body_distance: Tensor | None) -> Tensor:
+                       body_distance: Tensor | None, motion: Tensor | None = None) -> Tensor:
         """Signed distance in metres -> (B, N) at (B, N, 3) canonical points for (B, 23, 4)
-        pose features, given the points' :meth:`pose_independent_terms` (the same value as
-        :meth:`sdf`)."""
-        return self.sdf_from_condition(x, self.pose_encoding(weights, features), body_distance)
+        pose features (and the optional (B, L, 99) motion), given the points'
+        :meth:`pose_independent_terms` (the same value as :meth:`sdf`)."""
+        return self.sdf_from_condition(x, self.encode(weights, features, motion), body_distance)
 
     def sdf_from_condition(self, x: Tensor, cond: Tensor, body_distance: Tensor | None
                            ) -> Tensor:
         """Signed distance in metres -> (B, N) at (B, N, 3) canonical points given their
-        (B, N, 92) pose encoding and (B, N) body distance (None without the body prior): the
-        net's part, which points of different poses can share one call for."""
+        (B, N, C) conditioning (:meth:`encode`) and (B, N) body distance (None without the
+        body prior): the net's part, which points of different poses can share one call
+        for."""
         if (body_distance is None) != (self.body_distance is None):
             raise ValueError("body_distance must be given exactly when the model has the body "
                              "prior")
         f, _ = self.sdf_net(self.normalize(x), cond)
         f = f[..., 0] * self.scale
         return f if body_distance is None else f + body_distance
+
+
+def sequence_motions(poses: np.ndarray, trans: np.ndarray, times: np.ndarray,
+                     lags: tuple[float, ...]) -> Tensor:
+    """The recent-motion features of every frame of one sequence.
+
+    Args:
+        poses: (T, 72) axis-angle, radians; trans: (T, 3) metres; times: (T,) seconds,
+            increasing.
+        lags: L lags, seconds.
+
+    Returns:
+        (T, L, 99) float32 (:func:`scanimate.nets.motion_encoding.motion_features`).
+    """
+    from scanimate.data.motion_history import past_poses
+
+    past_p, past_t = past_poses(poses, trans, times, lags)
+    return motion_features(torch.as_tensor(np.asarray(poses), dtype=torch.float32),
+                           torch.as_tensor(np.asarray(trans), dtype=torch.float32),
+                           torch.as_tensor(past_p, dtype=torch.float32),
+                           torch.as_tensor(past_t, dtype=torch.float32))
+
+
+def subject_motions(root, lags: tuple[float, ...], metres_per_unit: float = 1.0
+                    ) -> dict[str, Tensor]:
+    """frame id -> (L, 99) float32 recent-motion features of every frame of the subject
+    folder ``root`` (every split), from its body fits
+    (:func:`scanimate.data.motion_history.subject_history`; ``metres_per_unit``: the fits'
+    translation unit); empty without lags."""
+    from scanimate.data.motion_history import subject_history
+
+    if not lags:
+        return {}
+    history = subject_history(root, tuple(lags), metres_per_unit)
+    ids = list(history)
+    if not ids:
+        return {}
+    stack = [np.stack([history[i][k] for i in ids]) for k in range(4)]
+    feats = motion_features(*(torch.as_tensor(a, dtype=torch.float32) for a in stack))
+    return {frame: feats[k] for k, frame in enumerate(ids)}
+
+
+def frame_unit(frame) -> float:
+    """Metres per unit of a :class:`~scanimate.data.dataset.Frame`'s files (its fit's
+    translation unit)."""
+    from scanimate.data.units import UNITS
+
+    return UNITS.get(getattr(frame, "units", "m"), 1.0)

@@ -21,10 +21,11 @@ class TextureModel(nn.Module):
         self.color_net = ColorNet(sdf.in_dim, sdf.feature_dim, cfg.widths, cfg.skip_layer)
 
     def forward(self, geometry: GeometryModel, forward_net: nn.Module, x: Tensor,
-                features: Tensor) -> Tensor:
-        """Colours (B, N, 3) at canonical points (B, N, 3) for pose features (B, 23, 4)."""
+                features: Tensor, motion: Tensor | None = None) -> Tensor:
+        """Colours (B, N, 3) at canonical points (B, N, 3) for pose features (B, 23, 4) (and
+        the (B, L, 99) recent motion of a geometry that sees it)."""
         with torch.no_grad():
-            cond = geometry.condition(x, features, forward_net)
+            cond = geometry.condition(x, features, forward_net, motion)
             x_n = geometry.normalize(x)
             inp = geometry.sdf_net.net_input(x_n, cond)
             _, feature = geometry.sdf_net(x_n, cond)

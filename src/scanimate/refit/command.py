@@ -103,7 +103,8 @@ def run(args: argparse.Namespace) -> int:
             frame = ds[fid]
             starts = [(frame.pose, frame.transl)] if refined is None else \
                 refined.starts(fid, frame.pose, frame.transl, gap)
-            res = refitter.refit_best(frame.scan, starts)
+            res = refitter.refit_best(frame.scan, starts,
+                                      avatar.frame_motion(frame, subject_dir))
             fits.append(RefinedFit(fid, res.pose, res.transl / UNITS[frame.units], frame.betas,
                                    frame.pose_path))
             frames[fid] = {"scan_to_avatar_mm": [round(res.before_mm, 3),

@@ -43,6 +43,8 @@ class CanonicalSamples:
         areas: (F,) areas (m^2).
         features: (23, 4) pose features of the scan's pose.
         corner_colors: (F, 3, 3) RGB in [0, 1] at the corners, or None.
+        motion: (L, 99) the frame's recent motion when the surface sees it
+            (``geometry.motion_lags``), else None.
     """
 
     corners: Tensor
@@ -50,18 +52,20 @@ class CanonicalSamples:
     areas: Tensor
     features: Tensor
     corner_colors: Tensor | None = None
+    motion: Tensor | None = None
 
 
 def canonical_samples(vertices: Tensor, faces: Tensor, keep: Tensor, pose: Tensor,
-                      colors: Tensor | None = None) -> CanonicalSamples:
+                      colors: Tensor | None = None, motion: Tensor | None = None
+                      ) -> CanonicalSamples:
     """Prepare one canonical scan (vertices (N,3), faces (F,3), keep (F,), pose (72,),
-    optional per-vertex colours (N,3))."""
+    optional per-vertex colours (N,3) and (L, 99) recent motion)."""
     f = faces[keep]
     corners = vertices[f]
     return CanonicalSamples(corners, face_normals_torch(vertices, f, unit=True),
                             face_areas_torch(vertices, f),
                             joint_rotation_features(pose[None].float())[0],
-                            None if colors is None else colors[f])
+                            None if colors is None else colors[f], motion)
 
 
 def sample_triangles(s: CanonicalSamples, n: int, g: torch.Generator) -> tuple[Tensor, Tensor]:
@@ -125,20 +129,21 @@ def replace_hands_feet(scans: list[CanonicalSamples], body_vertices: Tensor, bod
             corners=torch.cat([scan.corners[keep], part.corners.to(scan.corners.dtype)]),
             normals=torch.cat([scan.normals[keep], part.normals.to(scan.normals.dtype)]),
             areas=torch.cat([scan.areas[keep], part.areas.to(scan.areas.dtype)]),
-            features=scan.features,
+            features=scan.features, motion=scan.motion,
         ))
     return out
 
 
 def geometry_losses(model: GeometryModel, forward_net: nn.Module, surface: Tensor,
-                    normals: Tensor, box_pts: Tensor, perturbed: Tensor, features: Tensor
-                    ) -> dict[str, Tensor]:
+                    normals: Tensor, box_pts: Tensor, perturbed: Tensor, features: Tensor,
+                    motion: Tensor | None = None) -> dict[str, Tensor]:
     """E_LS (value + normal), E_IGR (eikonal) and E_O for one batch, normalised units.
 
     Args:
         surface, normals: (B, Ns, 3) canonical scan points and their unit normals.
         box_pts: (B, Nb, 3) uniform in the box; perturbed: (B, Np, 3) near the surface.
         features: (B, 23, 4) pose features of each frame.
+        motion: (B, L, 99) each frame's recent motion when the model sees it, else None.
 
     When ``surface`` carries a gradient (training poses being refined,
     :mod:`scanimate.train.pose_refine`) a term "pose_surface" is added: |f| at the surface
@@ -147,7 +152,8 @@ def geometry_losses(model: GeometryModel, forward_net: nn.Module, surface: Tenso
     """
     cfg = model.cfg
     pts = torch.cat([surface, box_pts, perturbed], dim=1)
-    cond = model.condition(pts, features, forward_net)  # held fixed: partial derivative in x
+    # held fixed: partial derivative in x
+    cond = model.condition(pts, features, forward_net, motion)
     f, grad = model.normalized_gradient(model.normalize(pts), cond, create_graph=True)
     f = f[..., 0]
     ns, nb = surface.shape[1], box_pts.shape[1]
@@ -180,8 +186,11 @@ def make_geometry_batch(scans: Sequence[CanonicalSamples] | Mapping[int, Canonic
                         body_corners: CanonicalSamples, box: Tensor, cfg: GeometryConfig,
                         seed: int, iteration: int, rows: np.ndarray) -> tuple[Tensor, ...]:
     """Samples of one iteration; each frame's depend only on (seed, iteration, frame) (and,
-    while its pose is refined, on its correction). ``scans[r]`` is row r's samples."""
-    surf, nrm, boxp, pert, feats = [], [], [], [], []
+    while its pose is refined, on its correction). ``scans[r]`` is row r's samples.
+
+    Returns surface points, normals, box points, perturbed points and pose features, stacked
+    over the rows, and the rows' stacked (B, L, 99) motions when the scans carry them."""
+    surf, nrm, boxp, pert, feats, motions = [], [], [], [], [], []
     half = cfg.perturbed_points // 2
     for r in rows:
         g = seeded_generator(seed, iteration, int(r))
@@ -196,7 +205,13 @@ def make_geometry_batch(scans: Sequence[CanonicalSamples] | Mapping[int, Canonic
         near = torch.cat([near_scan, near_body])
         pert.append(near + cfg.perturb_sigma * torch.randn(near.shape, generator=g))
         feats.append(s.features)
-    return tuple(torch.stack(x) for x in (surf, nrm, boxp, pert, feats))
+        motions.append(s.motion)
+    out = tuple(torch.stack(x) for x in (surf, nrm, boxp, pert, feats))
+    if any(m is not None for m in motions):
+        if any(m is None for m in motions):
+            raise ValueError("some scans carry their recent motion and some do not")
+        out = out + (torch.stack(motions),)
+    return out
 
 
 def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[CanonicalSamples],

@@ -241,6 +241,8 @@ class MovableScan:
     scan_faces: Tensor | None = None
     """(F', 3) int64 every triangle of the raw scan (what a "refit" round fits the avatar to;
     None: ``faces``)."""
+    motion: Tensor | None = None
+    """(L, 99) the frame's recent motion when the surface sees it, else None."""
 
 
 @dataclass
@@ -253,11 +255,13 @@ class _WorldScan:
 
 @torch.no_grad()
 def avatar_surface_samples(model, forward_net: nn.Module, pose: np.ndarray, count: int,
-                           resolution: int, seed: int = 0) -> SkinnedSamples | None:
+                           resolution: int, seed: int = 0, motion: Tensor | None = None
+                           ) -> SkinnedSamples | None:
     """``count`` points drawn by area on the zero level set of the geometry model's f for a
     (72,) ``pose`` (radians), extracted on about ``resolution``^3 cells of the canonical box
     (its largest connected piece), with their unit normals and g^c's forward weights, on the
-    model's device; None while that surface is empty.
+    model's device; None while that surface is empty. ``motion``: the frame's (L, 99) recent
+    motion for a surface that sees it.
 
     Args:
         model: the :class:`scanimate.models.geometry.GeometryModel` being trained.
@@ -267,9 +271,10 @@ def avatar_surface_samples(model, forward_net: nn.Module, pose: np.ndarray, coun
 
     device = model.box.device
     feats = joint_rotation_features(torch.as_tensor(pose, dtype=torch.float32)[None]).to(device)
+    moving = () if motion is None else (motion[None].to(device),)
 
     def fn(points: Tensor) -> Tensor:
-        return model.sdf(points.to(device)[None].float(), feats, forward_net)[0].cpu()
+        return model.sdf(points.to(device)[None].float(), feats, forward_net, *moving)[0].cpu()
 
     was_training = model.training
     model.eval()
@@ -363,7 +368,7 @@ class PoseRefiner:
             normals = torch.cat([normals, scan.extra.normals.to(normals.dtype)])
             areas = torch.cat([areas, scan.extra.areas.to(areas.dtype)])
         return CanonicalSamples(corners, normals, areas,
-                                joint_rotation_features(pose.detach())[0])
+                                joint_rotation_features(pose.detach())[0], motion=scan.motion)
 
     def penalty(self, rows: Tensor) -> Tensor:
         return self.corrections.penalty(rows, self.cfg.stay, self.cfg.smooth)
@@ -405,9 +410,9 @@ class PoseRefiner:
         mine = rows[rank::size]
         device = model.box.device
 
-        def samples_for(pose: np.ndarray) -> SkinnedSamples:
+        def samples_for(pose: np.ndarray, motion: Tensor | None = None) -> SkinnedSamples:
             found = avatar_surface_samples(model, forward_net, pose, cfg.avatar_points,
-                                           cfg.resolution, cfg.seed)
+                                           cfg.resolution, cfg.seed, motion)
             if found is None:
                 raise ValueError("the surface is empty")
             return found
@@ -428,7 +433,7 @@ class PoseRefiner:
                 pose, transl = self.corrections(torch.tensor([row]))
             pose, transl = pose[0].cpu().numpy(), transl[0].cpu().numpy()
             try:
-                jobs.append((row, pose, transl, samples_for(pose)))
+                jobs.append((row, pose, transl, samples_for(pose, self.scans[row].motion)))
             except ValueError:  # an empty surface: the frame keeps its correction
                 new[row] = self.corrections.delta[row].detach()
                 picked[row] = 1.0
@@ -437,8 +442,10 @@ class PoseRefiner:
             row, pose, transl, samples = job
             scan = self.scans[row]
             faces = scan.faces if scan.scan_faces is None else scan.scan_faces
+            draw = None if scan.motion is None else (
+                lambda p: samples_for(p, scan.motion))
             return refiner.refine(_WorldScan(scan.world.double().numpy(), faces.numpy()),
-                                  pose, transl, samples)
+                                  pose, transl, samples, draw)
 
         for (row, _, _, _), out in zip(jobs, _side_by_side(run, jobs, device), strict=True):
             p = torch.as_tensor(out.pose, dtype=new.dtype, device=new.device)

@@ -141,11 +141,15 @@ def write_canonical_scans(run: TrainedRun, model: SkinningModel, scans: list[Pos
 def read_canonical_scans(run: TrainedRun, subject: Subject):
     """Canonical scans written by the skinning stage (or by the geometry stage, carried with
     the refined poses), as geometry samples (train split order), each with the pose features
-    of its refined pose where the run refined them."""
+    of its refined pose where the run refined them, and its recent motion when the surface
+    sees it (``geometry.motion_lags``)."""
     from scanimate.data.meshio import read_mesh
+    from scanimate.models.geometry import frame_unit, subject_motions
     from scanimate.train.geometry import canonical_samples
 
     refined = run.refined_poses()
+    motions = subject_motions(subject.root, tuple(run.cfg.geometry.motion_lags),
+                              frame_unit(subject.frames[0]))
     out = []
     for frame in subject.frames:
         found = None if refined is None else refined.get(frame.id)
@@ -159,7 +163,8 @@ def read_canonical_scans(run: TrainedRun, subject: Subject):
         colors = None if mesh.colors is None else torch.as_tensor(mesh.colors)
         out.append(canonical_samples(torch.as_tensor(mesh.vertices, dtype=torch.float32),
                                      torch.as_tensor(mesh.faces), keep,
-                                     torch.as_tensor(pose, dtype=torch.float32), colors))
+                                     torch.as_tensor(pose, dtype=torch.float32), colors,
+                                     motions.get(frame.id)))
     return out
 
 
@@ -304,6 +309,7 @@ def pose_refiner(run: TrainedRun, subject: Subject, space: CanonicalSpace, skin:
     the model is, as the skinning stage did; the weights are kept on the CPU) and its kept
     triangles (less the hands and feet when ``geometry.replace_hands_feet`` swaps them for the
     body's)."""
+    from scanimate.models.geometry import frame_unit, subject_motions
     from scanimate.train.geometry import hand_foot_vertices, hands_feet_part, outside_hands_feet
     from scanimate.train.pose_refine import (
         MovableScan,
@@ -322,6 +328,8 @@ def pose_refiner(run: TrainedRun, subject: Subject, space: CanonicalSpace, skin:
         region = hand_foot_vertices(subject.body.tensor("weights"))
         body_canonical = subject.canonical_body(space.pose)
         extra = hands_feet_part(body_canonical, torch.as_tensor(subject.body.faces), region)
+    motions = subject_motions(subject.root, tuple(cfg.geometry.motion_lags),
+                              frame_unit(subject.frames[0]))
     scans = []
     for frame, c in zip(subject.frames, canon, strict=True):
         faces = c.faces[c.keep].cpu()
@@ -330,7 +338,7 @@ def pose_refiner(run: TrainedRun, subject: Subject, space: CanonicalSpace, skin:
         scans.append(MovableScan(torch.as_tensor(frame.scan.vertices, dtype=torch.float32),
                                  c.weights.detach().float().cpu(), faces, extra,
                                  torch.as_tensor(np.asarray(frame.scan.faces),
-                                                 dtype=torch.int64)))
+                                                 dtype=torch.int64), motions.get(frame.id)))
     fit_pose = np.stack([np.asarray(f.pose, dtype=np.float32) for f in subject.frames])
     fit_transl = np.stack([np.asarray(f.transl, dtype=np.float32) for f in subject.frames])
     corrections = PoseCorrections(torch.as_tensor(fit_pose), torch.as_tensor(fit_transl),

@@ -47,16 +47,18 @@ def train_texture(model: TextureModel, geometry: GeometryModel, forward_net: nn.
         share = iteration_share(seed, it, len(scans), cfg.batch_frames)
         loss = logged = None  # an empty share computes nothing but joins the step
         if not share.empty:
-            pts, cols, feats = [], [], []
+            pts, cols, feats, motions = [], [], [], []
             for r in share.rows:
                 g = seeded_generator(seed, it, int(r))
                 p, c = sample_colored(scans[int(r)], cfg.surface_points, g)
                 pts.append(p)
                 cols.append(c)
                 feats.append(scans[int(r)].features)
+                motions.append(scans[int(r)].motion)
             x, target, f = (staged(torch.stack(t), device) for t in (pts, cols, feats))
+            m = None if motions[0] is None else staged(torch.stack(motions), device)
             with matmul_precision(precision):
-                pred = model(geometry, forward_net, x, f)
+                pred = model(geometry, forward_net, x, f, m)
             loss = (pred - target).abs().sum(-1).mean()
             logged = {"color_l1": loss}
         values = optimizer_step(loss, logged, model.color_net, opt, sched, it, total, on_step,

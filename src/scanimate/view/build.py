@@ -93,9 +93,10 @@ def posed_surface(avatar, clip: RigAnimation, count: int, resolution: int
     """``count`` frames spread over ``clip`` posed with the avatar, and the clip of them."""
     stride = max(1, int(np.ceil(len(clip.poses) / count)))
     poses, trans = clip.poses[::stride][:count], clip.trans[::stride][:count]
+    motions = avatar.sequence_motions(clip.poses, clip.trans, clip.fps)[::stride][:count]
     meshes = []
-    for pose, transl in zip(poses, trans, strict=True):
-        posed = avatar.pose_mesh(pose, transl, resolution=resolution)
+    for pose, transl, motion in zip(poses, trans, motions, strict=True):
+        posed = avatar.pose_mesh(pose, transl, resolution=resolution, motion=motion)
         meshes.append((posed.vertices, posed.faces, posed.colors))
     return meshes, RigAnimation(f"{clip.name} (surface frames)", poses, trans,
                                 clip.fps / stride)
