@@ -17,6 +17,11 @@ posed meshes). Rows:
 * ``sdf_no_prior``: ``geometry.prior=none`` (the implicit surface learned whole);
 * ``skin_no_prior``: ``skinning.net.forward_prior=none skinning.net.inverse_prior=none``
   (its own skinning stage, then the preset's geometry).
+* ``motion``: ``geometry.motion_lags=[0.2,0.4]`` (docs/method.md#recent-motion);
+* ``pelvis``: ``skinning.net.prior_field=pelvis geometry.pose_map_sees=descendants`` (its own
+  skinning stage; docs/method.md#pelvis-weights);
+* ``descendants``: ``geometry.pose_map_sees=descendants`` alone, the pose map ``pelvis``
+  needs (a point weighted to the pelvis sees no joint with the fast preset's "ancestors").
 
 ``--collect`` trains nothing: it tabulates the rows whose ``runs/<row>/eval.json`` exist
 (e.g. after an interrupted bench, or runs trained by hand the same way).
@@ -45,11 +50,17 @@ ROWS = {
     "global": ["geometry.pose_encoding=global"],
     "sdf_no_prior": ["geometry.prior=none"],
     "skin_no_prior": ["skinning.net.forward_prior=none", "skinning.net.inverse_prior=none"],
+    "motion": ["geometry.motion_lags=[0.2,0.4]"],
+    "pelvis": ["skinning.net.prior_field=pelvis", "geometry.pose_map_sees=descendants"],
+    "descendants": ["geometry.pose_map_sees=descendants"],
 }
-OWN_SKINNING = ("skin_no_prior",)  # rows that train their own skinning stage
+OWN_SKINNING = ("skin_no_prior", "pelvis")  # rows that train their own skinning stage
 LABELS = {"ours": "ours ({preset})", "global": "global pose encoding",
           "sdf_no_prior": "SDF without body prior", "skin_no_prior":
           "skinning without body-weight priors",
+          "motion": "recent motion as input (lags 0.2, 0.4 s)",
+          "pelvis": "pelvis weights far from the legs (pose map: descendants)",
+          "descendants": "pose map: descendants",
           "rigged_scan": "rigged scan",
           "naked_body": "naked body"}
 METRICS = (("s2m_mm", "D_s2m mm", 2), ("chamfer_mm", "Chamfer mm", 2), ("normal", "D_n", 4))

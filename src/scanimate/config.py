@@ -51,10 +51,15 @@ class CanonicalConfig:
     bridged_hip_degrees: float | None = None
     """(impl) The hip angle used instead of ``hip_degrees`` when the scans show cloth hanging
     between the legs, away from both (a skirt, a dress; :func:`scanimate.models.canonical.
-    bridged_fraction` over ``bridged_threshold`` in most of up to 8 training scans): spread
-    legs would tear such cloth into two tubes in the canonical scans. None: never (paper)."""
+    bridged_fraction` over ``bridged_threshold`` in most of up to ``bridged_frames``
+    training scans): spread legs would tear such cloth into two tubes in the canonical scans.
+    None: never (paper)."""
     bridged_threshold: float = 0.05
     """Share of the scan points around the thighs that must hang between them."""
+    bridged_frames: int = 24
+    """Training scans (evenly spaced) that judge it, more than half of them deciding. With 8,
+    a long dress whose shares straddle the threshold was judged by a tie (4 of 8) and trained
+    with spread legs; about 0.1 s a scan."""
     box_margin: float = 0.15
     """The canonical box is the canonical body's box grown by this fraction of its size per
     side: g^c normalises its input by it, f lives in it and the avatar is extracted in it."""
@@ -101,10 +106,13 @@ class SkinningNetConfig:
     ``prior_posed_steps`` times from the nearest vertex's weights, so that the prior g^s
     starts from agrees with the prior g^c starts from through the cycle. (A posed-space
     diffusion per scan was not chosen: a solve per frame, and a prior that does not agree with
-    g^c's.) The nearest-body baseline and E_B are unchanged."""
+    g^c's.) The nearest-body baseline and E_B are unchanged. "pelvis": as "diffused", with
+    the field of :func:`scanimate.body.weight_field.pelvis_weight_grid` instead of the
+    harmonic one: cloth more than twice the margin from the body, where the body's weights are
+    the legs', moves with the pelvis (docs/method.md#pelvis-weights)."""
     prior_diffusion_margin: float = 0.03
     """Metres: grid nodes within this of a canonical body vertex, and posed points within it of
-    the posed body, keep the "nearest" weights (``prior_field = "diffused"``)."""
+    the posed body, keep the "nearest" weights (``prior_field`` "diffused" or "pelvis")."""
     prior_diffusion_iterations: int = 100
     """Conjugate-gradient steps at most per grid of the diffusion (three grids, coarse to
     fine); it stops earlier at a relative residual of 1e-4."""

@@ -230,3 +230,39 @@ def test_the_forward_net_reads_the_field_the_config_names():
     with pytest.raises(ValueError, match="prior_field"):
         ForwardSkinningNet(LEGS_BOX, SkinningNetConfig(forward_prior="body",
                                                        prior_field="smooth"), verts, weights)
+
+
+def test_the_pelvis_field_gives_cloth_far_from_the_legs_to_the_pelvis_and_nothing_else():
+    from scanimate.body.weight_field import pelvis_weight_grid
+
+    verts3, weights3 = two_legs()
+    ys = torch.arange(-0.3, 0.0, 0.01)  # an arm hanging at x = 0.35 (left shoulder, joint 16)
+    arm = torch.stack([torch.full_like(ys, 0.35), ys, torch.zeros_like(ys)], -1)
+    verts = torch.cat([verts3, arm])
+    weights = torch.zeros(len(verts), 24)
+    weights[: len(verts3), :3] = weights3
+    weights[len(verts3):, 16] = 1.0
+    box = torch.tensor([[-0.4, -0.6, -0.2], [0.4, 0.1, 0.2]])
+    near = body_weight_grid(verts, weights, box, LEGS_CELL)
+    pelvis = pelvis_weight_grid(verts, weights, box, LEGS_CELL, margin=0.03)
+    assert pelvis.shape == near.shape
+    assert torch.allclose(pelvis.sum(-1), torch.ones(pelvis.shape[:3]), atol=1e-5)
+
+    def at(vol, x, y, z):
+        i, j, k = (round((c - float(lo)) / 0.02) for c, lo in zip((x, y, z), box[0],
+                                                                   strict=True))
+        return vol[i, j, k]
+
+    # midway between the legs, 10 cm from each: the pelvis alone, where the nearest field
+    # takes one leg or the other
+    assert float(at(pelvis, 0.0, -0.3, 0.0)[0]) > 0.99
+    assert float(at(near, 0.02, -0.3, 0.0)[2]) > 0.99
+    # on and near a leg (within the margin): the body's weights unchanged
+    for x in (0.1, 0.12):
+        assert torch.allclose(at(pelvis, x, -0.3, 0.0), at(near, x, -0.3, 0.0))
+    # 4 cm off a leg: a third of the way, 6 cm and more: all the way to the pelvis
+    off = at(pelvis, 0.1, -0.3, 0.04)
+    assert 0.2 < float(off[0]) < 0.45 and float(at(pelvis, 0.1, -0.3, 0.06)[0]) > 0.99
+    # 10 cm off the arm: the arm's weights, not the pelvis's
+    assert torch.allclose(at(pelvis, 0.35, -0.2, 0.1), at(near, 0.35, -0.2, 0.1))
+    assert float(at(pelvis, 0.35, -0.2, 0.1)[16]) > 0.99

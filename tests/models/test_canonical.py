@@ -143,3 +143,23 @@ def test_shorts_on_the_synthetic_subject_are_not_a_skirt(tiny_subject):
     threshold = RunConfig().canonical.bridged_threshold
     bridged, shares = legs_bridged(subject.frames, subject.body, subject.betas, threshold)
     assert not bridged and max(shares) < threshold / 2
+
+
+def test_a_tie_among_few_scans_does_not_decide_a_dress(monkeypatch):
+    """A long dress's shares straddle the threshold from frame to frame: judged on 8 scans,
+    4 over and 4 under is no majority, and the dress was trained with spread legs. The run
+    judges on 24 (``canonical.bridged_frames``), where the dress's majority shows."""
+    from types import SimpleNamespace
+
+    from scanimate.body import load_body_model
+    from scanimate.models import canonical
+
+    body = load_body_model("anny24-small")
+    under = {0, 7, 14, 21}  # four of the eight frames an 8-scan sample reads
+    frames = [SimpleNamespace(pose=np.zeros(72), transl=np.zeros(3), scan=SimpleNamespace(
+        vertices=np.full((6, 3), 0.0 if i in under else 0.1))) for i in range(51)]
+    monkeypatch.setattr(canonical, "bridged_fraction", lambda points, *a, **k: float(points[0, 0]))
+    few, shares = legs_bridged(frames, body, np.zeros(10), 0.05, max_frames=8)
+    assert not few and sorted(shares) == [0.0] * 4 + [0.1] * 4
+    many, shares = legs_bridged(frames, body, np.zeros(10), 0.05)
+    assert many and len(shares) == RunConfig().canonical.bridged_frames == 24

@@ -9,7 +9,8 @@ correction of this field (``SkinningNetConfig.forward_prior = "body"``).
 :func:`diffused_weight_grid` is the alternative for loose cloth (``SkinningNetConfig.prior_field
 = "diffused"``): near the body it is the same field, and away from it the body's weights are
 diffused (a harmonic field), so that a point hanging between the legs mixes both legs by
-where it is instead of taking the nearer leg's.
+where it is instead of taking the nearer leg's. :func:`pelvis_weight_grid` (``prior_field =
+"pelvis"``) gives cloth far from the legs to the pelvis instead.
 """
 
 from __future__ import annotations
@@ -87,9 +88,7 @@ def _blend_onto_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float
                      neighbours: int) -> Tensor:
     """:func:`body_weight_grid` without the memo."""
     nx, ny, nz = grid_shape(box, cell)
-    lo, hi = box[0].double().cpu().numpy(), box[1].double().cpu().numpy()
-    axes = [np.linspace(lo[i], hi[i], n) for i, n in enumerate((nx, ny, nz))]
-    nodes = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    nodes = _grid_nodes(box, (nx, ny, nz))
     k = min(neighbours, vertices.shape[0])
     dist, idx = KDTree(vertices.detach().double().cpu().numpy()).query(nodes, k=k)
     dist, idx = dist.reshape(len(nodes), k), idx.reshape(len(nodes), k).astype(np.int64)
@@ -100,6 +99,62 @@ def _blend_onto_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float
     for j in range(k):  # one neighbour at a time: no (nodes, k, J) temporary
         node_w += blend[:, j, None] * table[idx[:, j]]
     return torch.as_tensor(node_w.reshape(nx, ny, nz, -1), dtype=torch.float32)
+
+
+LEG_JOINTS = (1, 2, 4, 5, 7, 8, 10, 11)
+"""The hips, knees, ankles and feet (SMPL order), whose cloth far from the body
+:func:`pelvis_weight_grid` gives to the pelvis."""
+
+
+def pelvis_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float,
+                       neighbours: int = 8, margin: float = 0.03) -> Tensor:
+    """Body weights over a regular grid over ``box``, with cloth far from the legs given to
+    the pelvis (``SkinningNetConfig.prior_field = "pelvis"``, docs/method.md#pelvis-weights).
+
+    Each node starts with :func:`body_weight_grid`'s value w_b and its distance d to the
+    nearest body vertex. Its leg share ``a`` is the weight w_b gives the legs
+    (:data:`LEG_JOINTS`); the node moves ``s = a * clamp((d - margin) / margin, 0, 1)`` of
+    the way to the pelvis alone: ``w = (1 - s) w_b + s e_0``. So within ``margin`` of the body
+    nothing changes, a skirt's cloth hanging between the legs more than twice ``margin`` from
+    both moves rigidly with the pelvis (a pose-conditioned surface then shapes it) instead of
+    with the nearer leg, and cloth off the arms or the torso keeps the body's weights.
+    Memoised with the other grids.
+
+    Args:
+        vertices: (V, 3) body vertices (canonical space, metres).
+        weights: (V, J) their skinning weights (rows sum to 1; joint 0 the pelvis).
+        box: (2, 3) min/max corners the grid spans exactly (metres).
+        cell: node spacing in metres (about).
+        neighbours: body vertices blended per node.
+        margin: metres.
+
+    Returns:
+        (nx, ny, nz, J) float32 node weights, rows summing to 1.
+    """
+    key = _grid_key(vertices, weights, box, cell, neighbours, f" pelvis {float(margin)!r}")
+
+    def build() -> Tensor:
+        blended = _blend_onto_grid(vertices, weights, box, cell, neighbours)
+        shape = blended.shape
+        nodes = _grid_nodes(box, shape[:3])
+        dist, _ = KDTree(vertices.detach().double().cpu().numpy()).query(nodes, k=1)
+        w = blended.reshape(-1, shape[-1]).double().numpy()
+        legs = w[:, list(LEG_JOINTS)].sum(1)
+        far = np.clip((dist.reshape(-1) - margin) / max(margin, 1e-6), 0.0, 1.0)
+        share = (legs * far)[:, None]
+        w = (1.0 - share) * w
+        w[:, 0] += share[:, 0]
+        return torch.as_tensor(w.reshape(shape), dtype=torch.float32)
+
+    return _remembered(key, build)
+
+
+def _grid_nodes(box: Tensor, shape: tuple[int, int, int]) -> np.ndarray:
+    """(nx * ny * nz, 3) float64 node positions of a grid of ``shape`` over ``box``, in the
+    grids' (i, j, k) order."""
+    lo, hi = box[0].double().cpu().numpy(), box[1].double().cpu().numpy()
+    axes = [np.linspace(lo[i], hi[i], n) for i, n in enumerate(shape)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
 
 
 DIFFUSION_TOLERANCE = 1e-4

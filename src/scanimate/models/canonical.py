@@ -133,7 +133,7 @@ def bridged_fraction(scan_points: np.ndarray, body_vertices: np.ndarray, left: n
 
 
 def legs_bridged(frames: list, body, betas: np.ndarray, threshold: float,
-                 max_frames: int = 8, stride: int = 3) -> tuple[bool, list[float]]:
+                 max_frames: int = 24, stride: int = 3) -> tuple[bool, list[float]]:
     """Whether most of up to ``max_frames`` evenly spaced ``frames`` (their scans, every
     ``stride``-th vertex, against the body posed by their fits) have a
     :func:`bridged_fraction` over ``threshold``; also returns the fractions."""

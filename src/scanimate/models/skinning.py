@@ -45,9 +45,10 @@ class SkinningModel(nn.Module):
         self.register_buffer("body_weights", body_weights.float())
         self.forward_net = ForwardSkinningNet(canonical_box, cfg, canonical_body, body_weights)
         self.inverse_net = InverseSkinningNet(num_scans, cfg)
-        # the diffused canonical field the posed priors read: g^c's own grid when it has one
-        # (the same grid, not a copy), else built here; not saved (rebuilt from the body)
-        if self.prior_field == "diffused" and self.forward_net.prior_grid is None:
+        # the canonical field ("diffused", "pelvis") the posed priors read: g^c's own grid
+        # when it has one (the same grid, not a copy), else built here; not saved (rebuilt
+        # from the body)
+        if self.prior_field != "nearest" and self.forward_net.prior_grid is None:
             grid = prior_weight_grid(self.canonical_body, self.body_weights,
                                      self.forward_net.box, cfg)
             self.register_buffer("diffused_grid", grid, persistent=False)
@@ -75,8 +76,8 @@ class SkinningModel(nn.Module):
         return self.body_prior(scan, x[0])[None]
 
     def diffused_weights(self, x_c: Tensor) -> Tensor:
-        """(..., 3) canonical points -> (..., 24) diffused body-weight field
-        (``prior_field = "diffused"`` only)."""
+        """(..., 3) canonical points -> (..., 24) body-weight field away from the body
+        (``prior_field`` "diffused" or "pelvis" only)."""
         grid = self.forward_net.prior_grid if self.diffused_grid is None else self.diffused_grid
         return sample_weight_grid(grid, self.forward_net.box, x_c)
 
@@ -85,8 +86,9 @@ class SkinningModel(nn.Module):
         """The body's weights at (M, 3) posed points of ``scan``
         (:class:`~scanimate.models.posed_scan.PosedScan`): E_S's target and g^s's prior.
 
-        "nearest" field: the nearest posed body vertex's weights w_near. "diffused": w_near
-        within ``prior_diffusion_margin`` m of the posed body; from there to twice the margin
+        "nearest" field: the nearest posed body vertex's weights w_near. "diffused" (and
+        "pelvis", with its own canonical field as w_diff): w_near within
+        ``prior_diffusion_margin`` m of the posed body; from there to twice the margin
         blended linearly (in the distance) into w_diff, the diffused canonical field carried
         to the point by ``prior_posed_steps`` fixed-point steps w <- w_diff(invLBS(x; w))
         from w_near, so that the canonical point x_c = invLBS(x; w) has w_diff(x_c) = w.

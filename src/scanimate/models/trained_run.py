@@ -157,7 +157,7 @@ class TrainedRun:
         bridged = False
         if cfg.bridged_hip_degrees is not None:
             bridged, shares = legs_bridged(subject.frames, subject.body, subject.betas,
-                                           cfg.bridged_threshold)
+                                           cfg.bridged_threshold, cfg.bridged_frames)
             if bridged:
                 log.info("cloth hangs between the legs in most scans (%s of the points "
                          "around the thighs): canonical hips at %g degrees instead of %g",

@@ -12,13 +12,14 @@ from scanimate.body.skeleton import NUM_JOINTS
 from scanimate.body.weight_field import (
     body_weight_grid,
     diffused_weight_grid,
+    pelvis_weight_grid,
     sample_weight_grid,
 )
 from scanimate.config import SkinningNetConfig
 from scanimate.nets.encoding import PositionalEncoding, enlarge_box, normalize_to_box
 from scanimate.nets.mlp import SkipMLP
 
-PRIOR_FIELDS = ("nearest", "diffused")
+PRIOR_FIELDS = ("nearest", "diffused", "pelvis")
 """The values of ``SkinningNetConfig.prior_field``."""
 PRIOR_FLOOR = 1e-6
 """Smallest prior weight before the log: a joint the body field gives 0 starts at -13.8."""
@@ -44,6 +45,11 @@ def prior_weight_grid(body_vertices: Tensor, body_weights: Tensor, box: Tensor,
         return diffused_weight_grid(body_vertices, body_weights, box, cfg.prior_cell,
                                     cfg.prior_neighbours, cfg.prior_diffusion_margin,
                                     cfg.prior_diffusion_iterations)
+    if cfg.prior_field == "pelvis":
+        if cfg.prior_diffusion_margin < 0:
+            raise ValueError("prior_diffusion_margin must be >= 0")
+        return pelvis_weight_grid(body_vertices, body_weights, box, cfg.prior_cell,
+                                  cfg.prior_neighbours, cfg.prior_diffusion_margin)
     raise ValueError(f"prior_field must be one of {', '.join(PRIOR_FIELDS)}, got "
                      f"{cfg.prior_field!r}")
 
