@@ -57,9 +57,9 @@ class CanonicalConfig:
     bridged_threshold: float = 0.05
     """Share of the scan points around the thighs that must hang between them."""
     bridged_frames: int = 24
-    """Training scans (evenly spaced) that judge it, more than half of them deciding. With 8,
-    a long dress whose shares straddle the threshold was judged by a tie (4 of 8) and trained
-    with spread legs; about 0.1 s a scan."""
+    """Training scans (evenly spaced) that judge it, more than half of them deciding: enough
+    that a garment whose shares straddle the threshold from frame to frame (a long dress) is
+    not decided by a tie among a few (docs/loose_clothing.md has the case)."""
     box_margin: float = 0.15
     """The canonical box is the canonical body's box grown by this fraction of its size per
     side: g^c normalises its input by it, f lives in it and the avatar is extracted in it."""
