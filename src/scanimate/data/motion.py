@@ -136,12 +136,29 @@ def resample(motion: Motion, fps: float) -> Motion:
     src = np.arange(count) * (motion.fps / fps)
     lo = np.minimum(np.floor(src).astype(np.int64), n - 1)
     hi = np.minimum(lo + 1, n - 1)
-    alpha = src - lo
-    quat = Rotation.from_rotvec(motion.poses.reshape(-1, 3)).as_quat().reshape(n, -1, 4)
-    q = slerp_quaternions(quat[lo], quat[hi], np.broadcast_to(alpha[:, None], (count, 24)))
-    poses = Rotation.from_quat(q.reshape(-1, 4)).as_rotvec().reshape(count, NUM_POSE)
-    trans = (1.0 - alpha[:, None]) * motion.trans[lo] + alpha[:, None] * motion.trans[hi]
+    poses, trans = blend_frames(motion.poses, motion.trans, lo, hi, src - lo)
     return replace(motion, poses=poses, trans=trans, fps=float(fps))
+
+
+def blend_frames(poses: np.ndarray, trans: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                 alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Poses between frames of a sequence: ``alpha`` of the way from frame ``lo`` to ``hi``.
+
+    Args:
+        poses: (T, 72) axis-angle, radians; trans: (T, 3).
+        lo, hi: (Q,) frame indices; alpha: (Q,) in [0, 1].
+
+    Returns:
+        (Q, 72) poses, each joint's rotation slerped (:func:`slerp_quaternions`), and (Q, 3)
+        translations interpolated linearly.
+    """
+    poses = np.asarray(poses, dtype=np.float64)
+    trans = np.asarray(trans, dtype=np.float64)
+    quat = Rotation.from_rotvec(poses.reshape(-1, 3)).as_quat().reshape(len(poses), -1, 4)
+    q = slerp_quaternions(quat[lo], quat[hi], np.broadcast_to(alpha[:, None],
+                                                              (len(alpha), quat.shape[1])))
+    out = Rotation.from_quat(q.reshape(-1, 4)).as_rotvec().reshape(len(alpha), NUM_POSE)
+    return out, (1.0 - alpha[:, None]) * trans[lo] + alpha[:, None] * trans[hi]
 
 
 def to_y_up(motion: Motion, root_joint: np.ndarray) -> Motion:

@@ -15,10 +15,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from scanimate.body.skeleton import NUM_POSE
-from scanimate.data.motion import slerp_quaternions
+from scanimate.data.motion import blend_frames
 from scanimate.data.subject_dir import SubjectDir, parse_frame_id
 
 DEFAULT_FPS = 30.0
@@ -49,11 +48,7 @@ def poses_at(poses: np.ndarray, trans: np.ndarray, times: np.ndarray, query: np.
     if len(times) == 1:
         lo = hi = np.zeros_like(hi)
     span = np.where(times[hi] > times[lo], times[hi] - times[lo], 1.0)
-    alpha = np.clip((query - times[lo]) / span, 0.0, 1.0)
-    quat = Rotation.from_rotvec(poses.reshape(-1, 3)).as_quat().reshape(len(poses), -1, 4)
-    q = slerp_quaternions(quat[lo], quat[hi], np.broadcast_to(alpha[:, None], quat[lo].shape[:2]))
-    out = Rotation.from_quat(q.reshape(-1, 4)).as_rotvec().reshape(len(query), NUM_POSE)
-    return out, (1.0 - alpha[:, None]) * trans[lo] + alpha[:, None] * trans[hi]
+    return blend_frames(poses, trans, lo, hi, np.clip((query - times[lo]) / span, 0.0, 1.0))
 
 
 def past_poses(poses: np.ndarray, trans: np.ndarray, times: np.ndarray, lags: tuple[float, ...]
