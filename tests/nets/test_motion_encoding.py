@@ -56,12 +56,12 @@ def test_the_roots_turn_and_travel_are_seen_from_the_body_at_t():
 
 def test_the_local_encoding_masks_joint_changes_like_the_pose_and_gives_the_root_to_all():
     pose_map = ancestor_map(levels=4, sees="ancestors")
-    enc = MotionEncoding(2, pose_map)
+    enc = MotionEncoding(2)
     motion = torch.randn(1, 2, MOTION_DIM)
     w = torch.zeros(1, 2, 24)
     w[0, 0, JOINT_INDEX["left_knee"]] = 1.0
     w[0, 1, JOINT_INDEX["right_wrist"]] = 1.0
-    out = enc(w, motion).reshape(1, 2, 2, MOTION_DIM)
+    out = enc(motion, 2, w @ pose_map).reshape(1, 2, 2, MOTION_DIM)
     assert enc.out_dim == 2 * MOTION_DIM
     knee, hip = JOINT_INDEX["left_knee"] - 1, JOINT_INDEX["left_hip"] - 1
     m = (w @ pose_map)[0]  # (2, 23)
@@ -72,13 +72,13 @@ def test_the_local_encoding_masks_joint_changes_like_the_pose_and_gives_the_root
     assert torch.count_nonzero(joints[0, 1, :, knee]) == 0  # a wrist point does not see the knee
     assert torch.equal(out[0, 0, :, 92:], motion[0, :, 92:])  # the root, unmasked, for both
     assert torch.equal(out[0, 1, :, 92:], motion[0, :, 92:])
-    glob = MotionEncoding(2, None)(w, motion)
+    glob = MotionEncoding(2)(motion, 2)
     assert torch.equal(glob[0, 0], glob[0, 1]) and torch.equal(glob[0, 0], motion[0].flatten())
 
 
 def test_the_encoding_refuses_a_motion_of_the_wrong_shape():
     with pytest.raises(ValueError, match="motion must be"):
-        MotionEncoding(2)(torch.zeros(1, 3, 24), torch.zeros(1, 1, MOTION_DIM))
+        MotionEncoding(2)(torch.zeros(1, 1, MOTION_DIM), 3)
     with pytest.raises(ValueError, match="at least one lag"):
         MotionEncoding(0)
 

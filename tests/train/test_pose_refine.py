@@ -164,7 +164,7 @@ class ExactAvatar(nn.Module):
         lo, hi = body_vertices.min(0).values - margin, body_vertices.max(0).values + margin
         self.register_buffer("box", torch.stack([lo, hi]))
 
-    def sdf(self, x, features, forward_net):
+    def sdf(self, x, features, forward_net, motion=None):
         return self.dist(x.double()).float() - 0.01
 
 

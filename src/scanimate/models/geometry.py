@@ -53,10 +53,9 @@ class GeometryModel(nn.Module):
         self.register_buffer("scale", (0.5 * (hi - lo)).max().float())
         if cfg.pose_encoding == "local":
             # a run's saved map (the state dict's pose_encoding.pose_map) replaces this one
-            pose_map = ancestor_map(levels=cfg.pose_map_levels, sees=cfg.pose_map_sees)
-            self.pose_encoding = LocalPoseEncoding(pose_map)
+            self.pose_encoding = LocalPoseEncoding(
+                ancestor_map(levels=cfg.pose_map_levels, sees=cfg.pose_map_sees))
         elif cfg.pose_encoding == "global":
-            pose_map = None
             self.pose_encoding = GlobalPoseEncoding()
         else:
             raise ValueError(f"pose_encoding must be 'local' or 'global', "
@@ -65,7 +64,7 @@ class GeometryModel(nn.Module):
         if any(not lag > 0 for lag in lags):
             raise ValueError(f"geometry.motion_lags must be positive seconds, got {lags}")
         self.motion_lags = lags
-        self.motion_encoding = MotionEncoding(len(lags), pose_map) if lags else None
+        self.motion_encoding = MotionEncoding(len(lags)) if lags else None
         if self.motion_encoding is not None:
             net_cfg = replace(net_cfg, cond_dim=net_cfg.cond_dim + self.motion_encoding.out_dim)
         self.sdf_net = SDFNet(net_cfg)
@@ -116,15 +115,19 @@ class GeometryModel(nn.Module):
         pose features and, when the model sees the recent motion, its (B, L, 99) motion
         features (:func:`scanimate.nets.motion_encoding.motion_features`; None: a body that
         held still). C is 92 for the pose alone, 92 + 99 L with the motion."""
-        cond = self.pose_encoding(weights, features)
         if self.motion_encoding is None:
             if motion is not None:
                 raise ValueError("this geometry model does not see the motion "
                                  "(geometry.motion_lags is empty)")
-            return cond
+            return self.pose_encoding(weights, features)
         if motion is None:
             motion = self.motion_encoding.still(features.shape[0], features.device)
-        return torch.cat([cond, self.motion_encoding(weights, motion)], dim=-1)
+        if isinstance(self.pose_encoding, LocalPoseEncoding):  # one mask for pose and motion
+            mask = self.pose_encoding.joint_mask(weights)
+            cond = self.pose_encoding.masked(mask, features)
+        else:
+            mask, cond = None, self.pose_encoding(weights, features)
+        return torch.cat([cond, self.motion_encoding(motion, weights.shape[1], mask)], dim=-1)
 
     def condition(self, x: Tensor, features: Tensor, forward_net: nn.Module,
                   motion: Tensor | None = None) -> Tensor:

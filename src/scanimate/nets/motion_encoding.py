@@ -77,24 +77,21 @@ def motion_features(pose: Tensor, transl: Tensor, past_pose: Tensor, past_transl
 class MotionEncoding(nn.Module):
     """The recent motion of every point, masked like its pose encoding.
 
-    With ``pose_map`` (the local encoding's (24, 23) map M), joint ``k``'s change is scaled by
-    the point's ``m_k = sum_i w_i M[i, k]``, the same scale as its rotation feature; without
-    one (the global encoding) every point gets the whole vector. The root's part (7 per lag)
+    With a local pose encoding, joint ``k``'s change is scaled by the point's
+    ``m_k = sum_i w_i M[i, k]``, the very scale of its rotation feature
+    (:meth:`~scanimate.nets.pose_encoding.LocalPoseEncoding.joint_mask`, passed in); with the
+    global encoding (no mask) every point gets the whole vector. The root's part (7 per lag)
     is given to every point unmasked: the whole body's turn and travel swing all of the cloth.
 
     Args:
         lags: L, the number of lags.
-        pose_map: (24, 23) map M, or None for the global encoding.
     """
 
-    def __init__(self, lags: int, pose_map: Tensor | None = None):
+    def __init__(self, lags: int):
         super().__init__()
         if lags < 1:
             raise ValueError(f"a motion encoding needs at least one lag, got {lags}")
         self.lags = int(lags)
-        self.local = pose_map is not None
-        self.register_buffer("pose_map", torch.zeros(0, 0) if pose_map is None
-                             else pose_map.float())
 
     @property
     def out_dim(self) -> int:
@@ -104,12 +101,14 @@ class MotionEncoding(nn.Module):
         """(batch, L, 99) zeros: the motion of a body that held still."""
         return torch.zeros(batch, self.lags, MOTION_DIM, device=device)
 
-    def forward(self, weights: Tensor, motion: Tensor) -> Tensor:
+    def forward(self, motion: Tensor, num_points: int, mask: Tensor | None = None) -> Tensor:
         """Per-point motion encoding.
 
         Args:
-            weights: (B, N, 24) skinning weights of g^c at the canonical points.
             motion: (B, L, 99) from :func:`motion_features`.
+            num_points: N.
+            mask: (B, N, 23) the points' per-joint scales of the local pose encoding, or None
+                (the global encoding: unmasked).
 
         Returns:
             (B, N, L * 99), lag by lag: the 92 joint numbers (masked when local), then the 7
@@ -118,16 +117,16 @@ class MotionEncoding(nn.Module):
         if motion.dim() != 3 or motion.shape[1:] != (self.lags, MOTION_DIM):
             raise ValueError(f"motion must be (B, {self.lags}, {MOTION_DIM}), got "
                              f"{tuple(motion.shape)}")
-        if weights.dim() != 3 or weights.shape[0] != motion.shape[0]:
-            raise ValueError(f"weights must be (B, N, J) with B = {motion.shape[0]}, got "
-                             f"{tuple(weights.shape)}")
-        b, n = weights.shape[:2]
-        motion = motion.to(weights.dtype)
+        b, n = motion.shape[0], int(num_points)
+        if mask is not None and mask.shape != (b, n, NUM_JOINT_FEATURES):
+            raise ValueError(f"mask must be ({b}, {n}, {NUM_JOINT_FEATURES}), got "
+                             f"{tuple(mask.shape)}")
+        if mask is not None:
+            motion = motion.to(mask.dtype)
         joints = motion[..., :-ROOT_DIM].reshape(b, self.lags, NUM_JOINT_FEATURES, FEATURE_DIM)
         root = motion[..., -ROOT_DIM:]
-        if self.local:
-            m = weights @ self.pose_map.to(weights.dtype)  # (B, N, K)
-            joint_part = m[:, :, None, :, None] * joints[:, None]  # (B, N, L, K, 4)
+        if mask is not None:
+            joint_part = mask[:, :, None, :, None] * joints[:, None]  # (B, N, L, K, 4)
         else:
             joint_part = joints[:, None].expand(b, n, -1, -1, -1)
         root_part = root[:, None].expand(b, n, -1, -1)  # (B, N, L, 7)

@@ -162,8 +162,14 @@ class LocalPoseEncoding(nn.Module):
             (B, N, 92): joint ``k``'s 4-block is ``m_k * features[:, k]``.
         """
         _check_inputs(weights, features)
-        m = self.joint_mask(weights)  # (B, N, K)
-        return (m[..., None] * features[:, None]).flatten(-2)
+        return self.masked(self.joint_mask(weights), features)
+
+    @staticmethod
+    def masked(mask: Tensor, features: Tensor) -> Tensor:
+        """(B, N, 23) per-joint scales (:meth:`joint_mask`) and (B, 23, 4) features ->
+        (B, N, 92), joint ``k``'s 4-block ``mask_k * features[:, k]``: :meth:`forward` for a
+        caller that also needs the mask."""
+        return (mask[..., None] * features[:, None]).flatten(-2)
 
 
 class GlobalPoseEncoding(nn.Module):

@@ -271,10 +271,10 @@ def avatar_surface_samples(model, forward_net: nn.Module, pose: np.ndarray, coun
 
     device = model.box.device
     feats = joint_rotation_features(torch.as_tensor(pose, dtype=torch.float32)[None]).to(device)
-    moving = () if motion is None else (motion[None].to(device),)
+    moving = None if motion is None else motion[None].to(device)
 
     def fn(points: Tensor) -> Tensor:
-        return model.sdf(points.to(device)[None].float(), feats, forward_net, *moving)[0].cpu()
+        return model.sdf(points.to(device)[None].float(), feats, forward_net, moving)[0].cpu()
 
     was_training = model.training
     model.eval()
