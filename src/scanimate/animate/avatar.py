@@ -184,7 +184,7 @@ class Avatar:
         the pose encodings are made per pose (with pose k's (L, 99) recent motion
         ``motions[k]`` where given), and the SDF net runs over all the points together in
         :attr:`net_chunk` chunks, in :attr:`precision`."""
-        motions = [None] * len(poses) if motions is None else list(motions)
+        motions = _per_pose(motions, len(poses))
         sizes = [len(p) for p in points]
         on_host = torch.from_numpy(np.concatenate(points).astype(np.float32))
         x = on_host.to(self.device)
@@ -261,7 +261,7 @@ class Avatar:
         """Marching cubes of :meth:`_evaluated_grids`' finest levels, then the floating pieces
         dropped and the vertices projected (see :meth:`canonical_mesh`)."""
         pending, half_cell = grids
-        motions = [None] * len(poses) if motions is None else list(motions)
+        motions = _per_pose(motions, len(poses))
         out = []
         for pose, motion, (step, values) in zip(poses, motions, pending, strict=True):
             try:
@@ -339,7 +339,7 @@ class Avatar:
         group's grids are evaluated; the meshes are the same either way. ``motions``: each
         pose's recent motion (:meth:`sequence_motions`) or None."""
         poses, transls, size = list(poses), list(transls), max(1, batch)
-        motions = [None] * len(poses) if motions is None else list(motions)
+        motions = _per_pose(motions, len(poses))
         if overlap is None:
             overlap = self.device.type == "cuda"
         groups = [(poses[s:s + size], transls[s:s + size], motions[s:s + size])
@@ -365,7 +365,7 @@ class Avatar:
                       transls: list[np.ndarray], motions: list | None = None
                       ) -> list[PosedMesh]:
         """:meth:`_finish_canonical`, then each mesh skinned, placed and coloured."""
-        motions = [None] * len(poses) if motions is None else list(motions)
+        motions = _per_pose(motions, len(poses))
         with torch.no_grad():  # grad mode is per thread: say it here too
             canonical = self._finish_canonical(grids, poses, True, 1, motions)
             meshes = []
@@ -378,3 +378,9 @@ class Avatar:
                 meshes.append(PosedMesh(world, faces, verts, self.colors(verts, pose, motion),
                                         stats))
         return meshes
+
+
+def _per_pose(motions: list | None, count: int) -> list:
+    """The ``motions`` argument of the meshing methods as one entry per pose (None: each pose
+    without a motion)."""
+    return [None] * count if motions is None else list(motions)

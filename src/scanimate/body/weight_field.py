@@ -232,8 +232,7 @@ def _harmonic_level(vertices: Tensor, weights: Tensor, box: Tensor, cell: float,
     shape = tuple(blended.shape[:3])
     lo, hi = box[0].double().cpu().numpy(), box[1].double().cpu().numpy()
     spacing = (hi - lo) / (np.array(shape) - 1)
-    axes = [np.linspace(lo[i], hi[i], n) for i, n in enumerate(shape)]
-    nodes = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    nodes = _grid_nodes(box, shape)
     dist, _ = tree.query(nodes, k=1)
     held = dist.reshape(-1) <= margin
     nearest_node = np.clip(np.rint((verts - lo) / spacing), 0, np.array(shape) - 1)
