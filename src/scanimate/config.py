@@ -360,6 +360,21 @@ class PoseRefineConfig:
     """Cells per axis (about) of the surface extracted for each frame in a "refit" round."""
     refit_points: int = 6000
     """Points drawn on that surface (and on the scan each step) in a "refit" round."""
+    skeleton: bool = False
+    """Whether each "refit" round first refines the subject's skeleton: one shape correction
+    (betas) shared by every frame moves the rest joints the avatar is skinned with, fitted
+    together with the poses of ``skeleton_frames`` frames (the body mesh stays the fit's)."""
+    skeleton_frames: int = 20
+    """Training frames (evenly spread) the skeleton is fitted to in a round."""
+    skeleton_iterations: int = 100
+    """Adam steps of the skeleton's fit in a round."""
+    skeleton_points: int = 2000
+    """Points drawn on each of those frames' surfaces and scans each step of that fit."""
+    skeleton_lr: float = 0.05
+    """Adam's step for the shape correction (betas, in the body's own units)."""
+    skeleton_stay: float = 0.001
+    """Pull of the shape correction towards the fit: this weight times the sum of its squared
+    betas, each over the body's spread of that beta (``betas_std``)."""
 
 
 @dataclass

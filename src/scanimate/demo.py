@@ -239,9 +239,10 @@ def _training_poses(subject: Path, data: Path, run_dir: Path, out: Path) -> None
     before = fit_figures(body, data, subject, ids=refined.ids)
     after = fit_figures(body, data, subject, ids=refined.ids, poses={
         fid: (np.asarray(p), np.asarray(t))
-        for fid, p, t in zip(refined.ids, refined.pose, refined.transl, strict=True)})
+        for fid, p, t in zip(refined.ids, refined.pose, refined.transl, strict=True)},
+        betas=refined.betas)
     info = {"frames": len(refined.ids)}
-    for key in ("mpjpe_mm", "rotation_deg"):
+    for key in ("mpjpe_mm", "rotation_deg", "rest_joint_mm"):
         info[key] = [before[key], after[key]]
     info["frames_over_40mm"] = [int(np.sum(np.asarray(r["per_frame_mpjpe_mm"]) > 40))
                                 for r in (before, after)]

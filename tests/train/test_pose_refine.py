@@ -1,6 +1,8 @@
 """Poses refined inside training: the pieces (neighbours, corrections, row-wise Adam, the
 movable scans' canonicalisation) against plain references."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -12,6 +14,7 @@ from scanimate.errors import ConfigError
 from scanimate.mesh.distance import MeshDistance
 from scanimate.models.frame_poses import FramePoses
 from scanimate.train.pose_refine import (
+    JointOptimizer,
     MovableScan,
     PoseCorrections,
     PoseRefiner,
@@ -152,6 +155,34 @@ def test_frame_poses_round_trip(tmp_path):
     with pytest.raises(ValueError, match="pose must be"):
         FramePoses(["a"], np.zeros((2, 72)), np.zeros((1, 3)), np.zeros((1, 72)),
                    np.zeros((1, 3)))
+    assert back.betas is None and back.fit_betas is None
+    shaped = FramePoses(poses.ids, poses.pose, poses.transl, poses.fit_pose, poses.fit_transl,
+                        np.arange(10.0), np.zeros(10))
+    shaped.save(path)
+    back = FramePoses.load(path)
+    assert np.array_equal(back.betas, np.arange(10.0)) and np.array_equal(back.fit_betas,
+                                                                          np.zeros(10))
+    with pytest.raises(ValueError, match="together"):
+        FramePoses(poses.ids, poses.pose, poses.transl, poses.fit_pose, poses.fit_transl,
+                   np.zeros(10))
+
+
+def test_joint_optimizer_saves_and_restores_its_kept_tensors():
+    """The skeleton's shape correction rides in the geometry stage's optimiser state, so a run
+    resumed after a round skins with the skeleton that round found."""
+    param = nn.Parameter(torch.zeros(3, 4))
+    shape = torch.zeros(5)
+    opt = JointOptimizer(torch.optim.Adam([nn.Parameter(torch.zeros(2))]),
+                         RowAdam(param, torch.full((4,), 0.1)), {"skeleton": shape})
+    shape.copy_(torch.arange(5.0))
+    state = opt.state_dict()
+    shape.zero_()
+    opt.load_state_dict(state)
+    assert torch.equal(shape, torch.arange(5.0))
+    older = {k: v for k, v in state.items() if k != "kept"}  # a checkpoint from before
+    shape.zero_()
+    opt.load_state_dict(older)
+    assert torch.equal(shape, torch.zeros(5))
 
 
 class ExactAvatar(nn.Module):
@@ -222,3 +253,61 @@ def test_refit_round_brings_perturbed_fits_towards_the_truth(tmp_path):
     assert figures["kept"] == len(truth)
     assert figures["after_mm"] < 0.3 * figures["before_mm"]
     assert mpjpe(pose, transl) < 0.5 * mpjpe(fit, fit_t)
+
+
+def test_skeleton_round_moves_wrong_rest_joints_towards_the_true_ones(tmp_path):
+    """With ``poses.skeleton`` a round first fits one shape correction shared by the frames:
+    skinned with the rest joints of a wrong shape (thighs and shins of other lengths), the
+    subject's exact surface meets its scans again only where the true joints are, so the
+    fitted joints come much nearer to them; without the setting they stay where they were."""
+    from tests.conftest import make_body_subject
+    from tests.runs import skinning_setup
+
+    body_subject = make_body_subject(tmp_path / "s", num_frames=6, pose_scale=0.3)
+    cfg = load_config("fast", ["poses.method=refit", "poses.refit_iterations=20",
+                               "poses.refit_resolution=48", "poses.refit_points=1000",
+                               "poses.skeleton=true", "poses.skeleton_frames=6",
+                               "poses.skeleton_iterations=60", "poses.skeleton_points=800",
+                               "poses.skeleton_stay=0.0001"])
+    _, subject, space, scans = skinning_setup(body_subject, cfg)
+    body = subject.body
+    canon = subject.canonical_body(space.pose)
+    faces = np.asarray(body.faces)
+    weights = body.tensor("weights")
+    wrong = np.zeros(body.num_betas)
+    wrong[:3] = [0.3, -0.3, 0.2]
+    wrong = wrong * body.betas_std
+    true_joints = subject.rest_joints()
+    wrong_joints = body.shape(wrong)[1][0]
+    shape_joints = torch.einsum("jv,vck->kjc", body.tensor("J_regressor"),
+                                body.tensor("shapedirs"))
+    # the truth lies in the correction's reach: base + sum_k s_k basis_k at s = -wrong
+    assert torch.allclose(wrong_joints - torch.einsum("k,kjc->jc", torch.as_tensor(
+        wrong, dtype=torch.float32), shape_joints), true_joints, atol=1e-5)
+    truth = np.stack([f.pose for f in subject.frames])
+    truth_t = np.stack([f.transl for f in subject.frames])
+    movable = [MovableScan(torch.as_tensor(f.scan.vertices, dtype=torch.float32),
+                           s.nearest_body_weights(weights, s.vertices), s.faces, None,
+                           torch.as_tensor(np.asarray(f.scan.faces)))
+               for f, s in zip(subject.frames, scans, strict=True)]
+
+    def refiner_for(skeleton: bool) -> PoseRefiner:
+        c = dataclasses.replace(cfg.poses, skeleton=skeleton)
+        return PoseRefiner(PoseCorrections(torch.as_tensor(truth, dtype=torch.float32),
+                                           torch.as_tensor(truth_t, dtype=torch.float32),
+                                           np.zeros((0, 2))), movable, wrong_joints,
+                           body.parents, torch.as_tensor(space.pose, dtype=torch.float32), c,
+                           shape_joints, body.betas_std)
+
+    def error_mm(joints):  # mean rest-joint distance from the truth
+        return 1000 * (joints - true_joints).norm(dim=-1).mean().item()
+
+    before = error_mm(wrong_joints)
+    assert before > 10
+    fixed = refiner_for(False)
+    fixed.refit_round(ExactAvatar(canon, faces), NearestWeights(canon, weights))
+    assert error_mm(fixed.rest_joints) == pytest.approx(before)
+    moved = refiner_for(True)
+    moved.refit_round(ExactAvatar(canon, faces), NearestWeights(canon, weights))
+    assert moved.skeleton_rounds[0]["kept"]
+    assert error_mm(moved.rest_joints) < 0.5 * before

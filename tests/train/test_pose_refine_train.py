@@ -110,3 +110,60 @@ def test_the_run_reports_each_training_frames_move_from_its_fit(refit_run):
     page = refit_run.pose_report_html_path.read_text()
     assert "poses_overlay.png" in page and poses.ids[0] in page
     assert (refit_run.root / "poses_overlay.png").stat().st_size > 1000
+
+
+@pytest.fixture(scope="module")
+def skeleton_run(perturbed_run, tmp_path_factory):
+    """:func:`refit_run` with the skeleton fitted in its round (``poses.skeleton``)."""
+    run, _ = perturbed_run
+    root = tmp_path_factory.mktemp("pose_skeleton") / "run"
+    (root / "checkpoints").mkdir(parents=True)
+    shutil.copy(run.checkpoint_path("skinning"), root / "checkpoints")
+    shutil.copy(run.canonical_space_path, root)
+    shutil.copytree(run.canonical_dir, root / run.canonical_dir.name)
+    code = main(["train", run.cfg.subject, "--out", str(root), "--quiet", "--resume",
+                 "--stages", "geometry", "poses.enabled=always", "poses.method=refit",
+                 "poses.refit_at=[0.5]", "poses.refit_iterations=20",
+                 "poses.refit_resolution=32", "poses.refit_points=1000",
+                 "poses.skeleton=true", "poses.skeleton_frames=4",
+                 "poses.skeleton_iterations=15", "poses.skeleton_points=500",
+                 "skinning.pretrain.epochs=2", "skinning.joint.epochs=2",
+                 "geometry.iterations=60", "geometry.refined_iterations=80"])
+    assert code == 0
+    return TrainedRun.open(root)
+
+
+def test_a_run_that_fits_its_skeleton_keeps_it_and_its_avatar_is_skinned_with_it(skeleton_run):
+    """The round's skeleton fit is recorded; the shape it found is saved beside the poses, and
+    the run's rest joints (what the avatar, export and eval skin with) are that shape's, not the
+    subject's; the canonical body stays the subject's."""
+    import torch
+
+    from scanimate.animate.avatar import Avatar
+
+    poses = skeleton_run.refined_poses()
+    assert poses.betas is not None and poses.fit_betas is not None
+    summary = json.loads(skeleton_run.summary_path("geometry").read_text())["poses"]
+    (fit,) = summary["skeleton_rounds"]
+    assert fit["frames"] == 4 and fit["energy_after"] <= fit["energy_before"]
+    subject = skeleton_run.subject(all_frames=False)
+    assert np.allclose(poses.fit_betas[:len(subject.betas)], subject.betas)
+    joints = skeleton_run.rest_joints(subject)
+    expected = subject.body.shape(poses.betas)[1][0]
+    assert torch.allclose(joints, expected.float(), atol=1e-6)
+    moved = 1000 * (joints - subject.rest_joints()).norm(dim=-1).mean().item()
+    assert moved == pytest.approx(summary["rest_joints_moved_mm"], abs=1e-3)
+    if fit["kept"]:
+        assert moved > 0
+    avatar = Avatar(skeleton_run)
+    assert torch.allclose(avatar.rest_joints, joints)
+    assert torch.allclose(avatar.subject.canonical_body(avatar.space.pose),
+                          subject.canonical_body(avatar.space.pose))
+
+
+def test_a_run_without_the_skeleton_skins_with_the_subjects_joints(refit_run):
+    import torch
+
+    assert refit_run.refined_poses().betas is None
+    subject = refit_run.subject(all_frames=False)
+    assert torch.equal(refit_run.rest_joints(subject), subject.rest_joints())

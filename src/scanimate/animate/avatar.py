@@ -74,7 +74,7 @@ class Avatar:
         self.forward_net = skin.forward_net.eval()
         self.geometry = run.load_geometry(self.subject, self.space, self.device)
         self.texture = run.load_texture(self.geometry, self.device)
-        self.rest_joints = self.subject.rest_joints()
+        self.rest_joints = run.rest_joints(self.subject)
         self.canonical_pose = torch.as_tensor(self.space.pose, dtype=torch.float32)
         self.precision = resolve_precision(precision or self.cfg.precision, self.device)
         self._memos: dict[tuple[int, int, int], NodeMemo] = {}

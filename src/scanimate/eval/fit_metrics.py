@@ -75,8 +75,8 @@ def fit_errors(body: BodyModel, fit_pose: np.ndarray, fit_transl: np.ndarray,
                fit_betas: np.ndarray, true_pose: np.ndarray, true_transl: np.ndarray,
                true_betas: np.ndarray, world: tuple[float, np.ndarray] | None = None
                ) -> dict[str, float]:
-    """MPJPE (mm), rotation error (deg; also as twist about the bone and swing) and rest-body
-    vertex error (mm) of N fitted frames against the truth (metres).
+    """MPJPE (mm), rotation error (deg; also as twist about the bone and swing), rest-body
+    vertex error and rest-joint error (mm) of N fitted frames against the truth (metres).
 
     Args:
         world: (k, M) when the fit lives in another world than the truth, x_fit = k M x_true
@@ -95,15 +95,17 @@ def fit_errors(body: BodyModel, fit_pose: np.ndarray, fit_transl: np.ndarray,
                                  torch.float64)[1][0].numpy()
     twist, swing = twist_and_swing_deg(rf, rt, bone_axes(rest_joints, np.asarray(body.parents)))
     with torch.no_grad():
-        vf = body.shape(torch.as_tensor(fit_betas, dtype=torch.float64), torch.float64)[0][0]
-        vt = body.shape(torch.as_tensor(true_betas, dtype=torch.float64), torch.float64)[0][0]
-    rest = np.linalg.norm((vf - vt).numpy(), axis=-1)
+        vf, jrf = body.shape(torch.as_tensor(fit_betas, dtype=torch.float64), torch.float64)
+        vt, jrt = body.shape(torch.as_tensor(true_betas, dtype=torch.float64), torch.float64)
+    rest = np.linalg.norm((vf[0] - vt[0]).numpy(), axis=-1)
+    rest_joint = np.linalg.norm((jrf[0] - jrt[0]).numpy(), axis=-1)
     return {
         "mpjpe_mm": float(1000 * per_joint.mean()),
         "rotation_deg": float(angles.mean()),
         "rotation_twist_deg": float(twist.mean()),
         "rotation_swing_deg": float(swing.mean()),
         "rest_vertex_mm": float(1000 * rest.mean()),
+        "rest_joint_mm": float(1000 * rest_joint.mean()),
         "per_frame_mpjpe_mm": (1000 * per_joint.mean(axis=1)).round(2).tolist(),
         "per_joint_rotation_deg": dict(zip(JOINT_NAMES, angles.mean(axis=0).round(2).tolist(),
                                            strict=True)),

@@ -40,7 +40,8 @@ def _metres_per_unit(subject: SubjectDir) -> float:
 def fit_figures(body: BodyModel, fitted: Path, synthetic: Path,
                 file_transform: tuple[float, np.ndarray] = (1.0, np.eye(3)),
                 ids: list[str] | None = None,
-                poses: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> dict:
+                poses: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+                betas: np.ndarray | None = None) -> dict:
     """MPJPE, rotation and rest-body errors of every fitted frame (or of ``ids``) against the
     truth.
 
@@ -51,7 +52,8 @@ def fit_figures(body: BodyModel, fitted: Path, synthetic: Path,
             x_file = s A x_synth (identity when the synthetic scans were fitted as written).
         poses: (72,) pose (radians) and (3,) translation (metres) by frame id, scored in
             place of the fitted subject's own for those frames (poses refined from its fits,
-            say; the shape stays the fitted subject's).
+            say; the shape stays the fitted subject's unless ``betas`` (K,) is given: the
+            shape those poses go with, a skeleton refined in training).
 
     Returns:
         ``fit_errors``' figures plus "frames" and "ids".
@@ -77,7 +79,7 @@ def fit_figures(body: BodyModel, fitted: Path, synthetic: Path,
     transl = np.stack([np.asarray(given[fid][1]) if fid in given else f[1] * per_unit
                        for fid, f in zip(ids, fits, strict=True)])
     idx = truth.rows(ids)
-    out = fit_errors(body, pose, transl, fits[0][2],
+    out = fit_errors(body, pose, transl, fits[0][2] if betas is None else np.asarray(betas),
                      truth.pose[idx], truth.transl[idx] * _metres_per_unit(synthetic),
                      np.asarray(synthetic.meta.betas, dtype=np.float64),
                      world=(scale * s, rot @ np.asarray(a)))

@@ -207,12 +207,15 @@ class SurfaceRefiner:
         return E.ScanTarget.build(v[keep], n[keep])
 
     def energy(self, samples: SkinnedSamples, target: E.ScanTarget, scan_pts: Tensor,
-               pose: Tensor, transl: Tensor, start: Tensor) -> tuple[Tensor, Tensor]:
+               pose: Tensor, transl: Tensor, start: Tensor, rest: Tensor | None = None
+               ) -> tuple[Tensor, Tensor]:
         """(1,) energy of the (1, 72) ``pose`` and (1, 3) ``transl`` against ``target`` and the
         (P, 3) ``scan_pts``, and (1,) median scan-to-surface distance (m, no gradient);
-        ``start``: the (1, 72) pose the stay term pulls towards."""
+        ``start``: the (1, 72) pose the stay term pulls towards; ``rest``: (J, 3) rest joints
+        in place of the refiner's (a skeleton being fitted)."""
         cfg = self.cfg
-        world, normals = pose_samples(samples, pose, transl, self.rest, self.parents,
+        world, normals = pose_samples(samples, pose, transl,
+                                      self.rest if rest is None else rest, self.parents,
                                       self.canonical_pose)
         to_scan, _, _ = E.body_to_scan(world, target, cfg.sigma, 1.0)
         to_surface, median, _ = E.scan_to_body(world, normals, scan_pts, cfg.sigma)
@@ -316,3 +319,109 @@ class SurfaceRefiner:
         return RefineResult(out_p, out_t, 1000.0 * float(m0.item()),
                             1000.0 * float((m1 if kept else m0).item()), kept,
                             time.perf_counter() - t0, float((e1 if kept else e0).item()))
+
+
+@dataclass
+class SkeletonFrame:
+    """One frame of a skeleton fit (:func:`refine_skeleton`): its scan (vertices (V, 3)
+    metres, faces), the surface's samples for it, and its (72,) pose (radians) and (3,)
+    translation (metres) to start from."""
+
+    scan: object
+    samples: SkinnedSamples
+    pose: np.ndarray
+    transl: np.ndarray
+
+
+@dataclass
+class SkeletonResult:
+    """A skeleton fit: the (K,) shape correction (betas; the start's when the fit did not lower
+    the energy, ``kept`` False), the frames' mean energy before and after (on fixed draws of
+    scan points), how far the rest joints moved (mm, mean over joints) and seconds."""
+
+    shape: np.ndarray
+    kept: bool
+    energy_before: float
+    energy_after: float
+    joints_moved_mm: float
+    seconds: float
+
+    def to_json(self) -> dict:
+        return {"kept": self.kept, "energy_before": round(self.energy_before, 6),
+                "energy_after": round(self.energy_after, 6),
+                "joints_moved_mm": round(self.joints_moved_mm, 3),
+                "seconds": round(self.seconds, 3)}
+
+
+def refine_skeleton(refiner: SurfaceRefiner, frames: Sequence[SkeletonFrame],
+                    base_joints: Tensor, shape_joints: Tensor, shape: np.ndarray,
+                    betas_std: np.ndarray | None, iterations: int, points: int, lr: float,
+                    stay: float) -> SkeletonResult:
+    """Fit the rest joints that skin a surface to several frames at once: a shape correction s
+    (K,) shared by the frames moves the joints to ``base_joints + sum_k s_k shape_joints[k]``
+    (J(betas) is linear in the betas), optimised together with each frame's pose and
+    translation under ``refiner``'s energy (the frames' mean) plus ``stay`` times
+    sum_k (s_k / std_k)^2. The frames' surfaces are held fixed in canonical space, so only
+    where the joints sit inside them moves. Kept only when it lowers that total on fixed draws
+    of scan points; the poses found on the way are not returned (each frame is refined again
+    with the new joints).
+
+    Args:
+        base_joints: (J, 3) rest joints at zero correction, metres.
+        shape_joints: (K, J, 3) the rest joints' change per unit of each beta, metres.
+        shape: (K,) correction to start from; betas_std: (K,) spread of each beta (None: 1).
+        iterations: Adam steps; points: scan points per frame and step.
+    """
+    t0 = time.perf_counter()
+    cfg, dev = refiner.cfg, refiner.device
+    base = torch.as_tensor(base_joints, dtype=torch.float32, device=dev)
+    basis = torch.as_tensor(shape_joints, dtype=torch.float32, device=dev)
+    std = torch.ones(len(basis), device=dev) if betas_std is None else torch.as_tensor(
+        np.asarray(betas_std), dtype=torch.float32, device=dev)
+    targets = [refiner._target(f.scan) for f in frames]
+    pools = [torch.as_tensor(t.points, dtype=torch.float32, device=dev) for t in targets]
+    rng = np.random.default_rng(cfg.seed + 2)
+    fixed = [p[torch.as_tensor(rng.choice(len(p), min(len(p), points), replace=False),
+                               device=dev)] for p in pools]
+    starts = torch.as_tensor(np.stack([f.pose for f in frames]), dtype=torch.float32,
+                             device=dev)
+    starts_t = torch.as_tensor(np.stack([f.transl for f in frames]), dtype=torch.float32,
+                               device=dev)
+    s0 = torch.as_tensor(np.asarray(shape), dtype=torch.float32, device=dev)
+
+    def joints(s: Tensor) -> Tensor:
+        return base + torch.einsum("k,kjc->jc", s, basis)
+
+    def total(s: Tensor, poses: Tensor, transl: Tensor, scan_pts: Sequence[Tensor]) -> Tensor:
+        rest = joints(s)
+        terms = [refiner.energy(f.samples, t, pts, poses[i:i + 1], transl[i:i + 1],
+                                starts[i:i + 1], rest)[0]
+                 for i, (f, t, pts) in enumerate(zip(frames, targets, scan_pts, strict=True))]
+        return torch.cat(terms).mean() + stay * ((s / std) ** 2).sum()
+
+    s = s0.clone().requires_grad_(True)
+    p = starts.clone().requires_grad_(True)
+    t = starts_t.clone().requires_grad_(True)
+    opt = torch.optim.Adam([{"params": [s], "lr": lr}, {"params": [p], "lr": cfg.lr},
+                            {"params": [t], "lr": cfg.lr_transl}])
+    base_lr = [lr, cfg.lr, cfg.lr_transl]
+    for it in range(iterations):
+        share = cfg.lr_final + (1.0 - cfg.lr_final) * 0.5 * (
+            1.0 + math.cos(math.pi * it / max(1, iterations - 1)))
+        for group, rate in zip(opt.param_groups, base_lr, strict=True):
+            group["lr"] = rate * share
+        picks = [pool[torch.as_tensor(rng.choice(len(pool), min(len(pool), points),
+                                                 replace=False), device=dev)]
+                 for pool in pools]
+        loss = total(s, p, t, picks)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        e0 = float(total(s0, starts, starts_t, fixed).item())
+        e1 = float(total(s.detach(), p.detach(), t.detach(), fixed).item())
+        kept = e1 < e0
+        found = s.detach() if kept else s0
+        moved = (joints(found) - joints(s0)).norm(dim=-1).mean().item()
+    return SkeletonResult(found.cpu().numpy().astype(np.float64), kept, e0, e1 if kept else e0,
+                          1000.0 * moved, time.perf_counter() - t0)

@@ -29,6 +29,9 @@ class FramePoses:
         transl: (N, 3) refined translations, metres.
         fit_pose: (N, 72) the subject's fitted poses the refinement started at, radians.
         fit_transl: (N, 3) the fitted translations, metres.
+        betas: (K,) the shape whose rest joints the refined poses go with, when training
+            refined the skeleton (``poses.skeleton``), else None; fit_betas: (K,) the fit's
+            shape it started at (None with ``betas``).
     """
 
     ids: list[str]
@@ -36,6 +39,8 @@ class FramePoses:
     transl: np.ndarray
     fit_pose: np.ndarray
     fit_transl: np.ndarray
+    betas: np.ndarray | None = None
+    fit_betas: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.ids)
@@ -44,6 +49,13 @@ class FramePoses:
             if value.shape != (n, cols):
                 raise ValueError(f"{name} must be ({n}, {cols}), got {value.shape}")
             setattr(self, name, value)
+        if (self.betas is None) != (self.fit_betas is None):
+            raise ValueError("betas and fit_betas come together")
+        if self.betas is not None:
+            self.betas = np.asarray(self.betas, dtype=np.float64).reshape(-1)
+            self.fit_betas = np.asarray(self.fit_betas, dtype=np.float64).reshape(-1)
+            if self.betas.shape != self.fit_betas.shape:
+                raise ValueError("betas and fit_betas must have one length")
 
     def get(self, frame_id: str) -> tuple[np.ndarray, np.ndarray] | None:
         """(72,) refined pose and (3,) translation of a training frame, None for another."""
@@ -118,15 +130,18 @@ class FramePoses:
 
     def save(self, path: str | Path) -> None:
         """Write atomically as compressed arrays."""
+        shape = {} if self.betas is None else {"betas": self.betas, "fit_betas": self.fit_betas}
         atomic_save_npz(path, ids=np.asarray(self.ids, dtype=str), pose=self.pose,
-                        transl=self.transl, fit_pose=self.fit_pose, fit_transl=self.fit_transl)
+                        transl=self.transl, fit_pose=self.fit_pose, fit_transl=self.fit_transl,
+                        **shape)
 
     @classmethod
     def load(cls, path: str | Path) -> FramePoses:
         """Read a file written by :meth:`save`; a one-line InputError when it is broken."""
         try:
             with np.load(path, allow_pickle=False) as data:
+                shape = (data["betas"], data["fit_betas"]) if "betas" in data.files else ()
                 return cls([str(i) for i in data["ids"]], data["pose"], data["transl"],
-                           data["fit_pose"], data["fit_transl"])
+                           data["fit_pose"], data["fit_transl"], *shape)
         except (OSError, KeyError, ValueError) as exc:
             raise InputError(f"cannot read the run's refined poses ({exc})", path) from exc

@@ -134,6 +134,16 @@ class TrainedRun:
     def save_refined_poses(self, poses: FramePoses) -> None:
         poses.save(self.poses_path)
 
+    def rest_joints(self, subject: Subject) -> torch.Tensor:
+        """(24, 3) float32 rest joints (metres) the run's avatar is skinned with: those of the
+        shape training refined the skeleton to (``poses.skeleton``, kept in ``poses.npz``), or
+        the subject's. The body mesh of the canonical space stays the subject's either way."""
+        poses = self.refined_poses()
+        if poses is None or poses.betas is None:
+            return subject.rest_joints()
+        _, joints = subject.body.shape(poses.betas)
+        return joints[0].float()
+
     def stage_complete(self, stage: str) -> bool:
         path = self.checkpoint_path(stage)
         return path.is_file() and bool(load_checkpoint(path).get("complete", False))

@@ -241,7 +241,7 @@ def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[Can
     if poses is not None:
         from scanimate.train.pose_refine import JointOptimizer
 
-        opt = JointOptimizer(opt, poses.optimizer())
+        opt = JointOptimizer(opt, poses.optimizer(), {"skeleton": poses.shape})
         module = nn.ModuleDict({"sdf": model.sdf_net, "poses": poses.corrections})
         pose_start = poses.start_iteration(total)
     refit_at = [] if poses is None else poses.refit_iterations(total)

@@ -195,8 +195,12 @@ class JointOptimizer:
     and only the frames of ``rows`` (set each iteration to the whole batch's rows). The state
     holds the corrections themselves, so a checkpoint resumes them."""
 
-    def __init__(self, adam: torch.optim.Optimizer, poses: RowAdam) -> None:
+    def __init__(self, adam: torch.optim.Optimizer, poses: RowAdam,
+                 kept: dict[str, Tensor] | None = None) -> None:
         self.adam, self.poses = adam, poses
+        self.kept = kept or {}
+        """Tensors that the state saves and restores in place as they are (the skeleton's
+        shape correction)."""
         self.rows = torch.zeros(0, dtype=torch.int64)
         self.active = False
 
@@ -214,11 +218,16 @@ class JointOptimizer:
             self.poses.step(self.rows.to(self.poses.param.device))
 
     def state_dict(self) -> dict:
-        return {"adam": self.adam.state_dict(), "poses": self.poses.state_dict()}
+        return {"adam": self.adam.state_dict(), "poses": self.poses.state_dict(),
+                "kept": {k: v.detach().clone() for k, v in self.kept.items()}}
 
     def load_state_dict(self, state: dict) -> None:
         self.adam.load_state_dict(state["adam"])
         self.poses.load_state_dict(state["poses"])
+        with torch.no_grad():
+            for k, v in state.get("kept", {}).items():
+                if k in self.kept:
+                    self.kept[k].copy_(v)
 
 
 @dataclass
@@ -315,15 +324,28 @@ class PoseRefiner:
         parents: (24,) the kinematic tree.
         canonical_pose: (72,) the run's canonical pose.
         cfg: the settings.
+        shape_joints: (K, 24, 3) the rest joints' change per unit of each beta (metres), for
+            ``cfg.skeleton``; betas_std: (K,) the body's spread of each beta.
     """
 
     def __init__(self, corrections: PoseCorrections, scans: list[MovableScan],
                  rest_joints: Tensor, parents: Sequence[int] | np.ndarray,
-                 canonical_pose: Tensor, cfg: PoseRefineConfig) -> None:
+                 canonical_pose: Tensor, cfg: PoseRefineConfig,
+                 shape_joints: Tensor | None = None, betas_std: np.ndarray | None = None
+                 ) -> None:
         if len(scans) != len(corrections.fit_pose):
             raise ValueError("one movable scan per corrected frame")
+        if cfg.skeleton and cfg.method == "refit" and shape_joints is None:
+            raise ConfigError("poses.skeleton needs a body with a shape space")
         self.corrections, self.scans, self.cfg = corrections, scans, cfg
-        self.rest_joints = torch.as_tensor(rest_joints, dtype=torch.float32)
+        self.fit_joints = torch.as_tensor(rest_joints, dtype=torch.float32)
+        self.shape_joints = None if shape_joints is None else torch.as_tensor(
+            shape_joints, dtype=torch.float32)
+        self.betas_std = betas_std
+        self.shape = torch.zeros(0 if shape_joints is None else len(shape_joints))
+        """(K,) the skeleton's shape correction (betas) found so far (zero: the fit's)."""
+        self.skeleton_rounds: list[dict] = []
+        """The figures of each round's skeleton fit (:meth:`refit_round`)."""
         self.parents = parents
         self.canonical_pose = torch.as_tensor(canonical_pose, dtype=torch.float32)
         self.rounds: list[dict] = []
@@ -331,6 +353,14 @@ class PoseRefiner:
         self.round_distances: list[np.ndarray] = []
         """Per refit round, (N, 2) each frame's scan-to-avatar median distance before and after
         the round (mm; NaN for a frame the round did not refine), for the pose report."""
+
+    @property
+    def rest_joints(self) -> Tensor:
+        """(24, 3) the rest joints the scans are carried and the avatar skinned with: the
+        fit's, moved by the skeleton's shape correction (metres)."""
+        if self.shape_joints is None or not len(self.shape):
+            return self.fit_joints
+        return self.fit_joints + torch.einsum("k,kjc->jc", self.shape, self.shape_joints)
 
     def optimizer(self) -> RowAdam:
         lr = torch.cat([torch.full((72,), self.cfg.lr), torch.full((3,), self.cfg.lr_transl)])
@@ -417,8 +447,6 @@ class PoseRefiner:
                 raise ValueError("the surface is empty")
             return found
 
-        refiner = SurfaceRefiner(samples_for, self.rest_joints.to(device), self.parents,
-                                 self.canonical_pose.to(device), cfg)
         fit_pose = self.corrections.fit_pose
         fit_transl = self.corrections.fit_transl
         new = torch.zeros_like(self.corrections.delta)
@@ -437,6 +465,11 @@ class PoseRefiner:
             except ValueError:  # an empty surface: the frame keeps its correction
                 new[row] = self.corrections.delta[row].detach()
                 picked[row] = 1.0
+
+        if self.cfg.skeleton:  # every process joins (a collective), with frames or not
+            self._fit_skeleton(jobs, samples_for, device)
+        refiner = SurfaceRefiner(samples_for, self.rest_joints.to(device), self.parents,
+                                 self.canonical_pose.to(device), cfg)
 
         def run(job) -> RefineResult:
             row, pose, transl, samples = job
@@ -470,6 +503,40 @@ class PoseRefiner:
                 "before_mm": float(figures[1].item()) / n,
                 "after_mm": float(figures[2].item()) / n,
                 "seconds": time.perf_counter() - t0}
+
+    def _fit_skeleton(self, jobs: list, samples_for, device: torch.device) -> None:
+        """The round's skeleton fit (:func:`~scanimate.fit.surface_refine.refine_skeleton`)
+        on ``poses.skeleton_frames`` of this process's ``jobs`` (row, pose, transl, samples),
+        evenly spread; with several processes their corrections are averaged. Sets
+        :attr:`shape` and records the figures."""
+        from scanimate.fit.surface_refine import SkeletonFrame, refine_skeleton
+        from scanimate.train import distributed as D
+
+        c = self.cfg
+        found = torch.zeros(len(self.shape) + 1)  # the correction, and 1 when fitted here
+        record: dict = {"frames": 0}
+        if jobs:
+            pick = np.unique(np.linspace(0, len(jobs) - 1, max(1, c.skeleton_frames))
+                             .round().astype(int))
+            frames = []
+            for k in pick:
+                row, pose, transl, samples = jobs[k]
+                scan = self.scans[row]
+                faces = scan.faces if scan.scan_faces is None else scan.scan_faces
+                frames.append(SkeletonFrame(_WorldScan(scan.world.double().numpy(),
+                                                       faces.numpy()), samples, pose, transl))
+            refiner = SurfaceRefiner(samples_for, self.fit_joints.to(device), self.parents,
+                                     self.canonical_pose.to(device), self.refit_config())
+            out = refine_skeleton(refiner, frames, self.fit_joints, self.shape_joints,
+                                  self.shape.numpy(), self.betas_std, c.skeleton_iterations,
+                                  c.skeleton_points, c.skeleton_lr, c.skeleton_stay)
+            found[:-1] = torch.as_tensor(out.shape, dtype=torch.float32)
+            found[-1] = 1.0
+            record = {**out.to_json(), "frames": len(frames)}
+        found = D.sum_across(found).cpu()
+        if found[-1] > 0:
+            self.shape.copy_(found[:-1] / found[-1])
+        self.skeleton_rounds.append(record)
 
     @torch.no_grad()
     def all_samples(self) -> list[CanonicalSamples]:

@@ -78,16 +78,18 @@ def report_pictures(poses: FramePoses, subject, count: int = PICTURE_FRAMES
 
     order = np.argsort(-poses.rotation_change_degrees())[:count]
     betas = torch.as_tensor(np.asarray(subject.betas), dtype=torch.float32)
+    refined_betas = betas if poses.betas is None else torch.as_tensor(poses.betas,
+                                                                       dtype=torch.float32)
     faces = np.asarray(subject.body.faces)
     tiles, labels = [], []
     for row in order:
         scan = subject.frames[int(row)].scan
         with torch.no_grad():
-            verts = [subject.body.forward(torch.as_tensor(p[None], dtype=torch.float32), betas,
+            verts = [subject.body.forward(torch.as_tensor(p[None], dtype=torch.float32), b,
                                           torch.as_tensor(t[None], dtype=torch.float32)
                                           ).vertices[0].numpy().astype(np.float64)
-                     for p, t in ((poses.fit_pose[row], poses.fit_transl[row]),
-                                  (poses.pose[row], poses.transl[row]))]
+                     for p, t, b in ((poses.fit_pose[row], poses.fit_transl[row], betas),
+                                     (poses.pose[row], poses.transl[row], refined_betas))]
         box = np.stack([np.minimum(scan.vertices.min(0), np.minimum(*[v.min(0) for v in verts])),
                         np.maximum(scan.vertices.max(0), np.maximum(*[v.max(0) for v in verts]))])
         for name, v in zip(("fit", "refined"), verts, strict=True):

@@ -280,7 +280,8 @@ def train_geometry_stage(run: TrainedRun, subject: Subject, resume: bool, progre
 
     shown = ("total", "surface", "normal", "eikonal") + (("pose_prior",) if refiner else ())
     extra = None if refiner is None else (
-        lambda: {"poses": refiner.corrections.delta.detach().clone()})
+        lambda: {"poses": refiner.corrections.delta.detach().clone(),
+                 "skeleton": refiner.shape.detach().clone()})
     summary = _resumable_stage(run, "geometry", model, train_fn, geo.iterations, resume,
                                progress, logger, shown, preview, extra)
     if refiner is not None:
@@ -343,8 +344,13 @@ def pose_refiner(run: TrainedRun, subject: Subject, space: CanonicalSpace, skin:
     fit_transl = np.stack([np.asarray(f.transl, dtype=np.float32) for f in subject.frames])
     corrections = PoseCorrections(torch.as_tensor(fit_pose), torch.as_tensor(fit_transl),
                                   sequence_neighbours(subject.ids, cfg.poses.neighbour_gap))
-    return PoseRefiner(corrections, scans, subject.rest_joints(), subject.body.parents,
-                       torch.as_tensor(space.pose, dtype=torch.float32), cfg.poses)
+    body, shape_joints = subject.body, None
+    if cfg.poses.skeleton and body.num_betas:  # J(betas) is linear: (K, 24, 3) per beta
+        shape_joints = torch.einsum("jv,vck->kjc", body.tensor("J_regressor"),
+                                    body.tensor("shapedirs"))
+    return PoseRefiner(corrections, scans, subject.rest_joints(), body.parents,
+                       torch.as_tensor(space.pose, dtype=torch.float32), cfg.poses,
+                       shape_joints, body.betas_std)
 
 
 def finish_pose_refinement(run: TrainedRun, subject: Subject, refiner) -> dict:
@@ -360,10 +366,17 @@ def finish_pose_refinement(run: TrainedRun, subject: Subject, refiner) -> dict:
     if state is not None:
         with torch.no_grad():
             refiner.corrections.delta.copy_(state)
+            if ckpt.get("skeleton") is not None and len(ckpt["skeleton"]) == len(refiner.shape):
+                refiner.shape.copy_(ckpt["skeleton"])
     pose, transl = refiner.corrections.refined()
+    betas = fit_betas = None
+    if refiner.cfg.skeleton and len(refiner.shape):
+        fit_betas = np.zeros(len(refiner.shape))
+        fit_betas[:len(subject.betas)] = subject.betas
+        betas = fit_betas + refiner.shape.double().numpy()
     poses = FramePoses(list(subject.ids), pose, transl,
                        refiner.corrections.fit_pose.double().numpy(),
-                       refiner.corrections.fit_transl.double().numpy())
+                       refiner.corrections.fit_transl.double().numpy(), betas, fit_betas)
     if D.is_main():
         from scanimate.train.pose_report import write_pose_report
 
@@ -384,6 +397,10 @@ def finish_pose_refinement(run: TrainedRun, subject: Subject, refiner) -> dict:
            "transl_change_mm_max": float(moved.max())}
     if refiner.rounds:
         out["refit_rounds"] = refiner.rounds
+    if refiner.skeleton_rounds:
+        out["skeleton_rounds"] = refiner.skeleton_rounds
+        out["rest_joints_moved_mm"] = float(1000.0 * (refiner.rest_joints - refiner.fit_joints)
+                                            .norm(dim=-1).mean())
     return out
 
 
