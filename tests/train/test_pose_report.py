@@ -40,3 +40,28 @@ def test_a_run_without_rounds_reports_the_changes_alone():
     assert "none (the gradient method" in report_html(report)
     resumed = report_dict(_poses(), "refit", [], [])
     assert "none recorded" in report_html(resumed)
+
+
+def test_a_refined_skeleton_reports_how_far_each_rest_joint_moved():
+    """Against the rest joints computed from the two shapes by hand; none without a skeleton."""
+    from scanimate.body import load_body_model
+    from scanimate.train.pose_report import skeleton_change
+
+    body = load_body_model("anny24-small")
+    base = _poses()
+    assert skeleton_change(base, body) is None
+    fit_betas = np.zeros(body.num_betas)
+    betas = fit_betas.copy()
+    betas[0] = body.betas_std[0]
+    poses = FramePoses(base.ids, base.pose, base.transl, base.fit_pose, base.fit_transl, betas,
+                       fit_betas)
+    change = skeleton_change(poses, body)
+    moved = 1000 * np.linalg.norm(body.shape(betas)[1][0].numpy()
+                                  - body.shape(fit_betas)[1][0].numpy(), axis=-1)
+    assert moved.mean() > 1
+    assert change["rest_joint_change_mm_mean"] == round(float(moved.mean()), 2)
+    assert change["rest_joint_change_mm"]["left_knee"] == round(float(moved[4]), 2)
+    report = report_dict(poses, "refit", [], [], change)
+    assert report["skeleton"] == change
+    assert "refined the skeleton" in report_html(report)
+    assert "skeleton" not in report_dict(base, "refit", [], [])

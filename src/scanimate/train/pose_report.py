@@ -23,8 +23,22 @@ from scanimate.models.frame_poses import FramePoses
 PICTURE_FRAMES = 4
 
 
+def skeleton_change(poses: FramePoses, body) -> dict | None:
+    """How far a refined skeleton (``poses.betas``) moved each rest joint from the fit's
+    (mm, by joint name, and the mean); None when training kept the fit's skeleton."""
+    if poses.betas is None:
+        return None
+    with torch.no_grad():
+        new = body.shape(poses.betas)[1][0]
+        old = body.shape(poses.fit_betas)[1][0]
+    moved = (1000.0 * (new - old).norm(dim=-1)).double().numpy()
+    return {"rest_joint_change_mm_mean": round(float(moved.mean()), 2),
+            "rest_joint_change_mm": {name: round(float(moved[j]), 2)
+                                     for j, name in enumerate(JOINT_NAMES)}}
+
+
 def report_dict(poses: FramePoses, method: str, rounds: list[dict],
-                distances: list[np.ndarray]) -> dict:
+                distances: list[np.ndarray], skeleton: dict | None = None) -> dict:
     """The JSON report.
 
     Args:
@@ -35,6 +49,7 @@ def report_dict(poses: FramePoses, method: str, rounds: list[dict],
         distances: per round, (N, 2) the scan's median distance to the avatar before and after
             the round, mm (NaN for a frame the round did not refine), rows in ``poses.ids``'s
             order.
+        skeleton: :func:`skeleton_change`, for a run that refined its skeleton.
     """
     angles = poses.joint_change_degrees()
     moved = poses.translation_change_mm()
@@ -58,6 +73,7 @@ def report_dict(poses: FramePoses, method: str, rounds: list[dict],
                     "joint_change_deg_mean": {name: round(float(joint_mean[j]), 2)
                                               for j, name in enumerate(JOINT_NAMES)}},
         "rounds": rounds,
+        **({} if skeleton is None else {"skeleton": skeleton}),
     }
 
 
@@ -123,6 +139,14 @@ def report_html(report: dict) -> str:
             "<li>none recorded (a run resumed after its rounds keeps their poses, not their "
             "figures)</li>")
     s = report["summary"]
+    skeleton = ""
+    if "skeleton" in report:
+        k = report["skeleton"]
+        most = ", ".join(f"{html.escape(n)} {v:.1f} mm" for n, v in sorted(
+            k["rest_joint_change_mm"].items(), key=lambda kv: -kv[1])[:6])
+        skeleton = (f"<p>Training also refined the skeleton (<code>poses.skeleton</code>): "
+                    f"the rest joints moved {k['rest_joint_change_mm_mean']:.1f} mm on average "
+                    f"from the fit's; most: {most}.</p>")
     joints = ", ".join(f"{html.escape(k)} {v:.1f}&deg;"
                        for k, v in sorted(s["joint_change_deg_mean"].items(),
                                           key=lambda kv: -kv[1])[:8])
@@ -134,7 +158,7 @@ table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 8px;te
 subject's <code>fit_report.html</code>) is where each frame started; training moved the largest
 joint of a frame by {s['max_joint_change_deg_mean']:.1f}&deg; on average and the translation by
 {s['transl_change_mm_mean']:.1f} mm. Joints moved most, mean over the frames: {joints}.</p>
-<h2>Rounds</h2><ul>{round_rows or none}</ul>
+{skeleton}<h2>Rounds</h2><ul>{round_rows or none}</ul>
 <h2>The frames moved most: fit and refined body over the scan</h2>
 <img src="poses_overlay.png" style="max-width:100%">
 <h2>Per frame (most moved first)</h2><table><tr><th>frame</th><th>largest joint change
@@ -149,7 +173,7 @@ def write_pose_report(run, poses: FramePoses, subject, method: str, rounds: list
     from scanimate.render.raster import write_png
     from scanimate.utils.io import atomic_write_json, atomic_write_text
 
-    report = report_dict(poses, method, rounds, distances)
+    report = report_dict(poses, method, rounds, distances, skeleton_change(poses, subject.body))
     atomic_write_json(run.pose_report_path, report)
     for name, image in report_pictures(poses, subject).items():
         write_png(run.root / name, image)
