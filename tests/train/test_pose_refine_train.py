@@ -56,24 +56,27 @@ def test_refined_poses_are_nearer_the_truth_than_the_perturbed_fits(perturbed_ru
     assert t_after < t_before, (t_after, t_before)
 
 
-@pytest.fixture(scope="module")
-def refit_run(perturbed_run, tmp_path_factory):
+def _geometry_again(run: TrainedRun, root, overrides: list[str]) -> TrainedRun:
     """The perturbed subject's geometry stage trained again with ``poses.method=refit`` (one
-    short round at half the stage), on the skinning stage of :func:`perturbed_run`."""
-    run, _ = perturbed_run
-    root = tmp_path_factory.mktemp("pose_refit") / "run"
+    short round at half the stage) and ``overrides``, on the skinning stage of ``run``."""
     (root / "checkpoints").mkdir(parents=True)
     shutil.copy(run.checkpoint_path("skinning"), root / "checkpoints")
     shutil.copy(run.canonical_space_path, root)
     shutil.copytree(run.canonical_dir, root / run.canonical_dir.name)
     code = main(["train", run.cfg.subject, "--out", str(root), "--quiet", "--resume",
                  "--stages", "geometry", "poses.enabled=always", "poses.method=refit",
-                 "poses.refit_at=[0.5]", "poses.refit_iterations=40",
-                 "poses.refit_resolution=32", "poses.refit_points=1000",
+                 "poses.refit_at=[0.5]", "poses.refit_resolution=32", "poses.refit_points=1000",
                  "skinning.pretrain.epochs=2", "skinning.joint.epochs=2",
-                 "geometry.iterations=60", "geometry.refined_iterations=80"])
+                 "geometry.iterations=60", "geometry.refined_iterations=80", *overrides])
     assert code == 0
     return TrainedRun.open(root)
+
+
+@pytest.fixture(scope="module")
+def refit_run(perturbed_run, tmp_path_factory):
+    """:func:`_geometry_again` of :func:`perturbed_run` with 40 steps per frame in the round."""
+    return _geometry_again(perturbed_run[0], tmp_path_factory.mktemp("pose_refit") / "run",
+                           ["poses.refit_iterations=40"])
 
 
 def test_refit_method_runs_its_round_and_keeps_the_poses_it_found(refit_run):
@@ -114,23 +117,11 @@ def test_the_run_reports_each_training_frames_move_from_its_fit(refit_run):
 
 @pytest.fixture(scope="module")
 def skeleton_run(perturbed_run, tmp_path_factory):
-    """:func:`refit_run` with the skeleton fitted in its round (``poses.skeleton``)."""
-    run, _ = perturbed_run
-    root = tmp_path_factory.mktemp("pose_skeleton") / "run"
-    (root / "checkpoints").mkdir(parents=True)
-    shutil.copy(run.checkpoint_path("skinning"), root / "checkpoints")
-    shutil.copy(run.canonical_space_path, root)
-    shutil.copytree(run.canonical_dir, root / run.canonical_dir.name)
-    code = main(["train", run.cfg.subject, "--out", str(root), "--quiet", "--resume",
-                 "--stages", "geometry", "poses.enabled=always", "poses.method=refit",
-                 "poses.refit_at=[0.5]", "poses.refit_iterations=20",
-                 "poses.refit_resolution=32", "poses.refit_points=1000",
-                 "poses.skeleton=true", "poses.skeleton_frames=4",
-                 "poses.skeleton_iterations=15", "poses.skeleton_points=500",
-                 "skinning.pretrain.epochs=2", "skinning.joint.epochs=2",
-                 "geometry.iterations=60", "geometry.refined_iterations=80"])
-    assert code == 0
-    return TrainedRun.open(root)
+    """:func:`_geometry_again` with the skeleton fitted in its round (``poses.skeleton``)."""
+    return _geometry_again(perturbed_run[0], tmp_path_factory.mktemp("pose_skeleton") / "run",
+                           ["poses.refit_iterations=20", "poses.skeleton=true",
+                            "poses.skeleton_frames=4", "poses.skeleton_iterations=15",
+                            "poses.skeleton_points=500"])
 
 
 def test_a_run_that_fits_its_skeleton_keeps_it_and_its_avatar_is_skinned_with_it(skeleton_run):
