@@ -10,9 +10,9 @@ frame it trained on (``RUN/poses.npz``), else the fit of the subject after ``@``
 ``--data``'s ground-truth mesh of the frame, 50k points drawn on it by area (as D_s2m draws
 them); each point is given to the body part of its nearest body vertex (``--data``'s body in
 its fit; the part: that vertex's joint of largest skinning weight, grouped as below), and its
-distance to the avatar is measured to a dense sample of the avatar's surface (200k points).
-The distance is one-sided (reference to avatar), so a part the avatar lacks counts and an
-extra piece does not; means in mm. Prints a
+distance to the avatar's surface is measured as D_s2m measures it (to the closest point on
+the posed mesh). The distance is one-sided (reference to avatar), so a part the avatar lacks
+counts and an extra piece does not; means in mm. Prints a
 table and writes JSON.
 """
 
@@ -38,6 +38,7 @@ def part_errors(avatar, frames, poses, groups: dict[str, tuple[int, ...]], res: 
     ((72,), (3,))."""
     from pykdtree.kdtree import KDTree
 
+    from scanimate.eval.metrics import closest_points
     from scanimate.eval.surface import reference_mesh
     from scanimate.mesh.sampling import sample_surface
 
@@ -47,11 +48,10 @@ def part_errors(avatar, frames, poses, groups: dict[str, tuple[int, ...]], res: 
     for frame in frames:
         pose, transl = poses(frame)
         mesh = avatar.pose_mesh(pose, transl, resolution=res)
-        points, _ = sample_surface(np.asarray(mesh.vertices), np.asarray(mesh.faces), 200000, 0)
         gt = reference_mesh(frame, units)[0]
         ref, _ = sample_surface(np.asarray(gt.vertices), np.asarray(gt.faces), 50000, 1)
         ref = ref.astype(np.float64)
-        dist, _ = KDTree(points.astype(np.float64)).query(ref, k=1)
+        dist, _, _ = closest_points(ref, np.asarray(mesh.vertices), np.asarray(mesh.faces))
         betas = torch.as_tensor(np.asarray(frame.betas), dtype=torch.float32) if len(
             frame.betas) else None
         with torch.no_grad():
