@@ -253,6 +253,11 @@ class MovableScan:
     motion: Tensor | None = None
     """(L, 99) the frame's recent motion when the surface sees it, else None."""
 
+    def raw(self) -> _WorldScan:
+        """The raw scan as a "refit" round fits the avatar to it (world space, metres)."""
+        faces = self.faces if self.scan_faces is None else self.scan_faces
+        return _WorldScan(self.world.double().numpy(), faces.numpy())
+
 
 @dataclass
 class _WorldScan:
@@ -474,11 +479,9 @@ class PoseRefiner:
         def run(job) -> RefineResult:
             row, pose, transl, samples = job
             scan = self.scans[row]
-            faces = scan.faces if scan.scan_faces is None else scan.scan_faces
             draw = None if scan.motion is None else (
                 lambda p: samples_for(p, scan.motion))
-            return refiner.refine(_WorldScan(scan.world.double().numpy(), faces.numpy()),
-                                  pose, transl, samples, draw)
+            return refiner.refine(scan.raw(), pose, transl, samples, draw)
 
         for (row, _, _, _), out in zip(jobs, _side_by_side(run, jobs, device), strict=True):
             p = torch.as_tensor(out.pose, dtype=new.dtype, device=new.device)
@@ -521,10 +524,7 @@ class PoseRefiner:
             frames = []
             for k in pick:
                 row, pose, transl, samples = jobs[k]
-                scan = self.scans[row]
-                faces = scan.faces if scan.scan_faces is None else scan.scan_faces
-                frames.append(SkeletonFrame(_WorldScan(scan.world.double().numpy(),
-                                                       faces.numpy()), samples, pose, transl))
+                frames.append(SkeletonFrame(self.scans[row].raw(), samples, pose, transl))
             refiner = SurfaceRefiner(samples_for, self.fit_joints.to(device), self.parents,
                                      self.canonical_pose.to(device), self.refit_config())
             out = refine_skeleton(refiner, frames, self.fit_joints, self.shape_joints,
