@@ -1,6 +1,8 @@
-"""The fit's rotation error split into twist about the bone and swing."""
+"""The fit's rotation error split into twist about the bone and swing, and into a constant
+and a varying part."""
 
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from scanimate.eval.fit_metrics import bone_axes, rotation_angle_deg, twist_and_swing_deg
@@ -28,3 +30,25 @@ def test_bone_axes_point_to_the_first_child_or_away_from_the_parent():
     parents = np.array([-1, 0, 1, 0])
     axes = bone_axes(joints, parents)
     assert np.allclose(axes, [[0, 1, 0], [0, 0, 1], [0, 0, 1], [1, 0, 0]])
+
+
+def test_a_constant_rotation_error_is_told_apart_from_one_that_varies():
+    """Joint 0 is off by the same 12 degrees in every frame (plus nothing); joint 1 by a
+    different 5-degree turn in each frame about random axes around no common offset."""
+    from scipy.spatial.transform import Rotation
+
+    from scanimate.eval.fit_metrics import constant_and_varying_deg
+
+    rng = np.random.default_rng(0)
+    n = 40
+    truth = Rotation.random(n * 2, random_state=1).as_matrix().reshape(n, 2, 3, 3)
+    offset = Rotation.from_rotvec([0.0, np.radians(12.0), 0.0]).as_matrix()
+    axes = rng.normal(size=(n, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    turns = Rotation.from_rotvec(np.radians(5.0) * axes).as_matrix()
+    fit = truth.copy()
+    fit[:, 0] = truth[:, 0] @ offset.T  # fit^T truth = offset in every frame
+    fit[:, 1] = truth[:, 1] @ np.transpose(turns, (0, 2, 1))
+    constant, varying = constant_and_varying_deg(fit, truth)
+    assert constant[0] == pytest.approx(12.0, abs=1e-6) and varying[0] < 1e-6
+    assert constant[1] < 2.0 and varying[1] == pytest.approx(5.0, abs=1.0)

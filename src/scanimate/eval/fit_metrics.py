@@ -42,6 +42,25 @@ def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
+def constant_and_varying_deg(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint, the error of (N, J, 3, 3) rotations ``a`` against ``b`` split in two: the
+    angle (degrees) of the mean error rotation over the N frames (a^T b, averaged as
+    rotations), and the mean angle left once that constant part is taken off each frame's
+    error. A constant error of an end segment (a head turned alike in every frame) does not
+    make canonical scans disagree, so a surface learned from them cannot show it; the
+    varying part does. Returns two (J,) arrays."""
+    from scipy.spatial.transform import Rotation
+
+    rel = np.einsum("nqji,nqjk->nqik", a, b)
+    constant, varying = np.zeros(rel.shape[1]), np.zeros(rel.shape[1])
+    for j in range(rel.shape[1]):
+        err = Rotation.from_matrix(rel[:, j])
+        mean = err.mean()
+        constant[j] = np.degrees(mean.magnitude())
+        varying[j] = np.degrees((mean.inv() * err).magnitude()).mean()
+    return constant, varying
+
+
 def bone_axes(rest_joints: np.ndarray, parents: np.ndarray) -> np.ndarray:
     """(J, 3) unit rest-pose bone direction of each joint: towards its first child, or from
     its parent for a joint without children."""
@@ -76,7 +95,9 @@ def fit_errors(body: BodyModel, fit_pose: np.ndarray, fit_transl: np.ndarray,
                true_betas: np.ndarray, world: tuple[float, np.ndarray] | None = None
                ) -> dict[str, float]:
     """MPJPE (mm), rotation error (deg; also as twist about the bone and swing), rest-body
-    vertex error and rest-joint error (mm) of N fitted frames against the truth (metres).
+    vertex error and rest-joint error (mm) of N fitted frames against the truth (metres); per
+    joint also the rotation error's constant and varying parts
+    (:func:`constant_and_varying_deg`).
 
     Args:
         world: (k, M) when the fit lives in another world than the truth, x_fit = k M x_true
@@ -99,6 +120,7 @@ def fit_errors(body: BodyModel, fit_pose: np.ndarray, fit_transl: np.ndarray,
         vt, jrt = body.shape(torch.as_tensor(true_betas, dtype=torch.float64), torch.float64)
     rest = np.linalg.norm((vf[0] - vt[0]).numpy(), axis=-1)
     rest_joint = np.linalg.norm((jrf[0] - jrt[0]).numpy(), axis=-1)
+    constant, varying = constant_and_varying_deg(rf, rt)
     return {
         "mpjpe_mm": float(1000 * per_joint.mean()),
         "rotation_deg": float(angles.mean()),
@@ -111,6 +133,10 @@ def fit_errors(body: BodyModel, fit_pose: np.ndarray, fit_transl: np.ndarray,
                                            strict=True)),
         "per_joint_twist_deg": dict(zip(JOINT_NAMES, twist.mean(axis=0).round(2).tolist(),
                                         strict=True)),
+        "per_joint_rotation_constant_deg": dict(zip(JOINT_NAMES, constant.round(2).tolist(),
+                                                    strict=True)),
+        "per_joint_rotation_varying_deg": dict(zip(JOINT_NAMES, varying.round(2).tolist(),
+                                                   strict=True)),
         "per_joint_mpjpe_mm": dict(zip(JOINT_NAMES, (1000 * per_joint.mean(axis=0)).round(2)
                                        .tolist(), strict=True)),
     }
