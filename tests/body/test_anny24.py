@@ -95,3 +95,15 @@ def test_matches_anny_skinning_of_merged_rig():
     assert err.max() < 1e-3
     # the reference poses are far from rest (elbow bent by ~70 degrees etc.)
     assert np.linalg.norm(ref["posed_vertices"] - ref["rest_vertices"], axis=-1).max() > 0.3
+
+
+def test_joint_shapedirs_move_the_rest_joints_as_the_betas_do(body):
+    """J(beta) is linear in the betas, so the rest joints of any shape are the template's plus
+    the joint shape directions times the betas."""
+    betas = np.random.default_rng(0).normal(size=body.num_betas) * body.betas_std
+    _, template = body.shape(None, torch.float64)
+    _, shaped = body.shape(torch.as_tensor(betas), torch.float64)
+    dirs = body.joint_shapedirs()
+    assert dirs.shape == (24, 3, body.num_betas)
+    expected = template[0].numpy() + np.einsum("jck,k->jc", dirs, betas)
+    assert np.allclose(shaped[0].numpy(), expected, atol=1e-9)

@@ -94,6 +94,12 @@ class BodyModel:
     def has_pose_correctives(self) -> bool:
         return self.posedirs is not None
 
+    def joint_shapedirs(self) -> np.ndarray:
+        """(J, 3, K) float64: the rest joints' change per unit of each beta, metres (the rest
+        joints are linear in the betas: J(beta) = J_regressor (v_template + shapedirs beta))."""
+        return np.einsum("jv,vck->jck", np.asarray(self.J_regressor, dtype=np.float64),
+                         np.asarray(self.shapedirs, dtype=np.float64))
+
     # ---------------------------------------------------------------- tensors
     def tensor(self, key: str, dtype: torch.dtype = torch.float32) -> Tensor:
         """The named array as a (cached) CPU tensor of ``dtype``."""

@@ -83,7 +83,7 @@ class FitBody:
         normals = vertex_normals(np.asarray(body.v_template, dtype=np.float64), body.faces)
         reg = np.asarray(body.J_regressor, dtype=np.float64)
         joint_template = reg @ body.v_template
-        joint_shapedirs = np.einsum("jv,vck->jck", reg, body.shapedirs)
+        joint_shapedirs = body.joint_shapedirs()
         f = torch.float32
         return cls(index, torch.as_tensor(body.v_template[index], dtype=f),
                    torch.as_tensor(body.shapedirs[index], dtype=f),

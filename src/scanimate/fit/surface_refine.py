@@ -145,6 +145,22 @@ def _one_thread_on_cpu(device: torch.device) -> Iterator[None]:
         torch.set_num_threads(threads)
 
 
+def _draw(points: Tensor, count: int, rng: np.random.Generator) -> Tensor:
+    """``count`` of the (P, 3) ``points`` (all when there are fewer) drawn without
+    replacement by ``rng``."""
+    pick = rng.choice(len(points), min(len(points), count), replace=False)
+    return points[torch.as_tensor(pick, device=points.device)]
+
+
+def _decay(opt: torch.optim.Optimizer, rates: Sequence[float], it: int, iterations: int,
+           final: float) -> None:
+    """Set the step of each of ``opt``'s groups to its rate in ``rates`` times the cosine
+    decay at iteration ``it`` of ``iterations``, from 1 down to ``final``."""
+    share = final + (1.0 - final) * 0.5 * (1.0 + math.cos(math.pi * it / max(1, iterations - 1)))
+    for group, rate in zip(opt.param_groups, rates, strict=True):
+        group["lr"] = rate * share
+
+
 @dataclass
 class RefineResult:
     """One frame's refinement: pose (72,) radians and transl (3,) metres (the start's when the
@@ -283,9 +299,7 @@ class SurfaceRefiner:
         cfg, dev = self.cfg, self.device
         points = torch.as_tensor(target.points, device=dev)
         rng = np.random.default_rng(cfg.seed + 1)
-        fixed = points[torch.as_tensor(rng.choice(len(points), min(len(points),
-                                                                   cfg.scan_points),
-                                                  replace=False), device=dev)]
+        fixed = _draw(points, cfg.scan_points, rng)
         start = torch.as_tensor(np.asarray(pose, dtype=np.float32), device=dev)[None]
         start_t = torch.as_tensor(np.asarray(transl, dtype=np.float32), device=dev)[None]
         p = start.clone().requires_grad_(True)
@@ -295,14 +309,9 @@ class SurfaceRefiner:
         base = [cfg.lr, cfg.lr_transl]
         with _one_thread_on_cpu(dev):
             for it in range(cfg.iterations):
-                share = cfg.lr_final + (1.0 - cfg.lr_final) * 0.5 * (
-                    1.0 + math.cos(math.pi * it / max(1, cfg.iterations - 1)))
-                for group, lr in zip(opt.param_groups, base, strict=True):
-                    group["lr"] = lr * share
-                pick = torch.as_tensor(rng.choice(len(points), min(len(points),
-                                                                   cfg.scan_points),
-                                                  replace=False), device=dev)
-                loss, _ = self.energy(samples, target, points[pick], p, t, start)
+                _decay(opt, base, it, cfg.iterations, cfg.lr_final)
+                loss, _ = self.energy(samples, target, _draw(points, cfg.scan_points, rng), p,
+                                      t, start)
                 opt.zero_grad(set_to_none=True)
                 loss.sum().backward()
                 opt.step()
@@ -381,8 +390,7 @@ def refine_skeleton(refiner: SurfaceRefiner, frames: Sequence[SkeletonFrame],
     targets = [refiner._target(f.scan) for f in frames]
     pools = [torch.as_tensor(t.points, dtype=torch.float32, device=dev) for t in targets]
     rng = np.random.default_rng(cfg.seed + 2)
-    fixed = [p[torch.as_tensor(rng.choice(len(p), min(len(p), points), replace=False),
-                               device=dev)] for p in pools]
+    fixed = [_draw(p, points, rng) for p in pools]
     starts = torch.as_tensor(np.stack([f.pose for f in frames]), dtype=torch.float32,
                              device=dev)
     starts_t = torch.as_tensor(np.stack([f.transl for f in frames]), dtype=torch.float32,
@@ -406,14 +414,8 @@ def refine_skeleton(refiner: SurfaceRefiner, frames: Sequence[SkeletonFrame],
                             {"params": [t], "lr": cfg.lr_transl}])
     base_lr = [lr, cfg.lr, cfg.lr_transl]
     for it in range(iterations):
-        share = cfg.lr_final + (1.0 - cfg.lr_final) * 0.5 * (
-            1.0 + math.cos(math.pi * it / max(1, iterations - 1)))
-        for group, rate in zip(opt.param_groups, base_lr, strict=True):
-            group["lr"] = rate * share
-        picks = [pool[torch.as_tensor(rng.choice(len(pool), min(len(pool), points),
-                                                 replace=False), device=dev)]
-                 for pool in pools]
-        loss = total(s, p, t, picks)
+        _decay(opt, base_lr, it, iterations, cfg.lr_final)
+        loss = total(s, p, t, [_draw(pool, points, rng) for pool in pools])
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()

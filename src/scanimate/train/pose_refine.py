@@ -363,7 +363,7 @@ class PoseRefiner:
     def rest_joints(self) -> Tensor:
         """(24, 3) the rest joints the scans are carried and the avatar skinned with: the
         fit's, moved by the skeleton's shape correction (metres)."""
-        if self.shape_joints is None or not len(self.shape):
+        if self.shape_joints is None:
             return self.fit_joints
         return self.fit_joints + torch.einsum("k,kjc->jc", self.shape, self.shape_joints)
 

@@ -345,9 +345,9 @@ def pose_refiner(run: TrainedRun, subject: Subject, space: CanonicalSpace, skin:
     corrections = PoseCorrections(torch.as_tensor(fit_pose), torch.as_tensor(fit_transl),
                                   sequence_neighbours(subject.ids, cfg.poses.neighbour_gap))
     body, shape_joints = subject.body, None
-    if cfg.poses.skeleton and body.num_betas:  # J(betas) is linear: (K, 24, 3) per beta
-        shape_joints = torch.einsum("jv,vck->kjc", body.tensor("J_regressor"),
-                                    body.tensor("shapedirs"))
+    if cfg.poses.skeleton and body.num_betas:  # (K, 24, 3): the joints' change per beta
+        shape_joints = torch.as_tensor(body.joint_shapedirs().transpose(2, 0, 1),
+                                       dtype=torch.float32)
     return PoseRefiner(corrections, scans, subject.rest_joints(), body.parents,
                        torch.as_tensor(space.pose, dtype=torch.float32), cfg.poses,
                        shape_joints, body.betas_std)
