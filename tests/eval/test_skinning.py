@@ -47,6 +47,12 @@ def test_spaced_frames(tmp_path):
     assert select_frames(items, 2) == [0, 9]
     picks = select_frames(items, 4)
     assert picks[0] == 0 and picks[-1] == 9 and len(picks) == 4
+    # the same frames listed in another order: the same ones kept, in the order given
+    names = [f"{m}_{i:04d}" for m in ("walk", "squat", "arms") for i in range(5)]
+    by_name = select_frames(sorted(names), 4)
+    by_motion = select_frames(names, 4)
+    assert sorted(by_motion) == by_name and len(by_name) == 4
+    assert by_motion == [n for n in names if n in by_name]
     with pytest.raises(ConfigError):
         evaluate_run(tmp_path, frames=0)
 

@@ -29,7 +29,7 @@ def test_the_refitted_subject(refitted):
     src = SubjectDataset(source)
     new = SubjectDataset(out)
     assert new.splits == src.splits
-    chosen = [src.splits["interp"][0], src.splits["extrap"][0]]
+    chosen = [min(src.splits["interp"]), min(src.splits["extrap"])]  # the first by name
     assert meta["refit"]["frames"] == chosen and meta["refit"]["split"] == "both"
     report = json.loads((out / "refit_report.json").read_text())
     assert report["summary"]["frames"] == 2 and set(report["frames"]) == set(chosen)

@@ -86,11 +86,16 @@ def register_frame_check(check: Callable[[Frame], Iterable[str] | None]) -> None
 
 
 def select_frames(ids: Sequence, max_frames: int | None) -> list[str]:
-    """At most ``max_frames`` ids spread evenly over ``ids`` (all of them for None)."""
+    """At most ``max_frames`` ids spread evenly over ``ids`` (all of them for None), in the
+    order ``ids`` gives them. Which ones are kept is decided on the ids sorted, so two
+    subjects that list the same frames in different orders (a synthetic subject by motion, a
+    ``scanimate fit`` folder by name) keep the same frames and their figures compare."""
     if max_frames is None or len(ids) <= max_frames:
         return list(ids)
+    ordered = sorted(ids)
     picks = np.round(np.linspace(0, len(ids) - 1, max_frames)).astype(int)
-    return [ids[i] for i in picks]
+    keep = {ordered[i] for i in picks}
+    return [fid for fid in ids if fid in keep]
 
 
 def check_scan(mesh: Mesh, path: Path) -> None:
