@@ -294,6 +294,15 @@ class GeometryConfig:
     """"none" (paper): f learns the whole surface from its initial sphere. "body" (impl): f is
     the minimal canonical body's signed distance plus a learned correction that starts at 0
     (:mod:`scanimate.mesh.distance`), so the hands, feet and face start exact."""
+    prior_ends: str = "never"
+    """docs/method.md#the-body-prior-meets-the-scans (impl): with the body prior, turn the
+    prior's body at ``prior_end_joints`` so that its head, hands and feet meet the canonical
+    scans before f is trained (:mod:`scanimate.models.prior_body`). "auto": when the
+    subject's fits came from ``scanimate fit``; "always"; "never"."""
+    prior_end_joints: tuple[str, ...] = ("neck", "head", "left_wrist", "right_wrist",
+                                         "left_hand", "right_hand", "left_ankle",
+                                         "right_ankle", "left_foot", "right_foot")
+    prior_end_iterations: int = 300
     motion_lags: tuple[float, ...] = ()
     """docs/method.md#recent-motion, opt-in (impl): f also sees the body's motion over these
     lags (seconds; e.g. (0.2, 0.4)): each joint's rotation change and the root's turn and

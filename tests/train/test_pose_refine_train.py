@@ -158,3 +158,38 @@ def test_a_run_without_the_skeleton_skins_with_the_subjects_joints(refit_run):
     assert refit_run.refined_poses().betas is None
     subject = refit_run.subject(all_frames=False)
     assert torch.equal(refit_run.rest_joints(subject), subject.rest_joints())
+
+
+@pytest.fixture(scope="module")
+def prior_run(perturbed_run, tmp_path_factory):
+    """:func:`_geometry_again` with the body prior turned to meet the canonical scans."""
+    return _geometry_again(perturbed_run[0], tmp_path_factory.mktemp("prior_ends") / "run",
+                           ["poses.refit_iterations=10", "geometry.prior=body",
+                            "geometry.prior_ends=always", "geometry.prior_end_iterations=40"])
+
+
+def test_a_run_that_turns_its_prior_body_saves_the_pose_and_loads_its_surface_on_it(prior_run):
+    """The fit of the prior's end segments is recorded; the surface's prior, as the stage
+    trained it and as the run loads it back, is the body in the saved pose, whose segments lie
+    nearer the canonical scans; the canonical space keeps its own pose."""
+    import torch
+
+    summary = json.loads(prior_run.summary_path("geometry").read_text())["prior_ends"]
+    assert len(summary["turn_deg"]) == 10
+    ckpt = prior_run.checkpoint("geometry")
+    saved = np.asarray(ckpt["prior_pose"])
+    subject = prior_run.subject(all_frames=False)
+    space = prior_run.canonical_space(subject)
+    geometry = prior_run.load_geometry(subject, space)
+    prior = torch.as_tensor(geometry.body_distance.vertices, dtype=torch.float32)
+    assert torch.allclose(prior, subject.canonical_body(saved), atol=1e-5)
+    if summary["kept"]:
+        assert summary["median_after_mm"] < summary["median_before_mm"]
+        assert max(summary["turn_deg"].values()) > 0.1
+        assert not np.allclose(saved, space.pose)
+        assert not torch.allclose(prior, subject.canonical_body(space.pose), atol=1e-4)
+
+
+def test_a_run_that_does_not_turn_its_prior_body_saves_no_pose(refit_run):
+    assert "prior_pose" not in refit_run.checkpoint("geometry")
+    assert "prior_ends" not in json.loads(refit_run.summary_path("geometry").read_text())

@@ -195,10 +195,15 @@ class TrainedRun:
                              num_scans, self.cfg.skinning.net, box)
 
     def build_geometry(self, subject: Subject, space: CanonicalSpace,
-                       box: torch.Tensor | None = None) -> GeometryModel:
-        """An untrained implicit surface (``box``: f's, default the canonical space's)."""
+                       box: torch.Tensor | None = None,
+                       prior_pose: np.ndarray | torch.Tensor | None = None) -> GeometryModel:
+        """An untrained implicit surface (``box``: f's, default the canonical space's;
+        ``prior_pose``: (72,) the pose of the body its prior starts from, default the
+        canonical space's, see :mod:`scanimate.models.prior_body`)."""
         box = torch.as_tensor(space.box, dtype=torch.float32) if box is None else box
-        return GeometryModel(box, self.cfg.geometry, subject.canonical_body(space.pose),
+        pose = space.pose if prior_pose is None else np.asarray(
+            torch.as_tensor(prior_pose).detach().cpu(), dtype=np.float64)
+        return GeometryModel(box, self.cfg.geometry, subject.canonical_body(pose),
                              subject.body.faces)
 
     def build_texture(self, geometry: GeometryModel) -> TextureModel:
@@ -233,7 +238,8 @@ class TrainedRun:
                       device: torch.device | str = "cpu") -> GeometryModel:
         """The trained implicit surface, in eval mode."""
         ckpt = self.checkpoint("geometry", map_location=device)
-        model = self.build_geometry(subject, space, _saved_box(ckpt["model"], "box"))
+        model = self.build_geometry(subject, space, _saved_box(ckpt["model"], "box"),
+                                    ckpt.get("prior_pose"))
         model = model.to(device)
         self._load_state(model, ckpt["model"], "geometry")
         return model.eval()

@@ -13,7 +13,7 @@ import torch
 
 from scanimate.config import GeometryConfig, SkinningConfig
 from scanimate.data.subject import Subject
-from scanimate.errors import InputError
+from scanimate.errors import ConfigError, InputError
 from scanimate.models.canonical import CanonicalSpace
 from scanimate.models.canonicalize import CanonicalScan, canonicalize_scan, learned_weights_fn
 from scanimate.models.posed_scan import PosedScan
@@ -262,8 +262,10 @@ def train_geometry_stage(run: TrainedRun, subject: Subject, resume: bool, progre
         scans = read_canonical_scans(run, subject)
         if cfg.geometry.replace_hands_feet:
             scans = swap_hands_feet(scans, subject, space)
+    prior = prior_body_pose(run, subject, space, scans, resume)
     torch.manual_seed(cfg.seed + 2)
-    model = run.build_geometry(subject, space).to(device)
+    model = run.build_geometry(subject, space, prior_pose=None if prior is None else prior[0])
+    model = model.to(device)
     body = body_samples(subject, space)
     geo = geometry_schedule(cfg.geometry, space, refiner is not None)
 
@@ -279,17 +281,64 @@ def train_geometry_stage(run: TrainedRun, subject: Subject, resume: bool, progre
         return canonical_preview(model, skin.forward_net)
 
     shown = ("total", "surface", "normal", "eikonal") + (("pose_prior",) if refiner else ())
-    extra = None if refiner is None else (
-        lambda: {"poses": refiner.corrections.delta.detach().clone(),
-                 "skeleton": refiner.shape.detach().clone()})
+    def extra() -> dict:
+        out = {} if prior is None else {"prior_pose": torch.as_tensor(prior[0]),
+                                        "prior_ends": prior[1]}
+        if refiner is not None:
+            out.update(poses=refiner.corrections.delta.detach().clone(),
+                       skeleton=refiner.shape.detach().clone())
+        return out
+
     summary = _resumable_stage(run, "geometry", model, train_fn, geo.iterations, resume,
                                progress, logger, shown, preview, extra)
+    if prior is not None:
+        summary["prior_ends"] = prior[1]
+        if D.is_main():
+            atomic_write_json(run.summary_path("geometry"), summary)
     if refiner is not None:
         summary["poses"] = finish_pose_refinement(run, subject, refiner)
         if D.is_main():
             atomic_write_json(run.summary_path("geometry"), summary)
         D.barrier()
     return summary
+
+
+def prior_body_pose(run: TrainedRun, subject: Subject, space: CanonicalSpace, scans: list,
+                    resume: bool) -> tuple[np.ndarray, dict] | None:
+    """The (72,) pose of the body f's prior starts from, with its end segments turned to meet
+    the canonical ``scans`` (geometry samples) and the fit's summary
+    (:func:`scanimate.models.prior_body.fit_end_rotations`), when ``geometry.prior_ends``
+    asks for it; None otherwise. A resumed stage takes the pose its checkpoint saved."""
+    from scanimate.models.prior_body import fit_end_rotations, joint_indices
+
+    geo = run.cfg.geometry
+    if geo.prior_ends not in ("auto", "always", "never"):
+        raise ConfigError(f"geometry.prior_ends must be auto, always or never, "
+                          f"got {geo.prior_ends!r}")
+    wanted = geo.prior_ends == "always" or (geo.prior_ends == "auto"
+                                            and subject_is_fitted(subject))
+    if not wanted or geo.prior != "body":
+        return None
+    joints = joint_indices(geo.prior_end_joints)
+    if resume and run.checkpoint_path("geometry").is_file():
+        ckpt = run.checkpoint("geometry")
+        if ckpt.get("prior_pose") is not None:
+            return (np.asarray(ckpt["prior_pose"], dtype=np.float64),
+                    dict(ckpt.get("prior_ends", {})))
+    rng = np.random.default_rng(run.cfg.seed + 3)
+    points = []
+    for s in scans:  # up to 8000 triangle centres a scan
+        centres = s.corners.detach().mean(dim=1).cpu().numpy()
+        points.append(centres[rng.choice(len(centres), min(len(centres), 8000),
+                                         replace=False)])
+    pose, summary = fit_end_rotations(subject.body, subject.betas_tensor(), space.pose,
+                                      np.concatenate(points), joints,
+                                      iterations=geo.prior_end_iterations)
+    turns = ", ".join(f"{k} {v:.0f}" for k, v in summary["turn_deg"].items())
+    log.info("prior body turned to meet the canonical scans (degrees: %s); its end segments "
+             "%.2f -> %.2f mm from them (median)", turns, summary["median_before_mm"],
+             summary["median_after_mm"])
+    return pose, summary
 
 
 def subject_is_fitted(subject: Subject) -> bool:
