@@ -294,7 +294,7 @@ class GeometryConfig:
     """"none" (paper): f learns the whole surface from its initial sphere. "body" (impl): f is
     the minimal canonical body's signed distance plus a learned correction that starts at 0
     (:mod:`scanimate.mesh.distance`), so the hands, feet and face start exact."""
-    prior_ends: str = "never"
+    prior_ends: str = "auto"
     """docs/method.md#the-body-prior-meets-the-scans (impl): with the body prior, turn the
     prior's body at ``prior_end_joints`` so that its head, hands and feet meet the canonical
     scans before f is trained (:mod:`scanimate.models.prior_body`). "auto": when the

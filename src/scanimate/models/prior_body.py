@@ -17,6 +17,7 @@ every frame's pose stay as they are.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -93,6 +94,7 @@ def fit_end_rotations(body, betas: Tensor, canonical_pose: np.ndarray, points: n
     """
     from pykdtree.kdtree import KDTree
 
+    t0 = time.perf_counter()
     joints = list(joints)
     pose0 = np.asarray(canonical_pose, dtype=np.float32).reshape(-1)
     betas = torch.as_tensor(betas, dtype=torch.float32).reshape(1, -1)
@@ -131,4 +133,5 @@ def fit_end_rotations(body, betas: Tensor, canonical_pose: np.ndarray, points: n
                             for j, t in zip(joints, found.norm(dim=-1).tolist(), strict=True)}}
     with torch.no_grad():
         pose = prior_pose(pose0, joints, found).numpy().astype(np.float64)
+    summary["seconds"] = round(time.perf_counter() - t0, 2)
     return pose, summary
