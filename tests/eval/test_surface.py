@@ -221,6 +221,7 @@ def test_command_writes_json_and_pictures(trained, tmp_path, capsys):
     saved = json.loads(out.read_text())
     assert list(saved["splits"]) == ["interp", "extrap"]
     assert saved["poses"] == "both" and saved["refit_config"]["iterations"] == 10
+    assert saved["refit_config"]["passes"] == 3  # the evaluation's own default (EVAL_REFINEMENT)
     interp = saved["splits"]["interp"]
     assert interp["frames"] == ["seq_0003"]  # --frames 1
     assert interp["poses"] == "per_method" and interp["title"] == TABLE_TITLES["per_method"]

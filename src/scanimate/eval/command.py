@@ -49,7 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="score each method in poses refined for its own surface "
                              "(per-method), every method in the subject's fits (shared), or "
                              "both tables, the per-method one first (default)")
-    add_settings_option(parser, "--refit-setting", RefitConfig, "the per-method pose refinement",
+    add_settings_option(parser, "--refit-setting", RefitConfig,
+                        "the per-method pose refinement (the evaluation starts from passes=3 "
+                        "iterations=450)",
                         "iterations=100")
     parser.add_argument("--device", default="auto", help="auto, cpu or cuda[:N]")
 
@@ -68,11 +70,20 @@ def _check_args(args: argparse.Namespace) -> None:
             raise InputError(f"{name} directory not found", path)
 
 
+EVAL_REFINEMENT = ("passes=3", "iterations=450")
+"""The evaluation's own defaults for the per-method refinement, over RefitConfig's (which
+``scanimate refit`` keeps): a held-out frame starts at the fit, farther from its pose than a
+refit's frames, and every method is scored in the pose the refinement reaches, so the score
+should depend on the surface rather than on where the search stopped."""
+
+
 def _refit_config(args: argparse.Namespace):
-    """The :class:`~scanimate.config.RefitConfig` of ``--refit-setting`` (checked)."""
+    """The :class:`~scanimate.config.RefitConfig` of :data:`EVAL_REFINEMENT` and then
+    ``--refit-setting`` (checked)."""
     from scanimate.config import parse_overrides
 
-    config = parse_overrides(RefitConfig, list(args.refit_setting or []), "refit")
+    config = parse_overrides(RefitConfig, [*EVAL_REFINEMENT, *(args.refit_setting or [])],
+                             "refit")
     if config.problem():
         raise ConfigError(f"--refit-setting: {config.problem()}")
     return config
