@@ -184,7 +184,7 @@ def test_demo_evaluate_step(tiny_subject, tmp_path_factory):
                for res in metrics.values())
     info = json.loads((out / "poses.json").read_text())
     split = json.loads((tiny_subject / "subject.json").read_text())["split"]
-    assert info["ids"] == [split["interp"][0], split["extrap"][0]]
+    assert info["ids"] == [min(split["interp"]), min(split["extrap"])]  # the first by name
     assert info["mpjpe_mm"][0] < 1e-3 and np.isfinite(info["mpjpe_mm"][1])
     assert set(info["seconds_per_frame"]) == {"ours"} and len(info["scan_to_avatar_mm"]) == 2
     text = _poses_summary(out)
