@@ -302,6 +302,8 @@ class GeometryConfig:
     prior_end_joints: tuple[str, ...] = ("neck", "head", "left_wrist", "right_wrist",
                                          "left_hand", "right_hand", "left_ankle",
                                          "right_ankle", "left_foot", "right_foot")
+    """The joints whose segments are turned: the extremities a scan shows bare (head, hands)
+    or in shoes, whose rotation a fit under clothes gets least right."""
     prior_end_iterations: int = 300
     motion_lags: tuple[float, ...] = ()
     """docs/method.md#recent-motion, opt-in (impl): f also sees the body's motion over these

@@ -24,14 +24,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from scanimate.body.skeleton import JOINT_INDEX
-
-END_JOINTS: tuple[str, ...] = ("neck", "head", "left_wrist", "right_wrist", "left_hand",
-                               "right_hand", "left_ankle", "right_ankle", "left_foot",
-                               "right_foot")
-"""The joints whose segments :func:`fit_end_rotations` turns by default: the extremities a
-scan shows bare (head, hands) or in shoes, whose rotation a fit under clothes gets least
-right."""
+from scanimate.body.skeleton import JOINT_INDEX, JOINT_NAMES, ancestors
 
 
 def joint_indices(names: Sequence[str]) -> list[int]:
@@ -47,14 +40,9 @@ def segment_vertices(weights: np.ndarray, parents: Sequence[int], joints: Sequen
     """(V,) bool: the vertices whose largest skinning weight ((V, J) ``weights``) belongs to
     one of ``joints`` or to a joint below one of them in the ``parents`` tree."""
     parents = np.asarray(parents)
-    below = np.zeros(len(parents), dtype=bool)
-    for j in range(len(parents)):
-        k = j
-        while k >= 0:
-            if k in joints:
-                below[j] = True
-                break
-            k = int(parents[k])
+    chosen = set(joints)
+    below = np.array([j in chosen or bool(chosen.intersection(ancestors(j, parents)))
+                      for j in range(len(parents))])
     return below[np.asarray(weights).argmax(axis=1)]
 
 
@@ -89,8 +77,8 @@ def fit_end_rotations(body, betas: Tensor, canonical_pose: np.ndarray, points: n
 
     Returns:
         the (72,) prior pose (the canonical pose where nothing was kept) and a summary: the
-        turns in degrees per joint, and the segments' median distance to the points before
-        and after (mm).
+        turns in degrees per joint, the segments' median distance to the points before and
+        after (mm), and seconds.
     """
     from pykdtree.kdtree import KDTree
 
@@ -126,10 +114,9 @@ def fit_end_rotations(body, betas: Tensor, canonical_pose: np.ndarray, points: n
         e1, m1 = energy(turns.detach())
     kept = bool(e1.item() < e0.item())
     found = turns.detach() if kept else zero
-    names = {v: k for k, v in JOINT_INDEX.items()}
     summary = {"kept": kept, "median_before_mm": round(m0, 3),
                "median_after_mm": round(m1 if kept else m0, 3),
-               "turn_deg": {names[j]: round(float(np.degrees(t)), 2)
+               "turn_deg": {JOINT_NAMES[j]: round(float(np.degrees(t)), 2)
                             for j, t in zip(joints, found.norm(dim=-1).tolist(), strict=True)}}
     with torch.no_grad():
         pose = prior_pose(pose0, joints, found).numpy().astype(np.float64)
