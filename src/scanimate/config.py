@@ -109,10 +109,14 @@ class SkinningNetConfig:
     g^c's.) The nearest-body baseline and E_B are unchanged. "pelvis": as "diffused", with
     the field of :func:`scanimate.body.weight_field.pelvis_weight_grid` instead of the
     harmonic one: cloth more than twice the margin from the body, where the body's weights are
-    the legs', moves with the pelvis (docs/method.md#pelvis-weights)."""
+    the legs', moves with the pelvis (docs/method.md#pelvis-weights). "legs": as "diffused",
+    with :func:`scanimate.body.weight_field.legs_weight_grid`: cloth off the legs mixes the
+    two legs' weights by the inverse squares of its distances to them, so that a skirt posed
+    with the legs apart is stretched across the gap (docs/method.md#leg-mixed-weights)."""
     prior_diffusion_margin: float = 0.03
     """Metres: grid nodes within this of a canonical body vertex, and posed points within it of
-    the posed body, keep the "nearest" weights (``prior_field`` "diffused" or "pelvis")."""
+    the posed body, keep the "nearest" weights (``prior_field`` "diffused", "pelvis" or
+    "legs")."""
     prior_diffusion_iterations: int = 100
     """Conjugate-gradient steps at most per grid of the diffusion (three grids, coarse to
     fine); it stops earlier at a relative residual of 1e-4."""

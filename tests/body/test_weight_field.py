@@ -266,3 +266,50 @@ def test_the_pelvis_field_gives_cloth_far_from_the_legs_to_the_pelvis_and_nothin
     # 10 cm off the arm: the arm's weights, not the pelvis's
     assert torch.allclose(at(pelvis, 0.35, -0.2, 0.1), at(near, 0.35, -0.2, 0.1))
     assert float(at(pelvis, 0.35, -0.2, 0.1)[16]) > 0.99
+
+
+def test_the_legs_field_mixes_the_two_legs_by_distance_off_the_skin_and_nothing_else():
+    from scanimate.body.weight_field import legs_weight_grid
+
+    verts3, weights3 = two_legs()
+    ys = torch.arange(-0.3, 0.0, 0.01)  # an arm hanging at x = 0.35 (left shoulder, joint 16)
+    arm = torch.stack([torch.full_like(ys, 0.35), ys, torch.zeros_like(ys)], -1)
+    verts = torch.cat([verts3, arm])
+    weights = torch.zeros(len(verts), 24)
+    weights[: len(verts3), :3] = weights3
+    weights[len(verts3):, 16] = 1.0
+    box = torch.tensor([[-0.4, -0.6, -0.2], [0.4, 0.1, 0.2]])
+    near = body_weight_grid(verts, weights, box, LEGS_CELL)
+    legs = legs_weight_grid(verts, weights, box, LEGS_CELL, margin=0.02)
+    assert legs.shape == near.shape
+    assert float(legs.min()) >= 0.0
+    assert torch.allclose(legs.sum(-1), torch.ones(legs.shape[:3]), atol=1e-5)
+
+    def at(vol, x, y, z):
+        i, j, k = (round((c - float(lo)) / 0.02) for c, lo in zip((x, y, z), box[0],
+                                                                   strict=True))
+        return vol[i, j, k]
+
+    # midway between the legs: half of each hip, where the nearest field takes one
+    mid = at(legs, 0.0, -0.3, 0.0)
+    assert abs(float(mid[1]) - 0.5) < 0.01 and abs(float(mid[2]) - 0.5) < 0.01
+    assert float(at(near, 0.02, -0.3, 0.0)[2]) > 0.99
+    # 2 cm right of the mid-plane (8 cm from the right leg, 12 from the left): 12 / 20 of
+    # the right hip, and the share grows evenly across the gap
+    right = [float(at(legs, x, -0.3, 0.0)[2]) for x in (-0.06, -0.04, -0.02, 0.0, 0.02, 0.04,
+                                                         0.06)]
+    assert abs(right[4] - 0.6) < 0.02
+    assert all(abs(b - a - 0.1) < 0.02 for a, b in zip(right, right[1:], strict=False))
+    # on a leg and within the margin of it, and outside the legs (beyond the right leg's
+    # axis, 4 and 8 cm off it): the body's weights unchanged
+    for x, z in ((0.1, 0.0), (0.12, 0.0), (0.14, 0.0), (0.18, 0.0), (0.14, 0.06)):
+        assert torch.allclose(at(legs, x, -0.3, z), at(near, x, -0.3, z), atol=1e-6)
+    # in front of the gap (6 cm in front of the legs' plane): the same mix as in it
+    assert abs(float(at(legs, 0.02, -0.3, 0.06)[2]) - 0.6) < 0.02
+    # 10 cm off the arm: the arm's weights
+    assert torch.allclose(at(legs, 0.35, -0.2, 0.1), at(near, 0.35, -0.2, 0.1))
+    # a body without legs keeps its weights everywhere
+    armless = torch.zeros(len(arm), 24)
+    armless[:, 16] = 1.0
+    assert torch.equal(legs_weight_grid(arm, armless, box, LEGS_CELL),
+                       body_weight_grid(arm, armless, box, LEGS_CELL))

@@ -10,7 +10,8 @@ correction of this field (``SkinningNetConfig.forward_prior = "body"``).
 = "diffused"``): near the body it is the same field, and away from it the body's weights are
 diffused (a harmonic field), so that a point hanging between the legs mixes both legs by
 where it is instead of taking the nearer leg's. :func:`pelvis_weight_grid` (``prior_field =
-"pelvis"``) gives cloth far from the legs to the pelvis instead.
+"pelvis"``) gives cloth far from the legs to the pelvis instead, and :func:`legs_weight_grid`
+(``prior_field = "legs"``) mixes the two legs' own weights by the cloth's distances to them.
 """
 
 from __future__ import annotations
@@ -144,6 +145,88 @@ def pelvis_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: flo
         share = (legs * far)[:, None]
         w = (1.0 - share) * w
         w[:, 0] += share[:, 0]
+        return torch.as_tensor(w.reshape(shape), dtype=torch.float32)
+
+    return _remembered(key, build)
+
+
+LEFT_LEG_JOINTS = (1, 4, 7, 10)
+"""The left hip, knee, ankle and foot (SMPL order); the right leg's are each one more."""
+RIGHT_LEG_JOINTS = (2, 5, 8, 11)
+
+
+def _leg_vertices(weights: np.ndarray, joints: tuple[int, ...]) -> np.ndarray:
+    """Indices of the (V, J) ``weights``' vertices whose weights are mostly the leg's."""
+    return np.flatnonzero(weights[:, list(joints)].sum(1) > 0.5)
+
+
+def legs_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float,
+                     neighbours: int = 8, margin: float = 0.015) -> Tensor:
+    """Body weights over a regular grid over ``box``, with cloth off the legs mixing both
+    legs by where it hangs (``SkinningNetConfig.prior_field = "legs"``,
+    docs/method.md#leg-mixed-weights).
+
+    Each node starts with :func:`body_weight_grid`'s value w_b and its distance d to the
+    nearest body vertex. The leg vertices are those whose weights are more than half the
+    left leg's (:data:`LEFT_LEG_JOINTS`) or the right leg's; ``w_l`` (``w_r``) is the
+    inverse-square blend of the node's ``neighbours`` nearest left (right) leg vertices'
+    weights. Each leg's axis is the line through its thigh and shin vertices' centroid along
+    their principal direction (the legs of the canonical pose are about straight). With
+    ``a_l``, ``a_r`` the points of the two axes closest to the node, its place across the
+    legs is ``t = (p - a_r).(a_l - a_r) / |a_l - a_r|^2``, and the legs mix as
+    ``w_m = T w_l + (1 - T) w_r`` with ``T = clamp(t, 0, 1)``: linear in the place across
+    the gap, half of each midway, the nearer leg's alone from its axis outwards. Posed with
+    the legs apart, a skirt's cloth between them is then carried part of the way with each
+    leg and stretched evenly across the gap, rather than all the way with the nearer one and
+    torn at the mid-plane. The node moves ``s = a * clamp((d - margin) / margin, 0, 1)`` of
+    the way to ``w_m``, ``a`` the legs' share of w_b: the skin and the first ``margin`` off
+    it keep the body's weights, and cloth off the arms or the torso too. Memoised with the
+    other grids.
+
+    Args:
+        vertices: (V, 3) body vertices (canonical space, metres).
+        weights: (V, J) their skinning weights (rows sum to 1, SMPL joint order).
+        box: (2, 3) min/max corners the grid spans exactly (metres).
+        cell: node spacing in metres (about).
+        neighbours: body vertices blended per node (per leg for w_l and w_r).
+        margin: metres.
+
+    Returns:
+        (nx, ny, nz, J) float32 node weights, rows summing to 1.
+    """
+    key = _grid_key(vertices, weights, box, cell, neighbours, f" legs {float(margin)!r}")
+
+    def build() -> Tensor:
+        blended = _blend_onto_grid(vertices, weights, box, cell, neighbours)
+        shape = blended.shape
+        nodes = _grid_nodes(box, shape[:3])
+        verts = vertices.detach().double().cpu().numpy()
+        table = weights.detach().double().cpu().numpy()
+        dist, _ = KDTree(verts).query(nodes, k=1)
+        w = blended.reshape(-1, shape[-1]).double().numpy()
+        sides, closest = [], []
+        for joints in (LEFT_LEG_JOINTS, RIGHT_LEG_JOINTS):
+            idx = _leg_vertices(table, joints)
+            limb = _leg_vertices(table, joints[:2])  # thigh and shin: the axis
+            if len(limb) < 2:  # no legs (a test body, a bust): the body's weights
+                return blended
+            side = _blend_onto_grid(torch.as_tensor(verts[idx]), torch.as_tensor(table[idx]),
+                                    box, cell, neighbours)
+            sides.append(side.reshape(-1, shape[-1]).double().numpy())
+            centre = verts[limb].mean(0)
+            direction = np.linalg.svd(verts[limb] - centre, full_matrices=False)[2][0]
+            closest.append(centre + ((nodes - centre) @ direction)[:, None] * direction)
+        (w_l, w_r), (a_l, a_r) = sides, closest
+        across = a_l - a_r
+        t = np.einsum("ij,ij->i", nodes - a_r, across) / np.maximum(
+            np.einsum("ij,ij->i", across, across), 1e-12)
+        left = np.clip(t, 0.0, 1.0)[:, None]
+        mixed = left * w_l + (1.0 - left) * w_r
+        legs = w[:, list(LEFT_LEG_JOINTS + RIGHT_LEG_JOINTS)].sum(1)
+        far = np.clip((dist.reshape(-1) - margin) / max(margin, 1e-6), 0.0, 1.0)
+        share = (legs * far)[:, None]
+        w = (1.0 - share) * w + share * mixed
+        w /= w.sum(1, keepdims=True)
         return torch.as_tensor(w.reshape(shape), dtype=torch.float32)
 
     return _remembered(key, build)

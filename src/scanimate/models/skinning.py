@@ -77,7 +77,7 @@ class SkinningModel(nn.Module):
 
     def diffused_weights(self, x_c: Tensor) -> Tensor:
         """(..., 3) canonical points -> (..., 24) body-weight field away from the body
-        (``prior_field`` "diffused" or "pelvis" only)."""
+        (``prior_field`` other than "nearest")."""
         grid = self.forward_net.prior_grid if self.diffused_grid is None else self.diffused_grid
         return sample_weight_grid(grid, self.forward_net.box, x_c)
 
@@ -87,7 +87,7 @@ class SkinningModel(nn.Module):
         (:class:`~scanimate.models.posed_scan.PosedScan`): E_S's target and g^s's prior.
 
         "nearest" field: the nearest posed body vertex's weights w_near. "diffused" (and
-        "pelvis", with its own canonical field as w_diff): w_near within
+        "pelvis" and "legs", each with its own canonical field as w_diff): w_near within
         ``prior_diffusion_margin`` m of the posed body; from there to twice the margin
         blended linearly (in the distance) into w_diff, the diffused canonical field carried
         to the point by ``prior_posed_steps`` fixed-point steps w <- w_diff(invLBS(x; w))

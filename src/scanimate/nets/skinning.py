@@ -12,6 +12,7 @@ from scanimate.body.skeleton import NUM_JOINTS
 from scanimate.body.weight_field import (
     body_weight_grid,
     diffused_weight_grid,
+    legs_weight_grid,
     pelvis_weight_grid,
     sample_weight_grid,
 )
@@ -19,7 +20,7 @@ from scanimate.config import SkinningNetConfig
 from scanimate.nets.encoding import PositionalEncoding, enlarge_box, normalize_to_box
 from scanimate.nets.mlp import SkipMLP
 
-PRIOR_FIELDS = ("nearest", "diffused", "pelvis")
+PRIOR_FIELDS = ("nearest", "diffused", "pelvis", "legs")
 """The values of ``SkinningNetConfig.prior_field``."""
 PRIOR_FLOOR = 1e-6
 """Smallest prior weight before the log: a joint the body field gives 0 starts at -13.8."""
@@ -50,6 +51,11 @@ def prior_weight_grid(body_vertices: Tensor, body_weights: Tensor, box: Tensor,
             raise ValueError("prior_diffusion_margin must be >= 0")
         return pelvis_weight_grid(body_vertices, body_weights, box, cfg.prior_cell,
                                   cfg.prior_neighbours, cfg.prior_diffusion_margin)
+    if cfg.prior_field == "legs":
+        if cfg.prior_diffusion_margin < 0:
+            raise ValueError("prior_diffusion_margin must be >= 0")
+        return legs_weight_grid(body_vertices, body_weights, box, cfg.prior_cell,
+                                cfg.prior_neighbours, cfg.prior_diffusion_margin)
     raise ValueError(f"prior_field must be one of {', '.join(PRIOR_FIELDS)}, got "
                      f"{cfg.prior_field!r}")
 

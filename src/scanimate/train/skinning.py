@@ -101,14 +101,13 @@ def make_batch(scans: list[PosedScan], model: SkinningModel, cfg: SkinningConfig
     ``on_device``, the same scans on the model's device (:meth:`PosedScan.to`, made once by
     the caller; default: ``scans`` moved here). The points' body weights are
     :meth:`SkinningModel.body_prior`'s; the corners' are their scan vertices' nearest body
-    vertex's (computed once per scan), or ``body_prior``'s with ``prior_field`` "diffused" or
-    "pelvis"."""
+    vertex's (computed once per scan), or ``body_prior``'s with any other ``prior_field``."""
     device = model.canonical_body.device
     weights = model.body_weights
     if on_device is None:
         on_device = [s.to(device) for s in scans]
     draws = draw_samples(scans, weights.shape[0], cfg, seed, iteration).to(device)
-    diffused = model.prior_field != "nearest"  # "diffused" or "pelvis": a field of its own
+    diffused = model.prior_field != "nearest"  # "diffused", "pelvis", "legs": a field of its own
     pts, near, corners, corner_w, keep = [], [], [], [], []
     for s, face, bary, tri in zip(on_device, draws.faces, draws.bary, draws.triangles,
                                   strict=True):

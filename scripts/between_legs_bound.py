@@ -1,0 +1,177 @@
+"""How far the cloth between the legs is from each prediction, and what the scanner saw of it.
+
+    python scripts/between_legs_bound.py SUBJECT [--run NAME=RUN ...] [--split interp,extrap] \
+        [--frames 6] [--res 96] [--json out.json]
+
+For the frames ``scanimate eval --frames N`` scores (the same choice and the same seeded
+reference samples), the reference points in the between-the-legs region
+(:mod:`scanimate.eval.between_legs`, placed by the body in the frame's fit) are measured to:
+
+- **the frame's own raw scan** ("scan"): what the scanner captured of that very frame. No
+  avatar learned from scans can be expected to meet cloth that the scans themselves miss, so
+  its share is what the figure can reach at most, in practice, for this scanner;
+- each ``--run``'s avatar posed in the frame's fit (the evaluation's shared poses);
+- on the frames a run trained on (``--split train``), the frame's raw scan restricted to the
+  triangles the run's canonicalisation kept (``RUN/canonical/<id>.keep.npz``, "NAME: kept"):
+  what of the cloth reached the surface's training data. An avatar far below its kept share
+  in its own training frames loses the cloth in the surface and its posing, not in the
+  scans or their canonicalisation;
+- on those frames also that canonical scan (its kept triangles) carried back by the run's
+  forward skinning g^c in the frame's pose ("NAME: kept, reposed"): what a surface f that met
+  every canonical scan exactly would give, so the rest of the avatar's loss is f's fit;
+- and f's own fit in canonical space ("NAME: f's fit, canonical"): the canonical position of
+  each region point's nearest kept scan vertex, measured to f's zero set in the frame's pose
+  (``RUN``'s canonical mesh at ``--res``).
+
+Per split and prediction it prints the share within 10, 20 and 30 mm and the median and 90th
+percentile distance (mm) over the region's points of all frames with cloth there, and writes
+the figures per frame as JSON. Metres in, millimetres out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+THRESHOLDS_MM = (10.0, 20.0, 30.0)
+
+
+def region_distances(samples: tuple[np.ndarray, float], joints: np.ndarray, body,
+                     meshes: dict[str, tuple[np.ndarray, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Distances (mm) from the reference samples in the region to each of ``meshes``
+    ({name: ((V, 3), (F, 3))}); empty arrays where the frame has no cloth there."""
+    from scanimate.eval.between_legs import MIN_AREA, MIN_POINTS, in_region
+    from scanimate.mesh.distance import closest_points
+
+    points, area = samples
+    inside = in_region(points, joints, body.vertices, body.faces)
+    count = int(inside.sum())
+    if count < MIN_POINTS or area * count / len(points) < MIN_AREA:
+        return {name: np.zeros(0) for name in meshes}
+    return {name: 1000.0 * closest_points(points[inside], v, f)[0]
+            for name, (v, f) in meshes.items()}
+
+
+def canonical_fit(samples: tuple[np.ndarray, float], joints: np.ndarray, body,
+                  scan_vertices: np.ndarray, canonical: np.ndarray, faces: np.ndarray,
+                  f_mesh) -> np.ndarray:
+    """Distances (mm) in canonical space from the canonical positions of the region points'
+    nearest kept scan vertices (posed ``scan_vertices`` (N, 3), their ``canonical`` (N, 3),
+    the kept ``faces``) to ``f_mesh`` (f's zero set in that pose); empty where the frame has
+    no cloth between the legs."""
+    from pykdtree.kdtree import KDTree
+
+    from scanimate.eval.between_legs import MIN_AREA, MIN_POINTS, in_region
+    from scanimate.mesh.distance import closest_points
+
+    points, area = samples
+    inside = in_region(points, joints, body.vertices, body.faces)
+    count = int(inside.sum())
+    if count < MIN_POINTS or area * count / len(points) < MIN_AREA:
+        return np.zeros(0)
+    used = np.unique(faces)
+    _, nearest = KDTree(scan_vertices[used]).query(points[inside], k=1)
+    at = canonical[used[nearest.astype(np.int64)]]
+    f_vertices, f_faces = f_mesh[0], f_mesh[1]
+    return 1000.0 * closest_points(at, np.asarray(f_vertices, dtype=np.float64),
+                                   np.asarray(f_faces))[0]
+
+
+def summary(dist: np.ndarray) -> dict:
+    """Shares within :data:`THRESHOLDS_MM` and the median and 90th percentile (mm)."""
+    if len(dist) == 0:
+        return {"points": 0}
+    return {"points": int(len(dist)),
+            **{f"within_{t:g}mm": float((dist <= t).mean()) for t in THRESHOLDS_MM},
+            "median_mm": float(np.median(dist)), "p90_mm": float(np.percentile(dist, 90))}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("subject", type=Path, help="a subject with ground-truth meshes")
+    parser.add_argument("--run", action="append", default=[], metavar="NAME=RUN")
+    parser.add_argument("--split", default="interp,extrap")
+    parser.add_argument("--frames", type=int, default=6)
+    parser.add_argument("--res", type=int, default=96)
+    parser.add_argument("--points", type=int, default=20000)
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args()
+
+    from scanimate.animate.avatar import Avatar
+    from scanimate.data.dataset import SubjectDataset, select_frames
+    from scanimate.data.meshio import read_mesh
+    from scanimate.eval.between_legs import sample_reference
+    from scanimate.eval.surface import PosedBodies, avatar_mesh, reference_mesh
+
+    runs = {}
+    for spec in args.run:
+        name, _, run = spec.rpartition("=")
+        runs[name or run] = Avatar(run)
+    result: dict = {}
+    for split in [s for s in args.split.split(",") if s]:
+        ds = SubjectDataset(args.subject, split=split)
+        ids = select_frames(ds.ids, args.frames)
+        bodies = None
+        per_frame: dict[str, dict] = {}
+        pooled: dict[str, list[np.ndarray]] = {}
+        for fid in ids:
+            frame = ds[fid]
+            if frame.gt_path is None:
+                raise SystemExit(f"error: {fid} has no ground-truth mesh")
+            reference, _ = reference_mesh(frame, ds.units)
+            samples = sample_reference(reference.vertices, reference.faces, args.points, 0)
+            if bodies is None:
+                first = next(iter(runs.values()), None)
+                body = first.subject.body if first is not None else _subject_body(args.subject)
+                bodies = PosedBodies(body)
+            joints, posed_body = bodies(frame, frame.pose, frame.transl)
+            fits = {}
+            meshes = {"scan": (np.asarray(frame.scan.vertices, dtype=np.float64),
+                               np.asarray(frame.scan.faces))}
+            for name, avatar in runs.items():
+                m = avatar_mesh(avatar, frame, args.res)
+                meshes[name] = (np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces))
+                mesh_path, keep_path = avatar.run.canonical_scan_paths(fid)
+                if keep_path.exists():
+                    keep = np.load(keep_path)["keep"].astype(bool)
+                    faces = meshes["scan"][1][keep]
+                    meshes[f"{name}: kept"] = (meshes["scan"][0], faces)
+                    canonical = np.asarray(read_mesh(mesh_path).vertices, dtype=np.float64)
+                    reposed = avatar.skin(canonical, frame.pose, frame.transl)
+                    meshes[f"{name}: kept, reposed"] = (reposed, faces)
+                    fits[name] = (canonical, faces, avatar.canonical_mesh(frame.pose, args.res))
+            dist = region_distances(samples, joints, posed_body, meshes)
+            for name, (canonical, faces, f_mesh) in fits.items():
+                dist[f"{name}: f's fit, canonical"] = canonical_fit(
+                    samples, joints, posed_body, meshes["scan"][0], canonical, faces, f_mesh)
+            per_frame[fid] = {name: summary(d) for name, d in dist.items()}
+            for name, d in dist.items():
+                pooled.setdefault(name, []).append(d)
+        result[split] = {"frames": ids, "per_frame": per_frame,
+                         "pooled": {n: summary(np.concatenate(d)) for n, d in pooled.items()}}
+        print(f"\n{split} ({sum(1 for f in per_frame.values() if f['scan']['points'])} of "
+              f"{len(ids)} frames with cloth between the legs)")
+        print("| prediction | within 10 mm | within 20 mm | within 30 mm | median mm | p90 mm |")
+        print("|---|---:|---:|---:|---:|---:|")
+        for name, s in result[split]["pooled"].items():
+            if s["points"]:
+                print(f"| {name} | {s['within_10mm']:.3f} | {s['within_20mm']:.3f} | "
+                      f"{s['within_30mm']:.3f} | {s['median_mm']:.1f} | {s['p90_mm']:.1f} |")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2))
+    return 0
+
+
+def _subject_body(subject: Path):
+    """The subject's body model, as the evaluation loads it."""
+    from scanimate.data.subject import Subject
+
+    return Subject.load(subject, all_frames=False).body
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
