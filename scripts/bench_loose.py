@@ -22,6 +22,10 @@ posed meshes). Rows:
   skinning stage; docs/method.md#pelvis-weights);
 * ``descendants``: ``geometry.pose_map_sees=descendants`` alone, the pose map ``pelvis``
   needs (a point weighted to the pelvis sees no joint with the fast preset's "ancestors").
+* ``legs``: ``skinning.net.prior_field=legs skinning.net.prior_diffusion_margin=0.015`` (its
+  own skinning stage; docs/method.md#leg-mixed-weights);
+* ``local``: ``geometry.bridged_pose_encoding=null``: a subject with cloth between the legs
+  keeps the local pose encoding (the fast preset gives it the global one).
 
 ``--collect`` trains nothing: it tabulates the rows whose ``runs/<row>/eval.json`` exist
 (e.g. after an interrupted bench, or runs trained by hand the same way).
@@ -53,14 +57,18 @@ ROWS = {
     "motion": ["geometry.motion_lags=[0.2,0.4]"],
     "pelvis": ["skinning.net.prior_field=pelvis", "geometry.pose_map_sees=descendants"],
     "descendants": ["geometry.pose_map_sees=descendants"],
+    "legs": ["skinning.net.prior_field=legs", "skinning.net.prior_diffusion_margin=0.015"],
+    "local": ["geometry.bridged_pose_encoding=null"],
 }
-OWN_SKINNING = ("skin_no_prior", "pelvis")  # rows that train their own skinning stage
+OWN_SKINNING = ("skin_no_prior", "pelvis", "legs")  # rows that train their own skinning stage
 LABELS = {"ours": "ours ({preset})", "global": "global pose encoding",
           "sdf_no_prior": "SDF without body prior", "skin_no_prior":
           "skinning without body-weight priors",
           "motion": "recent motion as input (lags 0.2, 0.4 s)",
           "pelvis": "pelvis weights far from the legs (pose map: descendants)",
           "descendants": "pose map: descendants",
+          "legs": "leg-mixed weights off the legs",
+          "local": "local pose encoding for cloth between the legs",
           "rigged_scan": "rigged scan",
           "naked_body": "naked body"}
 METRICS = (("s2m_mm", "D_s2m mm", 2), ("chamfer_mm", "Chamfer mm", 2), ("normal", "D_n", 4))

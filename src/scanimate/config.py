@@ -275,6 +275,14 @@ class GeometryConfig:
     """Steps instead of ``iterations`` for a subject whose cloth hangs between the legs (its
     run's canonical space took ``canonical.bridged_hip_degrees``: a skirt, a dress), whose
     hem, a step from the cloth's radius to the leg's, takes longer to fit; None: the same."""
+    bridged_pose_encoding: str | None = None
+    """(impl, issue 29) The pose encoding instead of ``pose_encoding`` for a subject whose
+    cloth hangs between the legs (its run's canonical space took
+    ``canonical.bridged_hip_degrees``): "global" lets every point of a skirt see both legs,
+    whose positions both shape the cloth between them, where the local encoding shows a point
+    only its own leg's chain (docs/method.md#local-pose-encoding); None: the same. The run's
+    surface is built with it at training and at inference alike
+    (:meth:`scanimate.models.trained_run.TrainedRun.geometry_config`)."""
     refined_iterations: int | None = None
     """At least this many steps when the run refines its training poses (``poses.enabled``):
     each refit round moves the canonical scans, and f needs steps after the last one to learn

@@ -119,6 +119,15 @@ def test_the_run_picks_straight_legs_for_a_skirt_only(tmp_path, skirt):
     assert steps == (3 if skirt else 2) * cfg.geometry.iterations
     assert geometry_schedule(cfg.geometry, space).iterations == \
         (3 if skirt else 1) * cfg.geometry.iterations
+    # and, with bridged_pose_encoding, its surface is built (for training and inference
+    # alike) with that encoding
+    from scanimate.nets.pose_encoding import GlobalPoseEncoding, LocalPoseEncoding
+
+    cfg.geometry.bridged_pose_encoding = "global"
+    run = TrainedRun(tmp_path / "run", cfg, root)
+    assert run.geometry_config(space).pose_encoding == ("global" if skirt else "local")
+    built = run.build_geometry(subject, space).pose_encoding
+    assert isinstance(built, GlobalPoseEncoding if skirt else LocalPoseEncoding)
     # the paper's setting never changes the pose
     cfg.canonical.bridged_hip_degrees = None
     space = TrainedRun(tmp_path / "run2", cfg, root).canonical_space(subject)

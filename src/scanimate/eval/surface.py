@@ -329,7 +329,7 @@ def evaluate_split(
         subject_dir=subject_dir)}
     extra: dict = {}
     if global_avatar is not None:
-        encoding = global_avatar.cfg.geometry.pose_encoding
+        encoding = global_avatar.run.geometry_config(global_avatar.space).pose_encoding
         if encoding != "global":
             warnings.warn(f"the baseline run uses the {encoding!r} pose encoding, not 'global'",
                           stacklevel=2)

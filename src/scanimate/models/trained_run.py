@@ -26,6 +26,7 @@ the normalisation box stored in its own checkpoint.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import shutil
 from pathlib import Path
@@ -33,7 +34,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from scanimate.config import STAGES, RunConfig, from_yaml, to_yaml
+from scanimate.config import STAGES, GeometryConfig, RunConfig, from_yaml, to_yaml
 from scanimate.data.meshio import SCAN_ARRAYS_SUFFIX
 from scanimate.data.subject import Subject
 from scanimate.errors import InputError
@@ -203,8 +204,17 @@ class TrainedRun:
         box = torch.as_tensor(space.box, dtype=torch.float32) if box is None else box
         pose = space.pose if prior_pose is None else np.asarray(
             torch.as_tensor(prior_pose).detach().cpu(), dtype=np.float64)
-        return GeometryModel(box, self.cfg.geometry, subject.canonical_body(pose),
+        return GeometryModel(box, self.geometry_config(space), subject.canonical_body(pose),
                              subject.body.faces)
+
+    def geometry_config(self, space: CanonicalSpace) -> GeometryConfig:
+        """The run's geometry settings as its surface is built in ``space``: the config's,
+        with ``bridged_pose_encoding`` for its ``pose_encoding`` when the space was chosen for
+        cloth between the legs and the key is set."""
+        geo = self.cfg.geometry
+        if space.bridged and geo.bridged_pose_encoding is not None:
+            return dataclasses.replace(geo, pose_encoding=geo.bridged_pose_encoding)
+        return geo
 
     def build_texture(self, geometry: GeometryModel) -> TextureModel:
         return TextureModel(geometry, self.cfg.texture)

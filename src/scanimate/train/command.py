@@ -94,6 +94,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("subject directory not found", args.subject)
     cfg = C.load_config(args.preset, args.overrides)
     cfg.subject = str(Path(args.subject).resolve())
+    for key in ("pose_encoding", "bridged_pose_encoding"):  # before the skinning stage
+        value = getattr(cfg.geometry, key)
+        if value is not None and value not in ("local", "global"):
+            raise ConfigError(f"geometry.{key} must be local or global, got {value!r}")
     device = resolve_device(cfg.device)
     resolve_precision(cfg.precision, device)  # a bad value fails before the run is made
     D.init_from_env(device)

@@ -1,0 +1,71 @@
+"""scripts/between_legs_bound.py's measures on the synthetic skirt scene of
+tests/eval/test_between_legs.py, whose answers are known."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from scanimate.eval.between_legs import sample_reference
+from tests.eval.test_between_legs import (
+    POINTS,
+    legs,
+    scene_joints,
+    skirt,
+    with_legs,
+    without_the_cloth_between_the_legs,
+)
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "between_legs_bound.py"
+
+
+@pytest.fixture(scope="module")
+def bound():
+    spec = importlib.util.spec_from_file_location("between_legs_bound", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _arrays(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
+    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces)
+
+
+def test_the_region_distances_tell_the_cloth_removed_from_the_cloth_kept(bound):
+    reference = with_legs(skirt())
+    samples = sample_reference(reference.vertices, reference.faces, POINTS, 0)
+    dist = bound.region_distances(samples, scene_joints(), legs(), {
+        "same": _arrays(reference),
+        "cut": _arrays(with_legs(without_the_cloth_between_the_legs()))})
+    same, cut = bound.summary(dist["same"]), bound.summary(dist["cut"])
+    assert same["points"] == cut["points"] > 1000
+    assert same["within_10mm"] == 1.0 and same["median_mm"] < 0.5
+    assert cut["within_10mm"] < 0.05 and cut["median_mm"] > 30.0
+    # a pose with the legs far apart puts no reference point in the region: no figure
+    apart = scene_joints()
+    apart[[1, 4], 0] += 2.0
+    empty = bound.region_distances(samples, apart, legs(), {"same": _arrays(reference)})
+    assert bound.summary(empty["same"]) == {"points": 0}
+
+
+def test_the_canonical_fit_reads_each_region_point_at_its_scan_vertex(bound):
+    reference = with_legs(skirt())
+    scan_v, scan_f = _arrays(reference)
+    samples = sample_reference(reference.vertices, reference.faces, POINTS, 0)
+    shift = np.array([0.0, 0.0, 0.5])  # a "canonical space" the scan is moved into
+    canonical = scan_v + shift
+    f_same = (canonical, scan_f)
+    cut_v, cut_f = _arrays(with_legs(without_the_cloth_between_the_legs()))
+    f_cut = (cut_v + shift, cut_f)
+    near = bound.canonical_fit(samples, scene_joints(), legs(), scan_v, canonical, scan_f,
+                               f_same)
+    far = bound.canonical_fit(samples, scene_joints(), legs(), scan_v, canonical, scan_f, f_cut)
+    assert len(near) == len(far) > 1000
+    # within the scan's vertex spacing of f's surface where f is the scan ...
+    assert np.percentile(near, 90) < 15.0
+    # ... and far where f lost the cloth
+    assert np.median(far) > 30.0 and float((far <= 10.0).mean()) < 0.1
