@@ -266,7 +266,8 @@ class GeometryConfig:
     """Direction of the map M of the local encoding (:func:`scanimate.nets.pose_encoding.
     ancestor_map`): a point weighted to joint i sees i and the joints "descendants" (below it:
     children, grandchildren, ...; the authors' ``get_posemap('both')``) or "ancestors" (above
-    it: the joints that move it)."""
+    it: the joints that move it), or "legs" (impl: "ancestors", and a point of either leg
+    sees both legs' joints, for cloth between the legs)."""
     pose_map_levels: int = 4
     """Generations of the kinematic chain M spans (the authors' ``n_traverse``)."""
     iterations: int = 10000

@@ -187,6 +187,19 @@ def test_descendants_map_is_the_authors_convention_on_smpl(levels):
                               _authors_both_map(PARENTS, levels))
 
 
+def test_the_legs_map_shows_a_point_of_either_leg_both_legs_and_nothing_else():
+    from scanimate.nets.pose_encoding import LEG_CHAIN_JOINTS
+
+    legs = ancestor_map(levels=4, sees="legs")
+    ancestors = ancestor_map(levels=4, sees="ancestors")
+    seen = {i: {k + 1 for k in torch.nonzero(legs[i]).flatten().tolist()} for i in range(24)}
+    for i in LEG_CHAIN_JOINTS:  # a left-knee point sees the right ankle too
+        assert seen[i] == set(LEG_CHAIN_JOINTS)
+    for i in set(range(24)) - set(LEG_CHAIN_JOINTS):  # the rest read as "ancestors"
+        assert seen[i] == {k + 1 for k in torch.nonzero(ancestors[i]).flatten().tolist()}
+    assert torch.allclose(legs.sum(0), torch.ones(23))
+
+
 def _geometry_model(**keys):
     from scanimate.config import GeometryConfig, SDFNetConfig
     from scanimate.models.geometry import GeometryModel
@@ -196,7 +209,7 @@ def _geometry_model(**keys):
 
 
 def test_geometry_model_reads_the_pose_map_keys():
-    for sees in ("ancestors", "descendants"):
+    for sees in ("ancestors", "descendants", "legs"):
         for levels in (1, 4):
             model = _geometry_model(pose_map_sees=sees, pose_map_levels=levels)
             assert torch.equal(model.pose_encoding.pose_map,

@@ -68,6 +68,13 @@ def _chain(joint: int, parents: np.ndarray, levels: int) -> list[int]:
     return out
 
 
+POSE_MAP_SEES = ("ancestors", "descendants", "legs")
+"""The readings of the map M (``geometry.pose_map_sees``, :func:`ancestor_map`)."""
+LEG_CHAIN_JOINTS = (1, 2, 4, 5, 7, 8, 10, 11)
+"""The hips, knees, ankles and feet of both legs (SMPL order), which ``sees="legs"`` shows
+every point of either leg."""
+
+
 def ancestor_map(
     parents: np.ndarray | None = None, levels: int = 4, sees: str = "ancestors"
 ) -> Tensor:
@@ -90,6 +97,9 @@ def ancestor_map(
         and its ancestors'" of docs/method.md#local-pose-encoding and what the authors'
         ``get_posemap('both', n_joints, parents, n_traverse)`` builds; a point skinned to joint
         ``i`` sees ``i`` and the joints below it (a left-knee point sees knee, ankle and foot).
+      * ``sees="legs"`` (impl, issue 29): "ancestors", and a point skinned to a joint of
+        either leg (:data:`LEG_CHAIN_JOINTS`) sees every joint of both legs as well, since
+        the cloth of a skirt between the legs is shaped by the two legs together.
 
     Normalisation: each column is divided by its sum (every column has at least one entry, the
     joint itself), so ``M.sum(0) == 1``. Rows do not sum to 1, and neither does ``m = w @ M``.
@@ -97,7 +107,7 @@ def ancestor_map(
     Args:
         parents: (24,) parent indices, -1 for the root; default the SMPL tree.
         levels: ancestor generations in a chain (>= 0).
-        sees: "ancestors" or "descendants", see above.
+        sees: "ancestors", "descendants" or "legs", see above.
 
     Returns:
         (24, 23) float32.
@@ -105,18 +115,22 @@ def ancestor_map(
     parents = PARENTS if parents is None else np.asarray(parents)
     if levels < 0:
         raise ValueError(f"levels must be >= 0, got {levels}")
-    if sees not in ("ancestors", "descendants"):
-        raise ValueError(f"sees must be 'ancestors' or 'descendants', got {sees!r}")
+    if sees not in POSE_MAP_SEES:
+        raise ValueError(f"sees must be one of {', '.join(POSE_MAP_SEES)}, got {sees!r}")
     num = len(parents)
     if parents[0] != -1 or (parents[1:] < 0).any():
         raise ValueError("parents must have the root at index 0 and only there")
     relation = np.zeros((num, num - 1), dtype=np.float64)
     for i in range(num):
         for j in _chain(i, parents, levels):
-            if sees == "ancestors" and j > 0:
+            if sees in ("ancestors", "legs") and j > 0:
                 relation[i, j - 1] = 1.0  # point on i sees joint j (i itself or an ancestor)
             elif sees == "descendants" and i > 0:
                 relation[j, i - 1] = 1.0  # column of joint i collects rows i and its ancestors
+    if sees == "legs":
+        legs = [j for j in LEG_CHAIN_JOINTS if j < num]
+        for i in legs:
+            relation[i, [j - 1 for j in legs]] = 1.0
     relation /= relation.sum(0, keepdims=True)
     return torch.from_numpy(relation).float()
 
