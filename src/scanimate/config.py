@@ -113,10 +113,18 @@ class SkinningNetConfig:
     with :func:`scanimate.body.weight_field.legs_weight_grid`: cloth off the legs mixes the
     two legs' weights by the inverse squares of its distances to them, so that a skirt posed
     with the legs apart is stretched across the gap (docs/method.md#leg-mixed-weights)."""
+    bridged_prior_field: str | None = None
+    """(impl, issue 29) The body-weight field instead of ``prior_field`` for a subject whose
+    cloth hangs between the legs (its run's canonical space took
+    ``canonical.bridged_hip_degrees``); None: the same. Applied where the run builds its
+    skinning model (:meth:`scanimate.models.trained_run.TrainedRun.skinning_config`)."""
+    prior_legs_margin: float = 0.015
+    """Metres: ``prior_diffusion_margin`` of the "legs" field (a skirt hangs 1-5 cm off the
+    thighs, so the field starts nearer the skin than the others)."""
     prior_diffusion_margin: float = 0.03
     """Metres: grid nodes within this of a canonical body vertex, and posed points within it of
-    the posed body, keep the "nearest" weights (``prior_field`` "diffused", "pelvis" or
-    "legs")."""
+    the posed body, keep the "nearest" weights (``prior_field`` "diffused" or "pelvis"; "legs"
+    reads ``prior_legs_margin``)."""
     prior_diffusion_iterations: int = 100
     """Conjugate-gradient steps at most per grid of the diffusion (three grids, coarse to
     fine); it stops earlier at a relative residual of 1e-4."""

@@ -128,6 +128,16 @@ def test_the_run_picks_straight_legs_for_a_skirt_only(tmp_path, skirt):
     assert run.geometry_config(space).pose_encoding == ("global" if skirt else "local")
     built = run.build_geometry(subject, space).pose_encoding
     assert isinstance(built, GlobalPoseEncoding if skirt else LocalPoseEncoding)
+    # likewise the skinning nets with bridged_prior_field, the legs field at its own margin
+    cfg.skinning.net.forward_prior = "body"
+    cfg.skinning.net.bridged_prior_field = "legs"
+    net = run.skinning_config(space)
+    assert net.prior_field == ("legs" if skirt else "nearest")
+    assert net.prior_diffusion_margin == (cfg.skinning.net.prior_legs_margin if skirt
+                                          else cfg.skinning.net.prior_diffusion_margin)
+    model = run.build_skinning(subject, space, 3)
+    assert model.prior_field == net.prior_field and model.prior_margin == pytest.approx(
+        net.prior_diffusion_margin)
     # the paper's setting never changes the pose
     cfg.canonical.bridged_hip_degrees = None
     space = TrainedRun(tmp_path / "run2", cfg, root).canonical_space(subject)

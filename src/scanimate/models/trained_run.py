@@ -34,7 +34,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from scanimate.config import STAGES, GeometryConfig, RunConfig, from_yaml, to_yaml
+from scanimate.config import (
+    STAGES,
+    GeometryConfig,
+    RunConfig,
+    SkinningNetConfig,
+    from_yaml,
+    to_yaml,
+)
 from scanimate.data.meshio import SCAN_ARRAYS_SUFFIX
 from scanimate.data.subject import Subject
 from scanimate.errors import InputError
@@ -193,7 +200,19 @@ class TrainedRun:
         """Untrained skinning nets (``box``: g^c's, default the canonical space's)."""
         box = torch.as_tensor(space.box, dtype=torch.float32) if box is None else box
         return SkinningModel(subject.canonical_body(space.pose), subject.body.tensor("weights"),
-                             num_scans, self.cfg.skinning.net, box)
+                             num_scans, self.skinning_config(space), box)
+
+    def skinning_config(self, space: CanonicalSpace) -> SkinningNetConfig:
+        """The run's skinning-net settings as its nets are built in ``space``: the config's,
+        with ``bridged_prior_field`` for its ``prior_field`` when the space was chosen for
+        cloth between the legs and the key is set; the "legs" field takes
+        ``prior_legs_margin`` for ``prior_diffusion_margin``."""
+        net = self.cfg.skinning.net
+        if space.bridged and net.bridged_prior_field is not None:
+            net = dataclasses.replace(net, prior_field=net.bridged_prior_field)
+        if net.prior_field == "legs":
+            net = dataclasses.replace(net, prior_diffusion_margin=net.prior_legs_margin)
+        return net
 
     def build_geometry(self, subject: Subject, space: CanonicalSpace,
                        box: torch.Tensor | None = None,

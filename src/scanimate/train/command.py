@@ -98,6 +98,13 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(cfg.geometry, key)
         if value is not None and value not in ("local", "global"):
             raise ConfigError(f"geometry.{key} must be local or global, got {value!r}")
+    from scanimate.nets.skinning import PRIOR_FIELDS
+
+    for key in ("prior_field", "bridged_prior_field"):
+        value = getattr(cfg.skinning.net, key)
+        if value is not None and value not in PRIOR_FIELDS:
+            raise ConfigError(f"skinning.net.{key} must be one of {', '.join(PRIOR_FIELDS)}, "
+                              f"got {value!r}")
     device = resolve_device(cfg.device)
     resolve_precision(cfg.precision, device)  # a bad value fails before the run is made
     D.init_from_env(device)
