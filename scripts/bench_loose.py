@@ -22,10 +22,11 @@ posed meshes). Rows:
   skinning stage; docs/method.md#pelvis-weights);
 * ``descendants``: ``geometry.pose_map_sees=descendants`` alone, the pose map ``pelvis``
   needs (a point weighted to the pelvis sees no joint with the fast preset's "ancestors").
-* ``legs``: ``skinning.net.prior_field=legs skinning.net.prior_diffusion_margin=0.015`` (its
-  own skinning stage; docs/method.md#leg-mixed-weights);
-* ``local``: ``geometry.bridged_pose_encoding=null``: a subject with cloth between the legs
-  keeps the local pose encoding (the fast preset gives it the global one).
+* ``legs``: ``skinning.net.prior_field=legs`` (its own skinning stage;
+  docs/method.md#leg-mixed-weights);
+* ``bridged``: ``skinning.net.bridged_prior_field=legs geometry.bridged_pose_encoding=global``
+  (its own skinning stage): the leg-mixed weights and the global pose encoding for a subject
+  whose cloth hangs between the legs (docs/loose_clothing.md).
 
 ``--collect`` trains nothing: it tabulates the rows whose ``runs/<row>/eval.json`` exist
 (e.g. after an interrupted bench, or runs trained by hand the same way).
@@ -57,10 +58,12 @@ ROWS = {
     "motion": ["geometry.motion_lags=[0.2,0.4]"],
     "pelvis": ["skinning.net.prior_field=pelvis", "geometry.pose_map_sees=descendants"],
     "descendants": ["geometry.pose_map_sees=descendants"],
-    "legs": ["skinning.net.prior_field=legs", "skinning.net.prior_diffusion_margin=0.015"],
-    "local": ["geometry.bridged_pose_encoding=null"],
+    "legs": ["skinning.net.prior_field=legs"],
+    "bridged": ["skinning.net.bridged_prior_field=legs",
+                "geometry.bridged_pose_encoding=global"],
 }
-OWN_SKINNING = ("skin_no_prior", "pelvis", "legs")  # rows that train their own skinning stage
+# rows that train their own skinning stage
+OWN_SKINNING = ("skin_no_prior", "pelvis", "legs", "bridged")
 LABELS = {"ours": "ours ({preset})", "global": "global pose encoding",
           "sdf_no_prior": "SDF without body prior", "skin_no_prior":
           "skinning without body-weight priors",
@@ -68,7 +71,7 @@ LABELS = {"ours": "ours ({preset})", "global": "global pose encoding",
           "pelvis": "pelvis weights far from the legs (pose map: descendants)",
           "descendants": "pose map: descendants",
           "legs": "leg-mixed weights off the legs",
-          "local": "local pose encoding for cloth between the legs",
+          "bridged": "leg-mixed weights, global encoding (cloth between the legs)",
           "rigged_scan": "rigged scan",
           "naked_body": "naked body"}
 METRICS = (("s2m_mm", "D_s2m mm", 2), ("chamfer_mm", "Chamfer mm", 2), ("normal", "D_n", 4))

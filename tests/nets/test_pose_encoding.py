@@ -225,11 +225,10 @@ def test_presets_and_old_runs_get_their_pose_map_direction():
 
     assert load_config("paper").geometry.pose_map_sees == "descendants"
     assert load_config("fast").geometry.pose_map_sees == "ancestors"
-    # cloth between the legs: the fast preset's global encoding and leg-mixed weights
-    assert load_config("fast").geometry.bridged_pose_encoding == "global"
-    assert load_config("fast").skinning.net.bridged_prior_field == "legs"
-    assert load_config("paper").geometry.bridged_pose_encoding is None
-    assert load_config("paper").skinning.net.bridged_prior_field is None
+    # cloth between the legs: both presets keep their own settings (the bridged ones opt-in)
+    for preset in ("fast", "paper"):
+        assert load_config(preset).geometry.bridged_pose_encoding is None
+        assert load_config(preset).skinning.net.bridged_prior_field is None
     # a run written before the key existed used "ancestors"; a new run keeps what it wrote
     assert from_yaml("geometry:\n  iterations: 3\n").geometry.pose_map_sees == "ancestors"
     assert from_yaml(to_yaml(load_config("paper"))).geometry.pose_map_sees == "descendants"

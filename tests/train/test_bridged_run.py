@@ -1,6 +1,6 @@
-"""A fast-preset run on a subject whose cloth hangs between the legs: the skirt's settings
-(straight legs, the leg-mixed weights, the global pose encoding) are used in training and come
-back when the run is loaded for inference."""
+"""A fast-preset run on a subject whose cloth hangs between the legs, with the opt-in bridged
+settings: the skirt's settings (straight legs, the leg-mixed weights, the global pose encoding)
+are used in training and come back when the run is loaded for inference."""
 
 from __future__ import annotations
 
@@ -14,7 +14,8 @@ from tests.models.test_canonical import _subject
 from tests.test_bench_scripts import TINY
 
 SHORT = [*TINY, "skinning.pretrain.epochs=1", "skinning.joint.epochs=1",
-         "geometry.iterations=3", "geometry.bridged_iterations=4"]
+         "geometry.iterations=3", "geometry.bridged_iterations=4",
+         "skinning.net.bridged_prior_field=legs", "geometry.bridged_pose_encoding=global"]
 
 
 def test_a_skirt_run_trains_and_loads_with_the_bridged_settings(tmp_path):

@@ -13,9 +13,6 @@ skinning:
     # vertex's (E_S's target); they start at a good answer, so few steps suffice
     forward_prior: body
     inverse_prior: body
-    # a skirt or a dress: the cloth between the legs is carried by both legs, mixed by where it
-    # hangs across the gap, instead of by the nearer leg alone
-    bridged_prior_field: legs
   # fewer samples per step, more steps: at a fixed budget skinning gains more from steps
   batch_frames: 2
   scan_points: 1000
@@ -40,9 +37,6 @@ geometry:
   # the local pose map as before the paper preset took the authors' direction: a point sees
   # its joint and the joints above it (those that move it)
   pose_map_sees: ancestors
-  # a skirt or a dress: every point sees the whole pose, since the cloth between the legs is
-  # shaped by both legs, and a point weighted to one hip sees only that hip in the local map
-  bridged_pose_encoding: global
   net:
     # a smaller net, the skip one layer earlier, widths used as written (no 512 - input rule)
     widths: [128, 128, 128, 128, 128]
