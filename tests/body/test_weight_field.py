@@ -232,17 +232,23 @@ def test_the_forward_net_reads_the_field_the_config_names():
                                                        prior_field="smooth"), verts, weights)
 
 
-def test_the_pelvis_field_gives_cloth_far_from_the_legs_to_the_pelvis_and_nothing_else():
-    from scanimate.body.weight_field import pelvis_weight_grid
-
+def legs_and_arm() -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """:func:`two_legs` with an arm hanging at x = 0.35 (left shoulder, joint 16), 24 joints:
+    (V, 3) vertices, (V, 24) weights, the arm's (A, 3) vertices, and a (2, 3) box."""
     verts3, weights3 = two_legs()
-    ys = torch.arange(-0.3, 0.0, 0.01)  # an arm hanging at x = 0.35 (left shoulder, joint 16)
+    ys = torch.arange(-0.3, 0.0, 0.01)
     arm = torch.stack([torch.full_like(ys, 0.35), ys, torch.zeros_like(ys)], -1)
     verts = torch.cat([verts3, arm])
     weights = torch.zeros(len(verts), 24)
     weights[: len(verts3), :3] = weights3
     weights[len(verts3):, 16] = 1.0
-    box = torch.tensor([[-0.4, -0.6, -0.2], [0.4, 0.1, 0.2]])
+    return verts, weights, arm, torch.tensor([[-0.4, -0.6, -0.2], [0.4, 0.1, 0.2]])
+
+
+def test_the_pelvis_field_gives_cloth_far_from_the_legs_to_the_pelvis_and_nothing_else():
+    from scanimate.body.weight_field import pelvis_weight_grid
+
+    verts, weights, arm, box = legs_and_arm()
     near = body_weight_grid(verts, weights, box, LEGS_CELL)
     pelvis = pelvis_weight_grid(verts, weights, box, LEGS_CELL, margin=0.03)
     assert pelvis.shape == near.shape
@@ -271,14 +277,7 @@ def test_the_pelvis_field_gives_cloth_far_from_the_legs_to_the_pelvis_and_nothin
 def test_the_legs_field_mixes_the_two_legs_by_distance_off_the_skin_and_nothing_else():
     from scanimate.body.weight_field import legs_weight_grid
 
-    verts3, weights3 = two_legs()
-    ys = torch.arange(-0.3, 0.0, 0.01)  # an arm hanging at x = 0.35 (left shoulder, joint 16)
-    arm = torch.stack([torch.full_like(ys, 0.35), ys, torch.zeros_like(ys)], -1)
-    verts = torch.cat([verts3, arm])
-    weights = torch.zeros(len(verts), 24)
-    weights[: len(verts3), :3] = weights3
-    weights[len(verts3):, 16] = 1.0
-    box = torch.tensor([[-0.4, -0.6, -0.2], [0.4, 0.1, 0.2]])
+    verts, weights, arm, box = legs_and_arm()
     near = body_weight_grid(verts, weights, box, LEGS_CELL)
     legs = legs_weight_grid(verts, weights, box, LEGS_CELL, margin=0.02)
     assert legs.shape == near.shape

@@ -107,6 +107,22 @@ LEG_JOINTS = (1, 2, 4, 5, 7, 8, 10, 11)
 :func:`pelvis_weight_grid` gives to the pelvis."""
 
 
+def _far_leg_share(vertices: Tensor, weights: Tensor, box: Tensor, cell: float,
+                   neighbours: int, margin: float
+                   ) -> tuple[Tensor, np.ndarray, np.ndarray, np.ndarray]:
+    """What :func:`pelvis_weight_grid` and :func:`legs_weight_grid` start from: the blended
+    grid (nx, ny, nz, J), its (n, 3) node positions, its (n, J) float64 rows w_b, and each
+    node's (n, 1) share ``a * clamp((d - margin) / margin, 0, 1)`` to move (``a``: the legs'
+    weight in w_b, :data:`LEG_JOINTS`; ``d``: metres to the nearest body vertex)."""
+    blended = _blend_onto_grid(vertices, weights, box, cell, neighbours)
+    nodes = _grid_nodes(box, blended.shape[:3])
+    dist, _ = KDTree(vertices.detach().double().cpu().numpy()).query(nodes, k=1)
+    w = blended.reshape(-1, blended.shape[-1]).double().numpy()
+    legs = w[:, list(LEG_JOINTS)].sum(1)
+    far = np.clip((dist.reshape(-1) - margin) / max(margin, 1e-6), 0.0, 1.0)
+    return blended, nodes, w, (legs * far)[:, None]
+
+
 def pelvis_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float,
                        neighbours: int = 8, margin: float = 0.03) -> Tensor:
     """Body weights over a regular grid over ``box``, with cloth far from the legs given to
@@ -135,14 +151,8 @@ def pelvis_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: flo
     key = _grid_key(vertices, weights, box, cell, neighbours, f" pelvis {float(margin)!r}")
 
     def build() -> Tensor:
-        blended = _blend_onto_grid(vertices, weights, box, cell, neighbours)
+        blended, _, w, share = _far_leg_share(vertices, weights, box, cell, neighbours, margin)
         shape = blended.shape
-        nodes = _grid_nodes(box, shape[:3])
-        dist, _ = KDTree(vertices.detach().double().cpu().numpy()).query(nodes, k=1)
-        w = blended.reshape(-1, shape[-1]).double().numpy()
-        legs = w[:, list(LEG_JOINTS)].sum(1)
-        far = np.clip((dist.reshape(-1) - margin) / max(margin, 1e-6), 0.0, 1.0)
-        share = (legs * far)[:, None]
         w = (1.0 - share) * w
         w[:, 0] += share[:, 0]
         return torch.as_tensor(w.reshape(shape), dtype=torch.float32)
@@ -197,13 +207,11 @@ def legs_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float
     key = _grid_key(vertices, weights, box, cell, neighbours, f" legs {float(margin)!r}")
 
     def build() -> Tensor:
-        blended = _blend_onto_grid(vertices, weights, box, cell, neighbours)
+        blended, nodes, w, share = _far_leg_share(vertices, weights, box, cell, neighbours,
+                                                  margin)
         shape = blended.shape
-        nodes = _grid_nodes(box, shape[:3])
         verts = vertices.detach().double().cpu().numpy()
         table = weights.detach().double().cpu().numpy()
-        dist, _ = KDTree(verts).query(nodes, k=1)
-        w = blended.reshape(-1, shape[-1]).double().numpy()
         sides, closest = [], []
         for joints in (LEFT_LEG_JOINTS, RIGHT_LEG_JOINTS):
             idx = _leg_vertices(table, joints)
@@ -222,9 +230,6 @@ def legs_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float
             np.einsum("ij,ij->i", across, across), 1e-12)
         left = np.clip(t, 0.0, 1.0)[:, None]
         mixed = left * w_l + (1.0 - left) * w_r
-        legs = w[:, list(LEFT_LEG_JOINTS + RIGHT_LEG_JOINTS)].sum(1)
-        far = np.clip((dist.reshape(-1) - margin) / max(margin, 1e-6), 0.0, 1.0)
-        share = (legs * far)[:, None]
         w = (1.0 - share) * w + share * mixed
         w /= w.sum(1, keepdims=True)
         return torch.as_tensor(w.reshape(shape), dtype=torch.float32)
