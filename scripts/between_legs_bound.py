@@ -39,45 +39,36 @@ import numpy as np
 THRESHOLDS_MM = (10.0, 20.0, 30.0)
 
 
-def region_distances(samples: tuple[np.ndarray, float], joints: np.ndarray, body,
+def region_distances(inside: np.ndarray | None,
                      meshes: dict[str, tuple[np.ndarray, np.ndarray]]) -> dict[str, np.ndarray]:
-    """Distances (mm) from the reference samples in the region to each of ``meshes``
-    ({name: ((V, 3), (F, 3))}); empty arrays where the frame has no cloth there."""
-    from scanimate.eval.between_legs import MIN_AREA, MIN_POINTS, in_region
+    """Distances (mm) from the reference samples in the region (``inside``, (M, 3) metres, or
+    None where the frame has no cloth there: :func:`scanimate.eval.between_legs.region_points`)
+    to each of ``meshes`` ({name: ((V, 3), (F, 3))}); empty arrays where there is no cloth."""
     from scanimate.mesh.distance import closest_points
 
-    points, area = samples
-    inside = in_region(points, joints, body.vertices, body.faces)
-    count = int(inside.sum())
-    if count < MIN_POINTS or area * count / len(points) < MIN_AREA:
+    if inside is None:
         return {name: np.zeros(0) for name in meshes}
-    return {name: 1000.0 * closest_points(points[inside], v, f)[0]
-            for name, (v, f) in meshes.items()}
+    return {name: 1000.0 * closest_points(inside, v, f)[0] for name, (v, f) in meshes.items()}
 
 
-def canonical_fit(samples: tuple[np.ndarray, float], joints: np.ndarray, body,
-                  scan_vertices: np.ndarray, canonical: np.ndarray, faces: np.ndarray,
-                  f_mesh) -> np.ndarray:
+def canonical_fit(inside: np.ndarray | None, scan_vertices: np.ndarray, canonical: np.ndarray,
+                  faces: np.ndarray, f_mesh) -> np.ndarray:
     """Distances (mm) in canonical space from the canonical positions of the region points'
-    nearest kept scan vertices (posed ``scan_vertices`` (N, 3), their ``canonical`` (N, 3),
-    the kept ``faces``) to ``f_mesh`` (f's zero set in that pose); empty where the frame has
-    no cloth between the legs."""
+    (``inside``, as :func:`region_distances` takes them) nearest kept scan vertices (posed
+    ``scan_vertices`` (N, 3), their ``canonical`` (N, 3), the kept ``faces``) to ``f_mesh``
+    (f's zero set in that pose: (V, 3), (F, 3), ...); empty where the frame has no cloth
+    between the legs."""
     from pykdtree.kdtree import KDTree
 
-    from scanimate.eval.between_legs import MIN_AREA, MIN_POINTS, in_region
     from scanimate.mesh.distance import closest_points
 
-    points, area = samples
-    inside = in_region(points, joints, body.vertices, body.faces)
-    count = int(inside.sum())
-    if count < MIN_POINTS or area * count / len(points) < MIN_AREA:
+    if inside is None:
         return np.zeros(0)
     used = np.unique(faces)
-    _, nearest = KDTree(scan_vertices[used]).query(points[inside], k=1)
+    _, nearest = KDTree(scan_vertices[used]).query(inside, k=1)
     at = canonical[used[nearest.astype(np.int64)]]
-    f_vertices, f_faces = f_mesh[0], f_mesh[1]
-    return 1000.0 * closest_points(at, np.asarray(f_vertices, dtype=np.float64),
-                                   np.asarray(f_faces))[0]
+    return 1000.0 * closest_points(at, np.asarray(f_mesh[0], dtype=np.float64),
+                                   np.asarray(f_mesh[1]))[0]
 
 
 def summary(dist: np.ndarray) -> dict:
@@ -103,7 +94,7 @@ def main() -> int:
     from scanimate.animate.avatar import Avatar
     from scanimate.data.dataset import SubjectDataset, select_frames
     from scanimate.data.meshio import read_mesh
-    from scanimate.eval.between_legs import sample_reference
+    from scanimate.eval.between_legs import region_points, sample_reference
     from scanimate.eval.surface import PosedBodies, avatar_mesh, reference_mesh
 
     runs = {}
@@ -143,10 +134,11 @@ def main() -> int:
                     reposed = avatar.skin(canonical, frame.pose, frame.transl)
                     meshes[f"{name}: kept, reposed"] = (reposed, faces)
                     fits[name] = (canonical, faces, avatar.canonical_mesh(frame.pose, args.res))
-            dist = region_distances(samples, joints, posed_body, meshes)
+            inside = region_points(*samples, joints, posed_body.vertices, posed_body.faces)[0]
+            dist = region_distances(inside, meshes)
             for name, (canonical, faces, f_mesh) in fits.items():
                 dist[f"{name}: f's fit, canonical"] = canonical_fit(
-                    samples, joints, posed_body, meshes["scan"][0], canonical, faces, f_mesh)
+                    inside, meshes["scan"][0], canonical, faces, f_mesh)
             per_frame[fid] = {name: summary(d) for name, d in dist.items()}
             for name, d in dist.items():
                 pooled.setdefault(name, []).append(d)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from scanimate.eval.between_legs import sample_reference
+from scanimate.eval.between_legs import region_points, sample_reference
 from tests.eval.test_between_legs import (
     POINTS,
     legs,
@@ -38,7 +38,9 @@ def _arrays(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
 def test_the_region_distances_tell_the_cloth_removed_from_the_cloth_kept(bound):
     reference = with_legs(skirt())
     samples = sample_reference(reference.vertices, reference.faces, POINTS, 0)
-    dist = bound.region_distances(samples, scene_joints(), legs(), {
+    body = legs()
+    inside = region_points(*samples, scene_joints(), body.vertices, body.faces)[0]
+    dist = bound.region_distances(inside, {
         "same": _arrays(reference),
         "cut": _arrays(with_legs(without_the_cloth_between_the_legs()))})
     same, cut = bound.summary(dist["same"]), bound.summary(dist["cut"])
@@ -48,7 +50,8 @@ def test_the_region_distances_tell_the_cloth_removed_from_the_cloth_kept(bound):
     # a pose with the legs far apart puts no reference point in the region: no figure
     apart = scene_joints()
     apart[[1, 4], 0] += 2.0
-    empty = bound.region_distances(samples, apart, legs(), {"same": _arrays(reference)})
+    outside = region_points(*samples, apart, body.vertices, body.faces)[0]
+    empty = bound.region_distances(outside, {"same": _arrays(reference)})
     assert bound.summary(empty["same"]) == {"points": 0}
 
 
@@ -61,9 +64,10 @@ def test_the_canonical_fit_reads_each_region_point_at_its_scan_vertex(bound):
     f_same = (canonical, scan_f)
     cut_v, cut_f = _arrays(with_legs(without_the_cloth_between_the_legs()))
     f_cut = (cut_v + shift, cut_f)
-    near = bound.canonical_fit(samples, scene_joints(), legs(), scan_v, canonical, scan_f,
-                               f_same)
-    far = bound.canonical_fit(samples, scene_joints(), legs(), scan_v, canonical, scan_f, f_cut)
+    body = legs()
+    inside = region_points(*samples, scene_joints(), body.vertices, body.faces)[0]
+    near = bound.canonical_fit(inside, scan_v, canonical, scan_f, f_same)
+    far = bound.canonical_fit(inside, scan_v, canonical, scan_f, f_cut)
     assert len(near) == len(far) > 1000
     # within the scan's vertex spacing of f's surface where f is the scan ...
     assert np.percentile(near, 90) < 15.0

@@ -188,7 +188,7 @@ def test_descendants_map_is_the_authors_convention_on_smpl(levels):
 
 
 def test_the_legs_map_shows_a_point_of_either_leg_both_legs_and_nothing_else():
-    from scanimate.nets.pose_encoding import LEG_CHAIN_JOINTS
+    from scanimate.body.weight_field import LEG_JOINTS as LEG_CHAIN_JOINTS
 
     legs = ancestor_map(levels=4, sees="legs")
     ancestors = ancestor_map(levels=4, sees="ancestors")

@@ -102,8 +102,11 @@ def _blend_onto_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: float
     return torch.as_tensor(node_w.reshape(nx, ny, nz, -1), dtype=torch.float32)
 
 
-LEG_JOINTS = (1, 2, 4, 5, 7, 8, 10, 11)
-"""The hips, knees, ankles and feet (SMPL order), whose cloth far from the body
+LEFT_LEG_JOINTS = (1, 4, 7, 10)
+"""The left hip, knee, ankle and foot (SMPL order); the right leg's are each one more."""
+RIGHT_LEG_JOINTS = (2, 5, 8, 11)
+LEG_JOINTS = tuple(sorted(LEFT_LEG_JOINTS + RIGHT_LEG_JOINTS))
+"""The hips, knees, ankles and feet of both legs (SMPL order), whose cloth far from the body
 :func:`pelvis_weight_grid` gives to the pelvis."""
 
 
@@ -158,11 +161,6 @@ def pelvis_weight_grid(vertices: Tensor, weights: Tensor, box: Tensor, cell: flo
         return torch.as_tensor(w.reshape(shape), dtype=torch.float32)
 
     return _remembered(key, build)
-
-
-LEFT_LEG_JOINTS = (1, 4, 7, 10)
-"""The left hip, knee, ankle and foot (SMPL order); the right leg's are each one more."""
-RIGHT_LEG_JOINTS = (2, 5, 8, 11)
 
 
 def _leg_vertices(weights: np.ndarray, joints: tuple[int, ...]) -> np.ndarray:

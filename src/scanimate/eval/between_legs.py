@@ -194,11 +194,27 @@ def between_legs(reference_points: np.ndarray, reference_area: float, joints: np
     Returns:
         :class:`BetweenLegs`: the share (None: no cloth there), the region's area and samples.
     """
+    inside, area, count = region_points(reference_points, reference_area, joints,
+                                        body_vertices, body_faces, min_area, min_points,
+                                        region)
+    if inside is None:
+        return BetweenLegs(None, area, count)
+    dist = closest_points(inside, pred_vertices, pred_faces)[0]
+    return BetweenLegs(float((dist <= threshold).mean()), area, count)
+
+
+def region_points(reference_points: np.ndarray, reference_area: float, joints: np.ndarray,
+                  body_vertices: np.ndarray | None = None, body_faces: np.ndarray | None = None,
+                  min_area: float = MIN_AREA, min_points: int = MIN_POINTS,
+                  region: BetweenLegsRegion = BetweenLegsRegion()
+                  ) -> tuple[np.ndarray | None, float, int]:
+    """The reference samples in the region (:func:`between_legs`'s arguments of the same
+    names): the (M, 3) samples in it, or None where the reference has less than ``min_area``
+    (m^2) or ``min_points`` samples there; the region's area (m^2) and sample count."""
     p = as_points(reference_points, "reference_points")
     inside = in_region(p, joints, body_vertices, body_faces, region)
     count = int(inside.sum())
     area = float(reference_area) * count / max(len(p), 1)
     if count < min_points or area < min_area:
-        return BetweenLegs(None, area, count)
-    dist = closest_points(p[inside], pred_vertices, pred_faces)[0]
-    return BetweenLegs(float((dist <= threshold).mean()), area, count)
+        return None, area, count
+    return p[inside], area, count

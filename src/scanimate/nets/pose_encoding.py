@@ -21,6 +21,7 @@ import torch
 from torch import Tensor, nn
 
 from scanimate.body.skeleton import PARENTS
+from scanimate.body.weight_field import LEG_JOINTS
 
 FEATURE_DIM = 4
 """Size of one joint's rotation feature."""
@@ -70,9 +71,6 @@ def _chain(joint: int, parents: np.ndarray, levels: int) -> list[int]:
 
 POSE_MAP_SEES = ("ancestors", "descendants", "legs")
 """The readings of the map M (``geometry.pose_map_sees``, :func:`ancestor_map`)."""
-LEG_CHAIN_JOINTS = (1, 2, 4, 5, 7, 8, 10, 11)
-"""The hips, knees, ankles and feet of both legs (SMPL order), which ``sees="legs"`` shows
-every point of either leg."""
 
 
 def ancestor_map(
@@ -98,8 +96,9 @@ def ancestor_map(
         ``get_posemap('both', n_joints, parents, n_traverse)`` builds; a point skinned to joint
         ``i`` sees ``i`` and the joints below it (a left-knee point sees knee, ankle and foot).
       * ``sees="legs"`` (impl, issue 29): "ancestors", and a point skinned to a joint of
-        either leg (:data:`LEG_CHAIN_JOINTS`) sees every joint of both legs as well, since
-        the cloth of a skirt between the legs is shaped by the two legs together.
+        either leg (:data:`scanimate.body.weight_field.LEG_JOINTS`) sees every joint of both
+        legs as well, since the cloth of a skirt between the legs is shaped by the two legs
+        together.
 
     Normalisation: each column is divided by its sum (every column has at least one entry, the
     joint itself), so ``M.sum(0) == 1``. Rows do not sum to 1, and neither does ``m = w @ M``.
@@ -128,7 +127,7 @@ def ancestor_map(
             elif sees == "descendants" and i > 0:
                 relation[j, i - 1] = 1.0  # column of joint i collects rows i and its ancestors
     if sees == "legs":
-        legs = [j for j in LEG_CHAIN_JOINTS if j < num]
+        legs = [j for j in LEG_JOINTS if j < num]
         for i in legs:
             relation[i, [j - 1 for j in legs]] = 1.0
     relation /= relation.sum(0, keepdims=True)
