@@ -120,6 +120,8 @@ def test_corrupt_checkpoint_on_resume(trained, tmp_path, capsys, body_subject):
     (["precision=half"], "unknown precision 'half'"),
     (["geometry.bridged_pose_encoding=both"], "bridged_pose_encoding must be local or global"),
     (["skinning.net.bridged_prior_field=smooth"], "bridged_prior_field must be one of"),
+    (["geometry.bridged_near_surface=-1"], "bridged_near_surface must be a weight >= 0"),
+    (["geometry.near_surface_band=0"], "near_surface_band must be > 0"),
 ])
 def test_bad_options(body_subject, tmp_path, capsys, args, needle):
     code = main(["train", str(body_subject), "--out", str(tmp_path / "r"), *TINY, *args])

@@ -326,6 +326,19 @@ class GeometryConfig:
     """The joints whose segments are turned: the extremities a scan shows bare (head, hands)
     or in shoes, whose rotation a fit under clothes gets least right."""
     prior_end_iterations: int = 300
+    near_surface: float = 0.0
+    """docs/method.md#near-surface-distances, opt-in (impl, issue 29): weight of a term that
+    holds f to each frame's own signed distance at points within ``near_surface_band`` of
+    that frame's canonical scan (off the scan along its normals, kept where the scan is the
+    closest surface there), so that a surface another frame put there is carved away; 0 (the
+    paper): E_LS, E_IGR and E_O alone, which say nothing of the space beside a scan."""
+    near_surface_band: float = 0.05
+    """Largest offset (metres) of the near-surface points from their scan."""
+    near_surface_points: int = 2000
+    """Near-surface points a frame contributes to each batch."""
+    bridged_near_surface: float | None = None
+    """(impl, issue 29) ``near_surface`` instead for a subject whose cloth hangs between the
+    legs (its run's canonical space took ``canonical.bridged_hip_degrees``); None: the same."""
     motion_lags: tuple[float, ...] = ()
     """docs/method.md#recent-motion, opt-in (impl): f also sees the body's motion over these
     lags (seconds; e.g. (0.2, 0.4)): each joint's rotation change and the root's turn and

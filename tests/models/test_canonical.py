@@ -128,6 +128,9 @@ def test_the_run_picks_straight_legs_for_a_skirt_only(tmp_path, skirt):
     assert run.geometry_config(space).pose_encoding == ("global" if skirt else "local")
     built = run.build_geometry(subject, space).pose_encoding
     assert isinstance(built, GlobalPoseEncoding if skirt else LocalPoseEncoding)
+    # the near-surface term's weight likewise, and the training schedule reads it
+    cfg.geometry.bridged_near_surface = 0.5
+    assert run.geometry_config(space).near_surface == (0.5 if skirt else 0.0)
     # likewise the skinning nets with bridged_prior_field, the legs field at its own margin
     cfg.skinning.net.forward_prior = "body"
     cfg.skinning.net.bridged_prior_field = "legs"

@@ -1,5 +1,6 @@
 """A fast-preset run on a subject whose cloth hangs between the legs, with the opt-in bridged
-settings: the skirt's settings (straight legs, the leg-mixed weights, the global pose encoding)
+settings: the skirt's settings (straight legs, the leg-mixed weights, the global pose encoding,
+the near-surface distances)
 are used in training and come back when the run is loaded for inference."""
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ from tests.test_bench_scripts import TINY
 
 SHORT = [*TINY, "skinning.pretrain.epochs=1", "skinning.joint.epochs=1",
          "geometry.iterations=3", "geometry.bridged_iterations=4",
-         "skinning.net.bridged_prior_field=legs", "geometry.bridged_pose_encoding=global"]
+         "skinning.net.bridged_prior_field=legs", "geometry.bridged_pose_encoding=global",
+         "geometry.bridged_near_surface=1.0", "geometry.near_surface_points=50"]
 
 
 def test_a_skirt_run_trains_and_loads_with_the_bridged_settings(tmp_path):
@@ -28,6 +30,9 @@ def test_a_skirt_run_trains_and_loads_with_the_bridged_settings(tmp_path):
     assert main(["train", str(subject), "--out", str(run), "--preset", "fast", "--quiet",
                  "--stages", "skinning,geometry", *SHORT]) == 0
     assert json.loads((run / "canonical.json").read_text())["bridged"] is True
+    # the near-surface term took part in the surface's training (a skirt: bridged)
+    losses = json.loads((run / "geometry.json").read_text())["losses"]
+    assert losses["near_surface"] > 0
     avatar = Avatar(run)
     assert isinstance(avatar.geometry.pose_encoding, GlobalPoseEncoding)
     net = avatar.run.skinning_config(avatar.space)

@@ -4,6 +4,8 @@ gives a normal term |k - 1| and an eikonal term (k - 1)^2; E_O is exp(-alpha |f|
 
 import math
 
+import numpy as np
+
 import pytest
 import torch
 from torch import nn
@@ -99,3 +101,72 @@ def test_total_loss_weights_the_terms_as_configured():
     total = total_geometry_loss(terms, model.cfg)
     assert math.isclose(total, by_hand, rel_tol=1e-6)
     assert total > 3.5  # 0.5 * |k - 1| + 3 (k - 1)^2 + ...
+
+
+def _sphere_samples(radius: float, centre=(0.0, 0.0, 0.0), subdivisions: int = 4):
+    """An icosphere as geometry samples (all triangles kept), metres."""
+    import trimesh
+
+    from scanimate.train.geometry import canonical_samples
+
+    s = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    v = torch.as_tensor(s.vertices + np.asarray(centre), dtype=torch.float32)
+    f = torch.as_tensor(s.faces)
+    return canonical_samples(v, f, torch.ones(len(f), dtype=torch.bool), torch.zeros(72))
+
+
+def test_near_surface_bank_holds_each_side_of_a_sphere_at_its_signed_distance():
+    from scanimate.train.geometry import near_surface_bank
+
+    s = _sphere_samples(RADIUS)
+    x, d = near_surface_bank(s, 4000, 0.05, torch.Generator().manual_seed(1))
+    assert len(x) > 3000  # a lone sphere: no offset within 5 cm reaches another surface
+    exact = x.norm(dim=-1) - RADIUS
+    assert torch.allclose(d, exact, atol=2e-3)  # the icosphere's facets, not the sphere
+    assert (d > 0).any() and (d < 0).any() and d.abs().max() <= 0.05 + 1e-6
+
+
+def test_near_surface_bank_drops_offsets_that_cross_another_sheet():
+    """Two concentric spheres 2 cm apart: an inward offset of more than about 2 cm from the
+    outer one lands nearer the inner one, whose side it is on is not the outer's; dropped."""
+    import dataclasses
+
+    from scanimate.train.geometry import near_surface_bank
+
+    outer, inner = _sphere_samples(RADIUS), _sphere_samples(RADIUS - 0.02)
+    both = dataclasses.replace(outer, corners=torch.cat([outer.corners, inner.corners]),
+                               normals=torch.cat([outer.normals, inner.normals]),
+                               areas=torch.cat([outer.areas, inner.areas]))
+    x, d = near_surface_bank(both, 4000, 0.05, torch.Generator().manual_seed(2))
+    r = x.norm(dim=-1)
+    between = (r < RADIUS - 0.002) & (r > RADIUS - 0.018)
+    # no kept point between the sheets claims to be more than the gap from a sheet
+    assert (d[between].abs() <= 0.0101).all()
+    # the kept ones are exact: the distance to the nearer sphere
+    nearest = torch.minimum((r - RADIUS).abs(), (r - RADIUS + 0.02).abs())
+    assert torch.allclose(d.abs(), nearest, atol=2e-3)
+    assert len(x) < 3600  # some offsets crossed and were dropped
+
+
+def test_the_near_surface_term_is_the_mean_distance_error_and_weighted_in_the_total():
+    model = _model(1.0)
+    samples = _samples(model)
+    g = torch.Generator().manual_seed(3)
+    dirs = nn.functional.normalize(torch.randn(1, 300, 3, generator=g), dim=-1)
+    t = 0.04 * (2 * torch.rand(1, 300, generator=g) - 1)
+    pts = model.centre + (RADIUS + t[..., None]) * dirs
+    exact = geometry_losses(model, OneHotWeights(0), *samples, torch.zeros(1, 23, 4),
+                            near=(pts, t))
+    assert exact["near_surface"].item() < 1e-5  # f is the sphere's distance exactly
+    wrong = geometry_losses(model, OneHotWeights(0), *samples, torch.zeros(1, 23, 4),
+                            near=(pts, t + 0.01))
+    assert wrong["near_surface"].item() == pytest.approx(0.01 / float(model.scale), rel=1e-4)
+    base = _terms(model, samples)  # the paper's terms do not change with the near points
+    for name in ("surface", "normal", "eikonal", "offsurface"):
+        assert wrong[name].item() == pytest.approx(base[name], rel=1e-6, abs=1e-9)
+    model.cfg = GeometryConfig(near_surface=2.0)
+    with_term = total_geometry_loss(wrong, model.cfg)
+    without = total_geometry_loss({k: v for k, v in wrong.items() if k != "near_surface"},
+                                  model.cfg)
+    assert (with_term - without).item() == pytest.approx(2.0 * 0.01 / float(model.scale),
+                                                         rel=1e-4)

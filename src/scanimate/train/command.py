@@ -98,6 +98,13 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(cfg.geometry, key)
         if value is not None and value not in ("local", "global"):
             raise ConfigError(f"geometry.{key} must be local or global, got {value!r}")
+    for key in ("near_surface", "bridged_near_surface"):
+        value = getattr(cfg.geometry, key)
+        if value is not None and not float(value) >= 0:
+            raise ConfigError(f"geometry.{key} must be a weight >= 0, got {value!r}")
+    if cfg.geometry.near_surface_band <= 0 or cfg.geometry.near_surface_points < 1:
+        raise ConfigError("geometry.near_surface_band must be > 0 metres and "
+                          "geometry.near_surface_points at least 1")
     from scanimate.nets.skinning import PRIOR_FIELDS
 
     for key in ("prior_field", "bridged_prior_field"):

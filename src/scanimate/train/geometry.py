@@ -7,7 +7,7 @@ work in f's normalised units.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -45,6 +45,9 @@ class CanonicalSamples:
         corner_colors: (F, 3, 3) RGB in [0, 1] at the corners, or None.
         motion: (L, 99) the frame's recent motion when the surface sees it
             (``geometry.motion_lags``), else None.
+        near_points: (K, 3) canonical points beside the kept surface and near_values: (K,)
+            their signed distance to it (metres, negative inside) when the near-surface term
+            is on (:func:`near_surface_bank`), else None.
     """
 
     corners: Tensor
@@ -53,6 +56,8 @@ class CanonicalSamples:
     features: Tensor
     corner_colors: Tensor | None = None
     motion: Tensor | None = None
+    near_points: Tensor | None = None
+    near_values: Tensor | None = None
 
 
 def canonical_samples(vertices: Tensor, faces: Tensor, keep: Tensor, pose: Tensor,
@@ -81,6 +86,64 @@ def sample_colored(s: CanonicalSamples, n: int, g: torch.Generator) -> tuple[Ten
     tri, bary = sample_faces_torch(s.areas, n, g)
     return (s.corners[tri] * bary[..., None]).sum(1), (s.corner_colors[tri] *
                                                         bary[..., None]).sum(1)
+
+
+def near_surface_bank(s: CanonicalSamples, n: int, band: float, g: torch.Generator,
+                      closest: float = 0.7) -> tuple[Tensor, Tensor]:
+    """Points beside one canonical scan with their signed distance to it
+    (docs/method.md#near-surface-distances).
+
+    ``n`` points x = p + t n_p are drawn with p uniform on the kept surface, n_p its face's
+    unit normal and t uniform in [-band, band] (metres). The scan is the closest surface to x
+    when its exact unsigned distance d is at least ``closest`` |t| (else the offset crossed
+    another part of the scan, a fold, a thin sheet, the other side of an arm, and x's side is
+    unknown: such points are dropped). The sign is the side of the offset: that of t.
+
+    Returns:
+        (K, 3) points (K <= n) and their (K,) signed distances (metres, negative inside).
+    """
+    from scanimate.mesh.distance import closest_points
+
+    p, normal = sample_triangles(s, n, g)
+    t = (2.0 * torch.rand(n, generator=g) - 1.0) * band
+    x = (p + t[:, None] * normal).detach()
+    corners = s.corners.detach().reshape(-1, 3).double().cpu().numpy()
+    faces = np.arange(len(corners)).reshape(-1, 3)
+    d = torch.as_tensor(closest_points(x.double().cpu().numpy(), corners, faces)[0],
+                        dtype=x.dtype)
+    ok = d >= closest * t.abs()
+    return x[ok], (torch.sign(t) * d)[ok]
+
+
+def with_near_surface(scans: Sequence[CanonicalSamples], cfg: GeometryConfig, seed: int
+                      ) -> list[CanonicalSamples]:
+    """``scans`` each with its bank of :func:`near_surface_bank` (``cfg.near_surface_points``
+    times 10 drawn, seeded by ``seed`` and the row, not the iteration), when the term is on;
+    else as they are."""
+    if cfg.near_surface <= 0:
+        return list(scans)
+    return [replace(s, near_points=x, near_values=v) for r, s in enumerate(scans)
+            for x, v in [near_surface_bank(s, 10 * cfg.near_surface_points,
+                                           cfg.near_surface_band,
+                                           seeded_generator(seed, r, 0, 0))]]
+
+
+def near_surface_batch(scans: Sequence[CanonicalSamples] | Mapping[int, CanonicalSamples],
+                       cfg: GeometryConfig, seed: int, iteration: int, rows: np.ndarray
+                       ) -> tuple[Tensor, Tensor] | None:
+    """The iteration's near-surface points (B, cfg.near_surface_points, 3) and signed
+    distances (B, cfg.near_surface_points) (metres), drawn from the rows' banks; None when the
+    term is off or a row has no bank (a frame whose pose moves with f)."""
+    if cfg.near_surface <= 0 or any(scans[int(r)].near_points is None for r in rows):
+        return None
+    pts, vals = [], []
+    for r in rows:
+        s = scans[int(r)]
+        g = seeded_generator(seed, iteration, int(r), 1)
+        pick = torch.randint(len(s.near_points), (cfg.near_surface_points,), generator=g)
+        pts.append(s.near_points[pick])
+        vals.append(s.near_values[pick])
+    return torch.stack(pts), torch.stack(vals)
 
 
 def hand_foot_vertices(weights: Tensor, threshold: float = 0.5) -> Tensor:
@@ -136,7 +199,8 @@ def replace_hands_feet(scans: list[CanonicalSamples], body_vertices: Tensor, bod
 
 def geometry_losses(model: GeometryModel, forward_net: nn.Module, surface: Tensor,
                     normals: Tensor, box_pts: Tensor, perturbed: Tensor, features: Tensor,
-                    motion: Tensor | None = None) -> dict[str, Tensor]:
+                    motion: Tensor | None = None,
+                    near: tuple[Tensor, Tensor] | None = None) -> dict[str, Tensor]:
     """E_LS (value + normal), E_IGR (eikonal) and E_O for one batch, normalised units.
 
     Args:
@@ -144,6 +208,9 @@ def geometry_losses(model: GeometryModel, forward_net: nn.Module, surface: Tenso
         box_pts: (B, Nb, 3) uniform in the box; perturbed: (B, Np, 3) near the surface.
         features: (B, 23, 4) pose features of each frame.
         motion: (B, L, 99) each frame's recent motion when the model sees it, else None.
+        near: (B, Nn, 3) points beside each frame's scan and (B, Nn) their signed distances
+            (metres; :func:`near_surface_batch`), or None; they add the term "near_surface",
+            the mean |f - d| (normalised units), and take part in no other term.
 
     When ``surface`` carries a gradient (training poses being refined,
     :mod:`scanimate.train.pose_refine`) a term "pose_surface" is added: |f| at the surface
@@ -151,19 +218,23 @@ def geometry_losses(model: GeometryModel, forward_net: nn.Module, surface: Tenso
     term and whose gradient reaches only the points (so the poses), not the net a second time.
     """
     cfg = model.cfg
-    pts = torch.cat([surface, box_pts, perturbed], dim=1)
+    parts = [surface, box_pts, perturbed] + ([] if near is None else [near[0]])
+    pts = torch.cat(parts, dim=1)
     # held fixed: partial derivative in x
     cond = model.condition(pts, features, forward_net, motion)
     f, grad = model.normalized_gradient(model.normalize(pts), cond, create_graph=True)
     f = f[..., 0]
-    ns, nb = surface.shape[1], box_pts.shape[1]
+    ns, nb, npert = surface.shape[1], box_pts.shape[1], perturbed.shape[1]
     f_s, g_s = f[:, :ns], grad[:, :ns]
     terms = {
         "surface": f_s.abs().mean(),
         "normal": (g_s - normals).norm(dim=-1).mean(),
-        "eikonal": (grad[:, ns:].norm(dim=-1) - 1.0).pow(2).mean(),
+        "eikonal": (grad[:, ns:ns + nb + npert].norm(dim=-1) - 1.0).pow(2).mean(),
         "offsurface": torch.exp(-cfg.offsurface_alpha * f[:, ns:ns + nb].abs()).mean(),
     }
+    if near is not None:
+        target = near[1].to(f.dtype) / model.scale
+        terms["near_surface"] = (f[:, ns + nb + npert:] - target).abs().mean()
     if surface.requires_grad:
         x_n = model.normalize(surface)
         moved = ((x_n - x_n.detach()) * g_s.detach()).sum(-1)
@@ -172,10 +243,13 @@ def geometry_losses(model: GeometryModel, forward_net: nn.Module, surface: Tenso
 
 
 def total_geometry_loss(terms: dict[str, Tensor], cfg: GeometryConfig) -> Tensor:
-    """The weighted sum of the terms (plus, while poses are refined, "pose_surface" and the
-    corrections' pulls "pose_prior", each weighted 1)."""
+    """The weighted sum of the terms ("near_surface", when present, weighted
+    ``cfg.near_surface``; while poses are refined, "pose_surface" and the corrections' pulls
+    "pose_prior", each weighted 1)."""
     total = (terms["surface"] + cfg.normal_weight * terms["normal"] + cfg.igr * terms["eikonal"]
              + cfg.offsurface * terms["offsurface"])
+    if "near_surface" in terms:
+        total = total + cfg.near_surface * terms["near_surface"]
     for name in ("pose_surface", "pose_prior"):
         if name in terms:
             total = total + terms[name]
@@ -253,11 +327,12 @@ def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[Can
     if refit_at and start_iteration > refit_at[0]:  # resumed after a round: its poses
         scans = poses.all_samples()
     box = model.box.cpu()
+    scans = with_near_surface(scans, cfg, seed)
     last: dict[str, float] = {}
     for it in range(start_iteration, total):
         if it in refit_at:
             poses.rounds.append({"iteration": it, **poses.refit_round(model, forward_net)})
-            scans = poses.all_samples()
+            scans = with_near_surface(poses.all_samples(), cfg, seed)
         share = iteration_share(seed, it, len(scans), cfg.batch_frames)
         moving = it >= pose_start
         if poses is not None:
@@ -272,8 +347,10 @@ def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[Can
                 batch = [t.to(device) if t.requires_grad else staged(t, device) for t in
                          make_geometry_batch(batch_scans, body, box, cfg, seed, it,
                                              share.rows)]
+                near = near_surface_batch(batch_scans, cfg, seed, it, share.rows)
+                near = None if near is None else tuple(staged(t, device) for t in near)
             with torch.profiler.record_function("loss_terms"), matmul_precision(precision):
-                terms = geometry_losses(model, forward_net, *batch)
+                terms = geometry_losses(model, forward_net, *batch, near=near)
             if moving:
                 terms["pose_prior"] = poses.penalty(torch.as_tensor(share.rows))
             loss = total_geometry_loss(terms, cfg)

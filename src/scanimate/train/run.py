@@ -267,7 +267,7 @@ def train_geometry_stage(run: TrainedRun, subject: Subject, resume: bool, progre
     model = run.build_geometry(subject, space, prior_pose=None if prior is None else prior[0])
     model = model.to(device)
     body = body_samples(subject, space)
-    geo = geometry_schedule(cfg.geometry, space, refiner is not None)
+    geo = geometry_schedule(run.geometry_config(space), space, refiner is not None)
 
     def train_fn(start, opt_state, on_step, checkpoint, every):
         return train_geometry(model, skin.forward_net, scans, body, geo,
