@@ -5,7 +5,6 @@ gives a normal term |k - 1| and an eikonal term (k - 1)^2; E_O is exp(-alpha |f|
 import math
 
 import numpy as np
-
 import pytest
 import torch
 from torch import nn
