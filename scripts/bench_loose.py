@@ -26,7 +26,14 @@ posed meshes). Rows:
   docs/method.md#leg-mixed-weights);
 * ``bridged``: ``skinning.net.bridged_prior_field=legs geometry.bridged_pose_encoding=global``
   (its own skinning stage): the leg-mixed weights and the global pose encoding for a subject
-  whose cloth hangs between the legs (docs/loose_clothing.md).
+  whose cloth hangs between the legs (docs/loose_clothing.md);
+* ``bridged_near``: ``bridged`` and ``geometry.bridged_near_surface=1.0``
+  (docs/method.md#near-surface-distances; its own skinning stage, the same as ``bridged``'s);
+* ``bridged_motion_near``: ``bridged_near`` and ``geometry.motion_lags=[0.2,0.4]`` (its own
+  skinning stage, the same as ``bridged``'s);
+* ``priors_only``: the skinning stage not trained (``skinning.pretrain.epochs=0
+  skinning.joint.epochs=0``): both nets' zero-initialised corrections leave the body-weight
+  priors alone, with ``bridged``'s settings; the row the learned skinning must beat.
 
 ``--collect`` trains nothing: it tabulates the rows whose ``runs/<row>/eval.json`` exist
 (e.g. after an interrupted bench, or runs trained by hand the same way).
@@ -61,9 +68,20 @@ ROWS = {
     "legs": ["skinning.net.prior_field=legs"],
     "bridged": ["skinning.net.bridged_prior_field=legs",
                 "geometry.bridged_pose_encoding=global"],
+    "bridged_near": ["skinning.net.bridged_prior_field=legs",
+                     "geometry.bridged_pose_encoding=global",
+                     "geometry.bridged_near_surface=1.0"],
+    "bridged_motion_near": ["skinning.net.bridged_prior_field=legs",
+                            "geometry.bridged_pose_encoding=global",
+                            "geometry.bridged_near_surface=1.0",
+                            "geometry.motion_lags=[0.2,0.4]"],
+    "priors_only": ["skinning.pretrain.epochs=0", "skinning.joint.epochs=0",
+                    "skinning.net.bridged_prior_field=legs",
+                    "geometry.bridged_pose_encoding=global"],
 }
 # rows that train their own skinning stage
-OWN_SKINNING = ("skin_no_prior", "pelvis", "legs", "bridged")
+OWN_SKINNING = ("skin_no_prior", "pelvis", "legs", "bridged", "bridged_near", "bridged_motion_near",
+                "priors_only")
 LABELS = {"ours": "ours ({preset})", "global": "global pose encoding",
           "sdf_no_prior": "SDF without body prior", "skin_no_prior":
           "skinning without body-weight priors",
@@ -72,6 +90,9 @@ LABELS = {"ours": "ours ({preset})", "global": "global pose encoding",
           "descendants": "pose map: descendants",
           "legs": "leg-mixed weights off the legs",
           "bridged": "leg-mixed weights, global encoding (cloth between the legs)",
+          "bridged_near": "leg-mixed weights, global encoding, near-surface distances",
+          "bridged_motion_near": "leg-mixed, global, near-surface, recent motion",
+          "priors_only": "body-weight priors alone (skinning not trained), as bridged",
           "rigged_scan": "rigged scan",
           "naked_body": "naked body"}
 METRICS = (("s2m_mm", "D_s2m mm", 2), ("chamfer_mm", "Chamfer mm", 2), ("normal", "D_n", 4))
