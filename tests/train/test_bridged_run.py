@@ -1,7 +1,7 @@
 """A fast-preset run on a subject whose cloth hangs between the legs, with the opt-in bridged
 settings: the skirt's settings (straight legs, the leg-mixed weights, the global pose encoding,
-the near-surface distances)
-are used in training and come back when the run is loaded for inference."""
+the near-surface distances) are used in training and come back when the run is loaded for
+inference."""
 
 from __future__ import annotations
 

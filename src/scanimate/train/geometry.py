@@ -122,10 +122,12 @@ def with_near_surface(scans: Sequence[CanonicalSamples], cfg: GeometryConfig, se
     else as they are."""
     if cfg.near_surface <= 0:
         return list(scans)
-    return [replace(s, near_points=x, near_values=v) for r, s in enumerate(scans)
-            for x, v in [near_surface_bank(s, 10 * cfg.near_surface_points,
-                                           cfg.near_surface_band,
-                                           seeded_generator(seed, r, 0, 0))]]
+    out = []
+    for r, s in enumerate(scans):
+        x, v = near_surface_bank(s, 10 * cfg.near_surface_points, cfg.near_surface_band,
+                                 seeded_generator(seed, r, 0, 0))
+        out.append(replace(s, near_points=x, near_values=v))
+    return out
 
 
 def near_surface_batch(scans: Sequence[CanonicalSamples] | Mapping[int, CanonicalSamples],
