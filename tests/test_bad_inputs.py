@@ -122,6 +122,8 @@ def test_corrupt_checkpoint_on_resume(trained, tmp_path, capsys, body_subject):
     (["skinning.net.bridged_prior_field=smooth"], "bridged_prior_field must be one of"),
     (["geometry.bridged_near_surface=-1"], "bridged_near_surface must be a weight >= 0"),
     (["geometry.near_surface_band=0"], "near_surface_band must be > 0"),
+    (["geometry.bridged_gap_share=1"], "bridged_gap_share must be a share in [0, 1)"),
+    (["geometry.gap_threshold=0.6"], "gap_threshold must be in (0, 0.5]"),
 ])
 def test_bad_options(body_subject, tmp_path, capsys, args, needle):
     code = main(["train", str(body_subject), "--out", str(tmp_path / "r"), *TINY, *args])

@@ -339,6 +339,18 @@ class GeometryConfig:
     bridged_near_surface: float | None = None
     """(impl, issue 29) ``near_surface`` instead for a subject whose cloth hangs between the
     legs (its run's canonical space took ``canonical.bridged_hip_degrees``); None: the same."""
+    gap_share: float = 0.0
+    """docs/method.md#cloth-between-the-legs-sampled-more, opt-in (impl, issue 29): the share
+    of each frame's ``surface_points`` drawn from the kept triangles between the legs (those
+    whose forward skinning weights give each leg at least ``gap_threshold``), the rest from
+    the whole kept surface as before; 0 (the paper): every surface point uniform over the
+    kept surface, where the cloth between the legs is a few per cent of it."""
+    gap_threshold: float = 0.2
+    """The least weight of each leg's joints (hip, knee, ankle, foot) for a triangle to be
+    between the legs."""
+    bridged_gap_share: float | None = None
+    """(impl, issue 29) ``gap_share`` instead for a subject whose cloth hangs between the legs
+    (its run's canonical space took ``canonical.bridged_hip_degrees``); None: the same."""
     motion_lags: tuple[float, ...] = ()
     """docs/method.md#recent-motion, opt-in (impl): f also sees the body's motion over these
     lags (seconds; e.g. (0.2, 0.4)): each joint's rotation change and the root's turn and

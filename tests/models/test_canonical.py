@@ -131,6 +131,8 @@ def test_the_run_picks_straight_legs_for_a_skirt_only(tmp_path, skirt):
     # the near-surface term's weight likewise, and the training schedule reads it
     cfg.geometry.bridged_near_surface = 0.5
     assert run.geometry_config(space).near_surface == (0.5 if skirt else 0.0)
+    cfg.geometry.bridged_gap_share = 0.25  # and the share drawn between the legs
+    assert run.geometry_config(space).gap_share == (0.25 if skirt else 0.0)
     # likewise the skinning nets with bridged_prior_field, the legs field at its own margin
     cfg.skinning.net.forward_prior = "body"
     cfg.skinning.net.bridged_prior_field = "legs"

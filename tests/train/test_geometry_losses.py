@@ -169,3 +169,49 @@ def test_the_near_surface_term_is_the_mean_distance_error_and_weighted_in_the_to
                                   model.cfg)
     assert (with_term - without).item() == pytest.approx(2.0 * 0.01 / float(model.scale),
                                                          rel=1e-4)
+
+
+def test_gap_triangles_are_those_both_legs_move():
+    from scanimate.train.geometry import gap_triangles
+
+    w = torch.zeros(4, 24)
+    w[0, 1], w[0, 2] = 0.5, 0.5  # both hips: between the legs
+    w[1, 1] = 1.0  # the left hip alone
+    w[2, 4], w[2, 5], w[2, 0] = 0.25, 0.15, 0.6  # a left knee and a right knee, too little
+    w[3, 7], w[3, 8], w[3, 0] = 0.3, 0.3, 0.4  # both ankles
+    assert gap_triangles(w, 0.2).tolist() == [True, False, False, True]
+    assert gap_triangles(w, 0.1).tolist() == [True, False, True, True]
+
+
+def test_a_gap_share_draws_that_share_of_the_surface_points_between_the_legs():
+    """Two spheres, the second marked between the legs and 1 % of the area: with a share of
+    0.3, 30 % of the points (and their normals) come from it; with 0 the batch is as before."""
+    import dataclasses
+
+    from scanimate.train.geometry import make_geometry_batch
+
+    big, small = _sphere_samples(RADIUS), _sphere_samples(0.1 * RADIUS, centre=(1.0, 0, 0))
+    both = dataclasses.replace(big, corners=torch.cat([big.corners, small.corners]),
+                               normals=torch.cat([big.normals, small.normals]),
+                               areas=torch.cat([big.areas, small.areas]))
+    gap = torch.cat([torch.zeros(len(big.areas), dtype=torch.bool),
+                     torch.ones(len(small.areas), dtype=torch.bool)])
+    marked = dataclasses.replace(both, gap=gap)
+    box = torch.tensor([[-1.0, -1.0, -1.0], [2.0, 1.0, 1.0]])
+    rows = np.array([0])
+
+    def batch(scans, share):
+        cfg = GeometryConfig(surface_points=1000, box_points=10, perturbed_points=10,
+                             gap_share=share)
+        return make_geometry_batch(scans, big, box, cfg, 0, 0, rows)
+
+    on_small = lambda pts: float((pts[0, :, 0] > 0.5).float().mean())  # noqa: E731
+    surf, normals = batch([marked], 0.3)[:2]
+    assert on_small(surf) == pytest.approx(0.3, abs=0.02)
+    assert torch.allclose(normals.norm(dim=-1), torch.ones(1, 1000), atol=1e-5)
+    plain = batch([both], 0.0)
+    assert on_small(plain[0]) < 0.05  # uniform by area: about 1 %
+    for a, b in zip(plain, batch([marked], 0.0), strict=True):  # share 0: the paper's batch
+        assert torch.equal(a, b)
+    for a, b in zip(plain, batch([both], 0.3), strict=True):  # no gap marked: as before
+        assert torch.equal(a, b)

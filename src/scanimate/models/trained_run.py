@@ -228,14 +228,16 @@ class TrainedRun:
 
     def geometry_config(self, space: CanonicalSpace) -> GeometryConfig:
         """The run's geometry settings as its surface is built in ``space``: the config's,
-        with ``bridged_pose_encoding`` for its ``pose_encoding`` and ``bridged_near_surface``
-        for its ``near_surface`` when the space was chosen for cloth between the legs and the
-        key is set."""
+        with ``bridged_pose_encoding`` for its ``pose_encoding``, ``bridged_near_surface``
+        for its ``near_surface`` and ``bridged_gap_share`` for its ``gap_share`` when the
+        space was chosen for cloth between the legs and the key is set."""
         geo = self.cfg.geometry
         if space.bridged and geo.bridged_pose_encoding is not None:
             geo = dataclasses.replace(geo, pose_encoding=geo.bridged_pose_encoding)
         if space.bridged and geo.bridged_near_surface is not None:
             geo = dataclasses.replace(geo, near_surface=geo.bridged_near_surface)
+        if space.bridged and geo.bridged_gap_share is not None:
+            geo = dataclasses.replace(geo, gap_share=geo.bridged_gap_share)
         return geo
 
     def build_texture(self, geometry: GeometryModel) -> TextureModel:

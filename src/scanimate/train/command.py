@@ -102,6 +102,13 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(cfg.geometry, key)
         if value is not None and not float(value) >= 0:
             raise ConfigError(f"geometry.{key} must be a weight >= 0, got {value!r}")
+    for key in ("gap_share", "bridged_gap_share"):
+        value = getattr(cfg.geometry, key)
+        if value is not None and not 0 <= float(value) < 1:
+            raise ConfigError(f"geometry.{key} must be a share in [0, 1), got {value!r}")
+    if not 0 < cfg.geometry.gap_threshold <= 0.5:
+        raise ConfigError(f"geometry.gap_threshold must be in (0, 0.5], "
+                          f"got {cfg.geometry.gap_threshold!r}")
     if cfg.geometry.near_surface_band <= 0 or cfg.geometry.near_surface_points < 1:
         raise ConfigError("geometry.near_surface_band must be > 0 metres and "
                           "geometry.near_surface_points at least 1")

@@ -48,6 +48,8 @@ class CanonicalSamples:
         near_points: (K, 3) canonical points beside the kept surface and near_values: (K,)
             their signed distance to it (metres, negative inside) when the near-surface term
             is on (:func:`near_surface_bank`), else None.
+        gap: (F,) bool, the triangles between the legs (:func:`gap_triangles`) when a share
+            of the surface points is drawn there (``geometry.gap_share``), else None.
     """
 
     corners: Tensor
@@ -58,6 +60,7 @@ class CanonicalSamples:
     motion: Tensor | None = None
     near_points: Tensor | None = None
     near_values: Tensor | None = None
+    gap: Tensor | None = None
 
 
 def canonical_samples(vertices: Tensor, faces: Tensor, keep: Tensor, pose: Tensor,
@@ -73,10 +76,45 @@ def canonical_samples(vertices: Tensor, faces: Tensor, keep: Tensor, pose: Tenso
                             None if colors is None else colors[f], motion)
 
 
-def sample_triangles(s: CanonicalSamples, n: int, g: torch.Generator) -> tuple[Tensor, Tensor]:
-    """(n, 3) points uniformly on the kept surface and their (n, 3) face normals."""
-    tri, bary = sample_faces_torch(s.areas, n, g)
+def sample_triangles(s: CanonicalSamples, n: int, g: torch.Generator,
+                     only: Tensor | None = None) -> tuple[Tensor, Tensor]:
+    """(n, 3) points uniformly on the kept surface (on its triangles where the (F,) bool
+    ``only`` is set, when given) and their (n, 3) face normals."""
+    weights = s.areas if only is None else s.areas * only.to(s.areas.dtype)
+    tri, bary = sample_faces_torch(weights, n, g)
     return (s.corners[tri] * bary[..., None]).sum(1), s.normals[tri]
+
+
+def gap_triangles(weights: Tensor, threshold: float) -> Tensor:
+    """Which triangles lie between the legs (docs/method.md#cloth-between-the-legs-sampled-more).
+
+    Args:
+        weights: (F, 24) forward skinning weights at the triangles' centres (SMPL order).
+        threshold: the least summed weight of each leg's joints (hip, knee, ankle, foot).
+
+    Returns:
+        (F,) bool: both legs' weights are at least ``threshold``, so the cloth there moves
+        with both legs, as cloth that bridges them does.
+    """
+    from scanimate.body.weight_field import LEFT_LEG_JOINTS, RIGHT_LEG_JOINTS
+
+    left = weights[:, list(LEFT_LEG_JOINTS)].sum(1)
+    right = weights[:, list(RIGHT_LEG_JOINTS)].sum(1)
+    return torch.minimum(left, right) >= threshold
+
+
+def with_gap(scans: Sequence[CanonicalSamples], cfg: GeometryConfig,
+             forward_weights: Callable[[Tensor], Tensor]) -> list[CanonicalSamples]:
+    """``scans`` each with its :func:`gap_triangles` (``forward_weights``: (N, 3) canonical
+    points to their (N, 24) weights, g^c's) when ``cfg.gap_share`` > 0; else as they are."""
+    if cfg.gap_share <= 0:
+        return list(scans)
+    out = []
+    for s in scans:
+        with torch.no_grad():
+            w = forward_weights(s.corners.detach().mean(dim=1)).float().cpu()
+        out.append(replace(s, gap=gap_triangles(w, cfg.gap_threshold)))
+    return out
 
 
 def sample_colored(s: CanonicalSamples, n: int, g: torch.Generator) -> tuple[Tensor, Tensor]:
@@ -271,7 +309,13 @@ def make_geometry_batch(scans: Sequence[CanonicalSamples] | Mapping[int, Canonic
     for r in rows:
         g = seeded_generator(seed, iteration, int(r))
         s = scans[int(r)]
-        p, n = sample_triangles(s, cfg.surface_points, g)
+        n_gap = 0
+        if cfg.gap_share > 0 and s.gap is not None and bool(s.gap.any()):
+            n_gap = int(round(cfg.gap_share * cfg.surface_points))
+        p, n = sample_triangles(s, cfg.surface_points - n_gap, g)
+        if n_gap:  # a share of the points from the cloth between the legs
+            p_gap, n_gap_normals = sample_triangles(s, n_gap, g, only=s.gap)
+            p, n = torch.cat([p, p_gap]), torch.cat([n, n_gap_normals])
         surf.append(p)
         nrm.append(n)
         boxp.append(box[0] + torch.rand(cfg.box_points, 3, generator=g) * (box[1] - box[0]))
@@ -329,12 +373,17 @@ def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[Can
     if refit_at and start_iteration > refit_at[0]:  # resumed after a round: its poses
         scans = poses.all_samples()
     box = model.box.cpu()
-    scans = with_near_surface(scans, cfg, seed)
+
+    def forward_weights(x: Tensor) -> Tensor:  # (N, 3) canonical points -> (N, 24)
+        return torch.cat([forward_net(c.to(device)[None])[0] for c in x.split(20000)])
+
+    scans = with_gap(with_near_surface(scans, cfg, seed), cfg, forward_weights)
     last: dict[str, float] = {}
     for it in range(start_iteration, total):
         if it in refit_at:
             poses.rounds.append({"iteration": it, **poses.refit_round(model, forward_net)})
-            scans = with_near_surface(poses.all_samples(), cfg, seed)
+            scans = with_gap(with_near_surface(poses.all_samples(), cfg, seed), cfg,
+                             forward_weights)
         share = iteration_share(seed, it, len(scans), cfg.batch_frames)
         moving = it >= pose_start
         if poses is not None:
