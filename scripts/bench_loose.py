@@ -31,6 +31,9 @@ posed meshes). Rows:
   (docs/method.md#near-surface-distances; its own skinning stage, the same as ``bridged``'s);
 * ``bridged_motion_near``: ``bridged_near`` and ``geometry.motion_lags=[0.2,0.4]`` (its own
   skinning stage, the same as ``bridged``'s);
+* ``bridged_gap``: ``bridged`` and ``geometry.bridged_gap_share=0.25``
+  (docs/method.md#cloth-between-the-legs-sampled-more; its own skinning stage, the same as
+  ``bridged``'s);
 * ``priors_only``: the skinning stage not trained (``skinning.pretrain.epochs=0
   skinning.joint.epochs=0``): both nets' zero-initialised corrections leave the body-weight
   priors alone, with ``bridged``'s settings; the row the learned skinning must beat.
@@ -75,13 +78,16 @@ ROWS = {
                             "geometry.bridged_pose_encoding=global",
                             "geometry.bridged_near_surface=1.0",
                             "geometry.motion_lags=[0.2,0.4]"],
+    "bridged_gap": ["skinning.net.bridged_prior_field=legs",
+                    "geometry.bridged_pose_encoding=global",
+                    "geometry.bridged_gap_share=0.25"],
     "priors_only": ["skinning.pretrain.epochs=0", "skinning.joint.epochs=0",
                     "skinning.net.bridged_prior_field=legs",
                     "geometry.bridged_pose_encoding=global"],
 }
 # rows that train their own skinning stage
 OWN_SKINNING = ("skin_no_prior", "pelvis", "legs", "bridged", "bridged_near", "bridged_motion_near",
-                "priors_only")
+                "bridged_gap", "priors_only")
 LABELS = {"ours": "ours ({preset})", "global": "global pose encoding",
           "sdf_no_prior": "SDF without body prior", "skin_no_prior":
           "skinning without body-weight priors",
@@ -92,6 +98,7 @@ LABELS = {"ours": "ours ({preset})", "global": "global pose encoding",
           "bridged": "leg-mixed weights, global encoding (cloth between the legs)",
           "bridged_near": "leg-mixed weights, global encoding, near-surface distances",
           "bridged_motion_near": "leg-mixed, global, near-surface, recent motion",
+          "bridged_gap": "leg-mixed, global, a quarter of E_LS's points between the legs",
           "priors_only": "body-weight priors alone (skinning not trained), as bridged",
           "rigged_scan": "rigged scan",
           "naked_body": "naked body"}

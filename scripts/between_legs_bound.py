@@ -21,7 +21,8 @@ reference samples), the reference points in the between-the-legs region
   every canonical scan exactly would give, so the rest of the avatar's loss is f's fit;
 - and f's own fit in canonical space ("NAME: f's fit, canonical"): the canonical position of
   each region point's nearest kept scan vertex, measured to f's zero set in the frame's pose
-  (``RUN``'s canonical mesh at ``--res``).
+  (``RUN``'s canonical mesh at ``--res``; with the frame's recent motion, for a surface that
+  sees it).
 
 Per split and prediction it prints the share within 10, 20 and 30 mm and the median and 90th
 percentile distance (mm) over the region's points of all frames with cloth there, and writes
@@ -123,7 +124,7 @@ def main() -> int:
             meshes = {"scan": (np.asarray(frame.scan.vertices, dtype=np.float64),
                                np.asarray(frame.scan.faces))}
             for name, avatar in runs.items():
-                m = avatar_mesh(avatar, frame, args.res)
+                m = avatar_mesh(avatar, frame, args.res, subject_dir=args.subject)
                 meshes[name] = (np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces))
                 mesh_path, keep_path = avatar.run.canonical_scan_paths(fid)
                 if keep_path.exists():
@@ -133,7 +134,9 @@ def main() -> int:
                     canonical = np.asarray(read_mesh(mesh_path).vertices, dtype=np.float64)
                     reposed = avatar.skin(canonical, frame.pose, frame.transl)
                     meshes[f"{name}: kept, reposed"] = (reposed, faces)
-                    fits[name] = (canonical, faces, avatar.canonical_mesh(frame.pose, args.res))
+                    motion = avatar.frame_motion(frame, args.subject)  # None: pose alone
+                    fits[name] = (canonical, faces,
+                                  avatar.canonical_mesh(frame.pose, args.res, motion=motion))
             inside = region_points(*samples, joints, posed_body.vertices, posed_body.faces)[0]
             dist = region_distances(inside, meshes)
             for name, (canonical, faces, f_mesh) in fits.items():
