@@ -34,6 +34,9 @@ posed meshes). Rows:
 * ``bridged_gap``: ``bridged`` and ``geometry.bridged_gap_share=0.25``
   (docs/method.md#cloth-between-the-legs-sampled-more; its own skinning stage, the same as
   ``bridged``'s);
+* ``bridged_hip25``: ``bridged`` with ``canonical.bridged_hip_degrees=25`` (its own
+  skinning stage): the leg-mixed weights in a canonical pose with spread legs, which closes
+  the skinning cycle in the wide stances (``scripts/skinning_cycle.py``);
 * ``priors_only``: the skinning stage not trained (``skinning.pretrain.epochs=0
   skinning.joint.epochs=0``): both nets' zero-initialised corrections leave the body-weight
   priors alone, with ``bridged``'s settings; the row the learned skinning must beat.
@@ -81,13 +84,16 @@ ROWS = {
     "bridged_gap": ["skinning.net.bridged_prior_field=legs",
                     "geometry.bridged_pose_encoding=global",
                     "geometry.bridged_gap_share=0.25"],
+    "bridged_hip25": ["skinning.net.bridged_prior_field=legs",
+                      "geometry.bridged_pose_encoding=global",
+                      "canonical.bridged_hip_degrees=25"],
     "priors_only": ["skinning.pretrain.epochs=0", "skinning.joint.epochs=0",
                     "skinning.net.bridged_prior_field=legs",
                     "geometry.bridged_pose_encoding=global"],
 }
 # rows that train their own skinning stage
 OWN_SKINNING = ("skin_no_prior", "pelvis", "legs", "bridged", "bridged_near", "bridged_motion_near",
-                "bridged_gap", "priors_only")
+                "bridged_gap", "bridged_hip25", "priors_only")
 LABELS = {"ours": "ours ({preset})", "global": "global pose encoding",
           "sdf_no_prior": "SDF without body prior", "skin_no_prior":
           "skinning without body-weight priors",
@@ -99,6 +105,7 @@ LABELS = {"ours": "ours ({preset})", "global": "global pose encoding",
           "bridged_near": "leg-mixed weights, global encoding, near-surface distances",
           "bridged_motion_near": "leg-mixed, global, near-surface, recent motion",
           "bridged_gap": "leg-mixed, global, a quarter of E_LS's points between the legs",
+          "bridged_hip25": "leg-mixed, global, canonical hips at 25 degrees",
           "priors_only": "body-weight priors alone (skinning not trained), as bridged",
           "rigged_scan": "rigged scan",
           "naked_body": "naked body"}

@@ -177,10 +177,12 @@ class TrainedRun:
             bridged, shares = legs_bridged(subject.frames, subject.body, subject.betas,
                                            cfg.bridged_threshold, cfg.bridged_frames)
             if bridged:
+                angle = (f"at {cfg.bridged_hip_degrees:g} degrees instead of {cfg.hip_degrees:g}"
+                         if cfg.bridged_hip_degrees != cfg.hip_degrees else
+                         f"kept at {cfg.hip_degrees:g} degrees")
                 log.info("cloth hangs between the legs in most scans (%s of the points "
-                         "around the thighs): canonical hips at %g degrees instead of %g",
-                         ", ".join(f"{s:.0%}" for s in shares), cfg.bridged_hip_degrees,
-                         cfg.hip_degrees)
+                         "around the thighs): canonical hips %s",
+                         ", ".join(f"{s:.0%}" for s in shares), angle)
         pose = canonical_pose(cfg, bridged)
         return CanonicalSpace.for_body(subject.canonical_body(pose).numpy(), cfg, pose, bridged)
 
