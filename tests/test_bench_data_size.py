@@ -4,7 +4,6 @@ writes for ``scanimate info``."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import os
@@ -16,6 +15,7 @@ import yaml
 from PIL import Image
 
 from scanimate.data import subset as S
+from tests.script_module import load_script
 from tests.test_bench_scripts import TINY
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "bench_data_size.py"
@@ -91,19 +91,12 @@ def test_bench_data_size_one_size(body_subject, tmp_path):
     assert "| 2 | 2 | local | interp |" in proc.stdout
 
 
-def load_script():
-    sys.path.insert(0, str(SCRIPT.parent))
-    try:
-        spec = importlib.util.spec_from_file_location("bench_data_size", SCRIPT)
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(SCRIPT.parent))
-    return module
+def load_bench():
+    return load_script("bench_data_size")
 
 
 def test_bench_data_size_bad_input(tmp_path, capsys):
-    bench_mod = load_script()
+    bench_mod = load_bench()
     assert bench_mod.main(["--subject", str(tmp_path), "--sizes", "4,0"]) == 2
     assert capsys.readouterr().err.strip() == (
         "bench_data_size: error: --sizes: '0' is not a whole number >= 1 or 'all'")
@@ -117,7 +110,7 @@ def test_bench_data_size_bad_input(tmp_path, capsys):
 def test_threshold_table_feeds_info(tmp_path):
     """The bench's threshold (smallest size within 1.5x of the full set on local extrap)
     lands in the table the info warning reads."""
-    bench_mod = load_script()
+    bench_mod = load_bench()
     summary = [{"size": s, "frames": f, "encoding": e, "split": sp,
                 "s2m_mm": {"mean": v if e == "local" else 2 * v}}
                for s, f, v in ((4, 4, 9.0), (8, 8, 5.5), (16, 16, 4.5), ("all", 60, 4.0))

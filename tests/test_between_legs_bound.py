@@ -3,9 +3,6 @@ tests/eval/test_between_legs.py, whose answers are known."""
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 import trimesh
@@ -19,16 +16,12 @@ from tests.eval.test_between_legs import (
     with_legs,
     without_the_cloth_between_the_legs,
 )
-
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "between_legs_bound.py"
+from tests.script_module import load_script
 
 
 @pytest.fixture(scope="module")
 def bound():
-    spec = importlib.util.spec_from_file_location("between_legs_bound", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("between_legs_bound")
 
 
 def _arrays(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:

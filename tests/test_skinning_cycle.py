@@ -2,21 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "skinning_cycle.py"
+from tests.script_module import load_script
 
 
 @pytest.fixture(scope="module")
 def cycle():
-    spec = importlib.util.spec_from_file_location("skinning_cycle", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("skinning_cycle")
 
 
 def test_only_kept_vertices_in_the_region_count_each_at_its_own_error(cycle):
