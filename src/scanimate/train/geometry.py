@@ -15,11 +15,12 @@ import torch
 from torch import Tensor, nn
 
 from scanimate.body.skeleton import HAND_FOOT_JOINTS
+from scanimate.body.weight_field import LEFT_LEG_JOINTS, RIGHT_LEG_JOINTS
 from scanimate.config import GeometryConfig
 from scanimate.mesh.normals import face_areas_torch, face_normals_torch
 from scanimate.mesh.sampling import sample_faces_torch
 from scanimate.models.geometry import GeometryModel
-from scanimate.nets.mlp import matmul_precision
+from scanimate.nets.mlp import POINT_CHUNK, matmul_precision
 from scanimate.nets.pose_encoding import joint_rotation_features
 from scanimate.train.loop import (
     adam_with_decays,
@@ -49,7 +50,8 @@ class CanonicalSamples:
             their signed distance to it (metres, negative inside) when the near-surface term
             is on (:func:`near_surface_bank`), else None.
         gap: (F,) bool, the triangles between the legs (:func:`gap_triangles`) when a share
-            of the surface points is drawn there (``geometry.gap_share``), else None.
+            of the surface points is drawn there (``geometry.gap_share``) and the scan has
+            some, else None.
     """
 
     corners: Tensor
@@ -96,8 +98,6 @@ def gap_triangles(weights: Tensor, threshold: float) -> Tensor:
         (F,) bool: both legs' weights are at least ``threshold``, so the cloth there moves
         with both legs, as cloth that bridges them does.
     """
-    from scanimate.body.weight_field import LEFT_LEG_JOINTS, RIGHT_LEG_JOINTS
-
     left = weights[:, list(LEFT_LEG_JOINTS)].sum(1)
     right = weights[:, list(RIGHT_LEG_JOINTS)].sum(1)
     return torch.minimum(left, right) >= threshold
@@ -106,14 +106,16 @@ def gap_triangles(weights: Tensor, threshold: float) -> Tensor:
 def with_gap(scans: Sequence[CanonicalSamples], cfg: GeometryConfig,
              forward_weights: Callable[[Tensor], Tensor]) -> list[CanonicalSamples]:
     """``scans`` each with its :func:`gap_triangles` (``forward_weights``: (N, 3) canonical
-    points to their (N, 24) weights, g^c's) when ``cfg.gap_share`` > 0; else as they are."""
+    points to their (N, 24) weights, g^c's) when ``cfg.gap_share`` > 0, or None where a scan
+    has none; else as they are."""
     if cfg.gap_share <= 0:
         return list(scans)
     out = []
     for s in scans:
         with torch.no_grad():
             w = forward_weights(s.corners.detach().mean(dim=1)).float().cpu()
-        out.append(replace(s, gap=gap_triangles(w, cfg.gap_threshold)))
+        gap = gap_triangles(w, cfg.gap_threshold)
+        out.append(replace(s, gap=gap if bool(gap.any()) else None))
     return out
 
 
@@ -310,7 +312,7 @@ def make_geometry_batch(scans: Sequence[CanonicalSamples] | Mapping[int, Canonic
         g = seeded_generator(seed, iteration, int(r))
         s = scans[int(r)]
         n_gap = 0
-        if cfg.gap_share > 0 and s.gap is not None and bool(s.gap.any()):
+        if cfg.gap_share > 0 and s.gap is not None:
             n_gap = int(round(cfg.gap_share * cfg.surface_points))
         p, n = sample_triangles(s, cfg.surface_points - n_gap, g)
         if n_gap:  # a share of the points from the cloth between the legs
@@ -375,7 +377,7 @@ def train_geometry(model: GeometryModel, forward_net: nn.Module, scans: list[Can
     box = model.box.cpu()
 
     def forward_weights(x: Tensor) -> Tensor:  # (N, 3) canonical points -> (N, 24)
-        return torch.cat([forward_net(c.to(device)[None])[0] for c in x.split(20000)])
+        return torch.cat([forward_net(c.to(device)[None])[0] for c in x.split(POINT_CHUNK)])
 
     scans = with_gap(with_near_surface(scans, cfg, seed), cfg, forward_weights)
     last: dict[str, float] = {}
