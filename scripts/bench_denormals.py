@@ -36,7 +36,7 @@ def _stage_runners(run_dir: Path, iterations: int):
     space = run.canonical_space(subject)
     skin, _ = run.load_skinning(subject, space)
     posed = run.posed_scans(subject, space)
-    canon = read_canonical_scans(run, subject)
+    canon = read_canonical_scans(run, subject, space)
     body = body_samples(subject, space)
     per_epoch = stage_iterations(len(posed), replace(cfg.skinning.joint, epochs=1),
                                  cfg.skinning.batch_frames)

@@ -10,36 +10,42 @@ stage is trained once with ``--preset`` and shared, then one geometry stage per 
 scored by ``scanimate eval`` on both held-out splits (D_s2m, Chamfer, D_n against the clean GT
 posed meshes). Rows:
 
-* ``ours``: the preset as it is (fast: body-weight priors, ``geometry.prior=body``), with its
-  texture stage; its eval also gives the ``rigged scan`` and ``naked body`` baselines and the
-  colour error against the nearest training-scan point's colour;
-* ``global``: ``geometry.pose_encoding=global`` (the paper's ablation);
+* ``ours``: the preset as it is, with its texture stage (fast: body-weight priors,
+  ``geometry.prior=body``, and for cloth that hangs between the legs, as in all three loose
+  subjects, the leg-mixed weights, the global pose encoding, near-surface distances and the
+  recent motion: docs/loose_clothing.md); its eval also gives the ``rigged scan`` and
+  ``naked body`` baselines and the colour error against the nearest training-scan point's
+  colour;
+* ``unbridged``: the preset with its settings for cloth between the legs switched off
+  (``UNBRIDGED``: nearest weights, local encoding, pose alone), the fast preset before
+  issue 29. It has a skinning stage of its own, shared by the rows marked (u);
+* ``global`` (u): ``unbridged`` and ``geometry.pose_encoding=global`` (the paper's ablation);
 * ``sdf_no_prior``: ``geometry.prior=none`` (the implicit surface learned whole);
 * ``skin_no_prior``: ``skinning.net.forward_prior=none skinning.net.inverse_prior=none``
-  (its own skinning stage, then the preset's geometry).
-* ``motion``: ``geometry.motion_lags=[0.2,0.4]`` (docs/method.md#recent-motion);
-* ``pelvis``: ``skinning.net.prior_field=pelvis geometry.pose_map_sees=descendants`` (its own
-  skinning stage; docs/method.md#pelvis-weights);
-* ``descendants``: ``geometry.pose_map_sees=descendants`` alone, the pose map ``pelvis``
-  needs (a point weighted to the pelvis sees no joint with the fast preset's "ancestors").
-* ``legs``: ``skinning.net.prior_field=legs`` (its own skinning stage;
+  (its own skinning stage, then the preset's geometry);
+* ``motion`` (u): ``unbridged`` and ``geometry.motion_lags=[0.2,0.4]``
+  (docs/method.md#recent-motion);
+* ``pelvis``: ``unbridged`` and ``skinning.net.prior_field=pelvis
+  geometry.pose_map_sees=descendants`` (its own skinning stage;
+  docs/method.md#pelvis-weights);
+* ``descendants`` (u): ``unbridged`` and ``geometry.pose_map_sees=descendants``, the pose map
+  ``pelvis`` needs (a point weighted to the pelvis sees no joint with "ancestors");
+* ``legs``: ``unbridged`` and ``skinning.net.prior_field=legs`` (its own skinning stage;
   docs/method.md#leg-mixed-weights);
-* ``bridged``: ``skinning.net.bridged_prior_field=legs geometry.bridged_pose_encoding=global``
-  (its own skinning stage): the leg-mixed weights and the global pose encoding for a subject
-  whose cloth hangs between the legs (docs/loose_clothing.md);
-* ``bridged_near``: ``bridged`` and ``geometry.bridged_near_surface=1.0``
-  (docs/method.md#near-surface-distances; its own skinning stage, the same as ``bridged``'s);
-* ``bridged_motion_near``: ``bridged_near`` and ``geometry.motion_lags=[0.2,0.4]`` (its own
-  skinning stage, the same as ``bridged``'s);
+* ``bridged``: the leg-mixed weights and the global pose encoding alone (the preset without
+  its near-surface distances and recent motion for such cloth);
+* ``bridged_near``: ``bridged`` and the near-surface distances (the preset without recent
+  motion; docs/method.md#near-surface-distances);
 * ``bridged_gap``: ``bridged`` and ``geometry.bridged_gap_share=0.25``
-  (docs/method.md#cloth-between-the-legs-sampled-more; its own skinning stage, the same as
-  ``bridged``'s);
+  (docs/method.md#cloth-between-the-legs-sampled-more);
 * ``bridged_hip25``: ``bridged`` with ``canonical.bridged_hip_degrees=25`` (its own
   skinning stage): the leg-mixed weights in a canonical pose with spread legs, which closes
   the skinning cycle in the wide stances (``scripts/skinning_cycle.py``);
 * ``priors_only``: the skinning stage not trained (``skinning.pretrain.epochs=0
   skinning.joint.epochs=0``): both nets' zero-initialised corrections leave the body-weight
-  priors alone, with ``bridged``'s settings; the row the learned skinning must beat.
+  priors alone, with the preset's other settings; the row the learned skinning must beat.
+
+Rows without their own skinning stage share the preset's (``runs/skinning``), but for (u).
 
 ``--collect`` trains nothing: it tabulates the rows whose ``runs/<row>/eval.json`` exist
 (e.g. after an interrupted bench, or runs trained by hand the same way).
@@ -63,38 +69,37 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_common import report  # noqa: E402
 
 SUBJECTS = ("loose", "loose-skirt", "loose-trousers")
+# the fast preset's settings for cloth between the legs switched off: the preset as it was
+# before issue 29 (nearest weights, local encoding, no near-surface term, the pose alone)
+UNBRIDGED = ["skinning.net.bridged_prior_field=null", "geometry.bridged_pose_encoding=null",
+             "geometry.bridged_near_surface=null", "geometry.bridged_motion_lags=null"]
+# the leg-mixed weights and the global encoding alone (the stop-39 opt-in "bridged" settings)
+BRIDGED = ["geometry.bridged_near_surface=null", "geometry.bridged_motion_lags=null"]
 ROWS = {
     "ours": [],
-    "global": ["geometry.pose_encoding=global"],
+    "unbridged": UNBRIDGED,
+    "global": [*UNBRIDGED, "geometry.pose_encoding=global"],
     "sdf_no_prior": ["geometry.prior=none"],
     "skin_no_prior": ["skinning.net.forward_prior=none", "skinning.net.inverse_prior=none"],
-    "motion": ["geometry.motion_lags=[0.2,0.4]"],
-    "pelvis": ["skinning.net.prior_field=pelvis", "geometry.pose_map_sees=descendants"],
-    "descendants": ["geometry.pose_map_sees=descendants"],
-    "legs": ["skinning.net.prior_field=legs"],
-    "bridged": ["skinning.net.bridged_prior_field=legs",
-                "geometry.bridged_pose_encoding=global"],
-    "bridged_near": ["skinning.net.bridged_prior_field=legs",
-                     "geometry.bridged_pose_encoding=global",
-                     "geometry.bridged_near_surface=1.0"],
-    "bridged_motion_near": ["skinning.net.bridged_prior_field=legs",
-                            "geometry.bridged_pose_encoding=global",
-                            "geometry.bridged_near_surface=1.0",
-                            "geometry.motion_lags=[0.2,0.4]"],
-    "bridged_gap": ["skinning.net.bridged_prior_field=legs",
-                    "geometry.bridged_pose_encoding=global",
-                    "geometry.bridged_gap_share=0.25"],
-    "bridged_hip25": ["skinning.net.bridged_prior_field=legs",
-                      "geometry.bridged_pose_encoding=global",
-                      "canonical.bridged_hip_degrees=25"],
-    "priors_only": ["skinning.pretrain.epochs=0", "skinning.joint.epochs=0",
-                    "skinning.net.bridged_prior_field=legs",
-                    "geometry.bridged_pose_encoding=global"],
+    "motion": [*UNBRIDGED, "geometry.motion_lags=[0.2,0.4]"],
+    "pelvis": [*UNBRIDGED, "skinning.net.prior_field=pelvis",
+               "geometry.pose_map_sees=descendants"],
+    "descendants": [*UNBRIDGED, "geometry.pose_map_sees=descendants"],
+    "legs": [*UNBRIDGED, "skinning.net.prior_field=legs"],
+    "bridged": BRIDGED,
+    "bridged_near": ["geometry.bridged_motion_lags=null"],
+    "bridged_gap": [*BRIDGED, "geometry.bridged_gap_share=0.25"],
+    "bridged_hip25": [*BRIDGED, "canonical.bridged_hip_degrees=25"],
+    "priors_only": ["skinning.pretrain.epochs=0", "skinning.joint.epochs=0"],
 }
 # rows that train their own skinning stage
-OWN_SKINNING = ("skin_no_prior", "pelvis", "legs", "bridged", "bridged_near", "bridged_motion_near",
-                "bridged_gap", "bridged_hip25", "priors_only")
-LABELS = {"ours": "ours ({preset})", "global": "global pose encoding",
+OWN_SKINNING = ("skin_no_prior", "pelvis", "legs", "bridged_hip25", "priors_only")
+# rows whose skinning stage is the one without the settings for cloth between the legs
+# (trained once, as runs/skinning_unbridged); the others share the preset's (runs/skinning)
+ON_UNBRIDGED = ("unbridged", "global", "motion", "descendants")
+LABELS = {"ours": "ours ({preset})",
+          "unbridged": "without the preset's settings for cloth between the legs",
+          "global": "global pose encoding",
           "sdf_no_prior": "SDF without body prior", "skin_no_prior":
           "skinning without body-weight priors",
           "motion": "recent motion as input (lags 0.2, 0.4 s)",
@@ -103,10 +108,9 @@ LABELS = {"ours": "ours ({preset})", "global": "global pose encoding",
           "legs": "leg-mixed weights off the legs",
           "bridged": "leg-mixed weights, global encoding (cloth between the legs)",
           "bridged_near": "leg-mixed weights, global encoding, near-surface distances",
-          "bridged_motion_near": "leg-mixed, global, near-surface, recent motion",
           "bridged_gap": "leg-mixed, global, a quarter of E_LS's points between the legs",
           "bridged_hip25": "leg-mixed, global, canonical hips at 25 degrees",
-          "priors_only": "body-weight priors alone (skinning not trained), as bridged",
+          "priors_only": "body-weight priors alone (skinning not trained)",
           "rigged_scan": "rigged scan",
           "naked_body": "naked body"}
 METRICS = (("s2m_mm", "D_s2m mm", 2), ("chamfer_mm", "Chamfer mm", 2), ("normal", "D_n", 4))
@@ -167,16 +171,19 @@ def bench_subject(args, preset: str, log) -> dict:
     skin = runs / "skinning"
     if args.collect:
         return _collect(args, preset, subject, meta)
-    if any(r not in OWN_SKINNING for r in args.rows):
+    if any(r not in OWN_SKINNING and r not in ON_UNBRIDGED for r in args.rows):
         log(f"{preset}: skinning")
         train(skin, "skinning", [], False)
+    if any(r in ON_UNBRIDGED for r in args.rows):
+        log(f"{preset}: skinning without the settings for cloth between the legs")
+        train(runs / "skinning_unbridged", "skinning", UNBRIDGED, False)
     for row in [r for r in args.rows if r != "ours"] + ["ours"]:
         run = runs / row
         log(f"{preset}: {row}")
         if row in OWN_SKINNING:
             train(run, "skinning,geometry", ROWS[row], False)
         else:
-            _copy_skinning(skin, run)
+            _copy_skinning(runs / "skinning_unbridged" if row in ON_UNBRIDGED else skin, run)
             train(run, "geometry,texture" if row == "ours" else "geometry", ROWS[row], True)
         t0 = time.perf_counter()
         out = run / "eval.json"

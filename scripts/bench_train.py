@@ -187,7 +187,7 @@ def bench(subject_dir: Path, preset: str, overrides: list[str], iters: int,
         log("canonicalising the scans (not timed) ...")
         skin.eval()
         write_canonical_scans(run, skin, posed)
-        scans = read_canonical_scans(run, subject)
+        scans = read_canonical_scans(run, subject, space)
         geo_scans = swap_hands_feet(scans, subject, space) if cfg.geometry.replace_hands_feet \
             else scans
         body = body_samples(subject, space)

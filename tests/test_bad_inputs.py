@@ -124,6 +124,8 @@ def test_corrupt_checkpoint_on_resume(trained, tmp_path, capsys, body_subject):
     (["geometry.near_surface_band=0"], "near_surface_band must be > 0"),
     (["geometry.bridged_gap_share=1"], "bridged_gap_share must be a share in [0, 1)"),
     (["geometry.gap_threshold=0.6"], "gap_threshold must be in (0, 0.5]"),
+    (["geometry.bridged_motion_lags=[0.2,0]"], "bridged_motion_lags must be positive seconds"),
+    (["geometry.motion_lags=[-0.1]"], "motion_lags must be positive seconds"),
 ])
 def test_bad_options(body_subject, tmp_path, capsys, args, needle):
     code = main(["train", str(body_subject), "--out", str(tmp_path / "r"), *TINY, *args])

@@ -356,6 +356,9 @@ class GeometryConfig:
     lags (seconds; e.g. (0.2, 0.4)): each joint's rotation change and the root's turn and
     travel since ``t - l`` (:mod:`scanimate.nets.motion_encoding`). Empty (the paper): the
     current pose alone."""
+    bridged_motion_lags: tuple[float, ...] | None = None
+    """(impl, issue 29) ``motion_lags`` instead for a subject whose cloth hangs between the
+    legs (its run's canonical space took ``canonical.bridged_hip_degrees``); None: the same."""
     replace_hands_feet: bool = False
     """docs/method.md#hands-and-feet, optional (impl): the canonical scans' hands and feet, which
     scanners capture badly, are swapped for the minimal body's before sampling."""

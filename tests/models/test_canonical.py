@@ -133,6 +133,14 @@ def test_the_run_picks_straight_legs_for_a_skirt_only(tmp_path, skirt):
     assert run.geometry_config(space).near_surface == (0.5 if skirt else 0.0)
     cfg.geometry.bridged_gap_share = 0.25  # and the share drawn between the legs
     assert run.geometry_config(space).gap_share == (0.25 if skirt else 0.0)
+    # the log names what a skirt gets
+    assert run.bridged_settings() == ("global pose encoding, near-surface distances at "
+                                      "weight 0.5, 0.25 of E_LS's points between the legs, "
+                                      "30000 geometry steps")
+    # and the recent motion: the surface built sees it
+    cfg.geometry.bridged_motion_lags = [0.2, 0.4]
+    assert run.geometry_config(space).motion_lags == ((0.2, 0.4) if skirt else ())
+    assert run.build_geometry(subject, space).motion_lags == ((0.2, 0.4) if skirt else ())
     # likewise the skinning nets with bridged_prior_field, the legs field at its own margin
     cfg.skinning.net.forward_prior = "body"
     cfg.skinning.net.bridged_prior_field = "legs"

@@ -225,10 +225,16 @@ def test_presets_and_old_runs_get_their_pose_map_direction():
 
     assert load_config("paper").geometry.pose_map_sees == "descendants"
     assert load_config("fast").geometry.pose_map_sees == "ancestors"
-    # cloth between the legs: both presets keep their own settings (the bridged ones opt-in)
-    for preset in ("fast", "paper"):
-        assert load_config(preset).geometry.bridged_pose_encoding is None
-        assert load_config(preset).skinning.net.bridged_prior_field is None
+    # cloth between the legs: the paper preset keeps the paper's settings for it; the fast
+    # preset gives it the global encoding (and the leg-mixed weights, tests/train/
+    # test_bridged_run.py), which a subject without such cloth never sees
+    paper, fast = load_config("paper"), load_config("fast")
+    assert paper.geometry.bridged_pose_encoding is None
+    assert paper.skinning.net.bridged_prior_field is None
+    assert paper.geometry.bridged_motion_lags is None
+    assert fast.geometry.bridged_pose_encoding == "global"
+    assert fast.skinning.net.bridged_prior_field == "legs"
+    assert fast.geometry.pose_encoding == "local" and not fast.geometry.motion_lags
     # a run written before the key existed used "ancestors"; a new run keeps what it wrote
     assert from_yaml("geometry:\n  iterations: 3\n").geometry.pose_map_sees == "ancestors"
     assert from_yaml(to_yaml(load_config("paper"))).geometry.pose_map_sees == "descendants"

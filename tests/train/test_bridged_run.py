@@ -1,7 +1,7 @@
-"""A fast-preset run on a subject whose cloth hangs between the legs, with the opt-in bridged
-settings: the skirt's settings (straight legs, the leg-mixed weights, the global pose encoding,
-the near-surface distances) are used in training and come back when the run is loaded for
-inference."""
+"""A fast-preset run on a subject whose cloth hangs between the legs: the preset's settings
+for such cloth (straight legs, the leg-mixed weights, the global pose encoding, the
+near-surface distances, the recent motion) are used in training and come back when the run is
+loaded for inference."""
 
 from __future__ import annotations
 
@@ -16,8 +16,7 @@ from tests.test_bench_scripts import TINY
 
 SHORT = [*TINY, "skinning.pretrain.epochs=1", "skinning.joint.epochs=1",
          "geometry.iterations=3", "geometry.bridged_iterations=4",
-         "skinning.net.bridged_prior_field=legs", "geometry.bridged_pose_encoding=global",
-         "geometry.bridged_near_surface=1.0", "geometry.near_surface_points=50"]
+         "geometry.near_surface_points=50"]
 
 
 def test_a_skirt_run_trains_and_loads_with_the_bridged_settings(tmp_path):
@@ -35,6 +34,10 @@ def test_a_skirt_run_trains_and_loads_with_the_bridged_settings(tmp_path):
     assert losses["near_surface"] > 0
     avatar = Avatar(run)
     assert isinstance(avatar.geometry.pose_encoding, GlobalPoseEncoding)
+    # the surface sees the recent motion (the preset's lags for such cloth alone), and its
+    # checkpoint has the motion inputs' weights
+    assert avatar.motion_lags == (0.2, 0.4)
+    assert avatar.run.cfg.geometry.motion_lags == ()
     net = avatar.run.skinning_config(avatar.space)
     assert net.prior_field == "legs" and net.prior_diffusion_margin == net.prior_legs_margin
     expected = legs_weight_grid(avatar.subject.canonical_body(avatar.space.pose),

@@ -13,6 +13,10 @@ skinning:
     # vertex's (E_S's target); they start at a good answer, so few steps suffice
     forward_prior: body
     inverse_prior: body
+    # a skirt or a dress: weights that mix both legs' by position between them, so that the
+    # cloth between the legs stretches across the gap when the legs part instead of following
+    # one leg (docs/method.md#leg-mixed-weights)
+    bridged_prior_field: legs
   # fewer samples per step, more steps: at a fixed budget skinning gains more from steps
   batch_frames: 2
   scan_points: 1000
@@ -37,6 +41,12 @@ geometry:
   # the local pose map as before the paper preset took the authors' direction: a point sees
   # its joint and the joints above it (those that move it)
   pose_map_sees: ancestors
+  # a skirt or a dress: every point sees the whole pose (the cloth between the legs is shaped
+  # by both legs and the spine), is held to its frame's own signed distance near its scan,
+  # and sees the body's recent motion (the cloth lags behind the legs)
+  bridged_pose_encoding: global
+  bridged_near_surface: 1.0
+  bridged_motion_lags: [0.2, 0.4]
   net:
     # a smaller net, the skip one layer earlier, widths used as written (no 512 - input rule)
     widths: [128, 128, 128, 128, 128]

@@ -180,11 +180,33 @@ class TrainedRun:
                 angle = (f"at {cfg.bridged_hip_degrees:g} degrees instead of {cfg.hip_degrees:g}"
                          if cfg.bridged_hip_degrees != cfg.hip_degrees else
                          f"kept at {cfg.hip_degrees:g} degrees")
+                settings = self.bridged_settings()
                 log.info("cloth hangs between the legs in most scans (%s of the points "
-                         "around the thighs): canonical hips %s",
-                         ", ".join(f"{s:.0%}" for s in shares), angle)
+                         "around the thighs): canonical hips %s%s",
+                         ", ".join(f"{s:.0%}" for s in shares), angle,
+                         f"; {settings}" if settings else "")
         pose = canonical_pose(cfg, bridged)
         return CanonicalSpace.for_body(subject.canonical_body(pose).numpy(), cfg, pose, bridged)
+
+    def bridged_settings(self) -> str:
+        """The settings the configuration gives a subject whose cloth hangs between the legs
+        (its ``bridged_*`` keys that are set), as one phrase for the log; "" where none is."""
+        net, geo = self.cfg.skinning.net, self.cfg.geometry
+        parts = []
+        if net.bridged_prior_field is not None:
+            parts.append(f"{net.bridged_prior_field!r} prior weights")
+        if geo.bridged_pose_encoding is not None:
+            parts.append(f"{geo.bridged_pose_encoding} pose encoding")
+        if geo.bridged_near_surface is not None:
+            parts.append(f"near-surface distances at weight {geo.bridged_near_surface:g}")
+        if geo.bridged_gap_share is not None:
+            parts.append(f"{geo.bridged_gap_share:g} of E_LS's points between the legs")
+        if geo.bridged_motion_lags is not None:
+            lags = ", ".join(f"{float(lag):g}" for lag in geo.bridged_motion_lags)
+            parts.append(f"recent motion over {lags} s" if lags else "the pose alone")
+        if geo.bridged_iterations is not None:
+            parts.append(f"{geo.bridged_iterations} geometry steps")
+        return ", ".join(parts)
 
     def save_canonical_space(self, space: CanonicalSpace) -> None:
         space.save(self.canonical_space_path)
@@ -231,8 +253,9 @@ class TrainedRun:
     def geometry_config(self, space: CanonicalSpace) -> GeometryConfig:
         """The run's geometry settings as its surface is built in ``space``: the config's,
         with ``bridged_pose_encoding`` for its ``pose_encoding``, ``bridged_near_surface``
-        for its ``near_surface`` and ``bridged_gap_share`` for its ``gap_share`` when the
-        space was chosen for cloth between the legs and the key is set."""
+        for its ``near_surface``, ``bridged_gap_share`` for its ``gap_share`` and
+        ``bridged_motion_lags`` for its ``motion_lags`` when the space was chosen for cloth
+        between the legs and the key is set."""
         geo = self.cfg.geometry
         if space.bridged and geo.bridged_pose_encoding is not None:
             geo = dataclasses.replace(geo, pose_encoding=geo.bridged_pose_encoding)
@@ -240,6 +263,8 @@ class TrainedRun:
             geo = dataclasses.replace(geo, near_surface=geo.bridged_near_surface)
         if space.bridged and geo.bridged_gap_share is not None:
             geo = dataclasses.replace(geo, gap_share=geo.bridged_gap_share)
+        if space.bridged and geo.bridged_motion_lags is not None:
+            geo = dataclasses.replace(geo, motion_lags=tuple(geo.bridged_motion_lags))
         return geo
 
     def build_texture(self, geometry: GeometryModel) -> TextureModel:

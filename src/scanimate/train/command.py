@@ -106,6 +106,10 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(cfg.geometry, key)
         if value is not None and not 0 <= float(value) < 1:
             raise ConfigError(f"geometry.{key} must be a share in [0, 1), got {value!r}")
+    for key in ("motion_lags", "bridged_motion_lags"):
+        value = getattr(cfg.geometry, key)
+        if value is not None and not all(float(lag) > 0 for lag in value):
+            raise ConfigError(f"geometry.{key} must be positive seconds, got {list(value)}")
     if not 0 < cfg.geometry.gap_threshold <= 0.5:
         raise ConfigError(f"geometry.gap_threshold must be in (0, 0.5], "
                           f"got {cfg.geometry.gap_threshold!r}")

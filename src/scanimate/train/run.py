@@ -138,17 +138,17 @@ def write_canonical_scans(run: TrainedRun, model: SkinningModel, scans: list[Pos
     return canon
 
 
-def read_canonical_scans(run: TrainedRun, subject: Subject):
+def read_canonical_scans(run: TrainedRun, subject: Subject, space: CanonicalSpace):
     """Canonical scans written by the skinning stage (or by the geometry stage, carried with
     the refined poses), as geometry samples (train split order), each with the pose features
     of its refined pose where the run refined them, and its recent motion when the surface
-    sees it (``geometry.motion_lags``)."""
+    sees it (the motion lags of ``run.geometry_config(space)``)."""
     from scanimate.data.meshio import read_mesh
     from scanimate.models.geometry import frame_unit, subject_motions
     from scanimate.train.geometry import canonical_samples
 
     refined = run.refined_poses()
-    motions = subject_motions(subject.root, tuple(run.cfg.geometry.motion_lags),
+    motions = subject_motions(subject.root, tuple(run.geometry_config(space).motion_lags),
                               frame_unit(subject.frames[0]))
     out = []
     for frame in subject.frames:
@@ -259,7 +259,7 @@ def train_geometry_stage(run: TrainedRun, subject: Subject, resume: bool, progre
         with torch.no_grad():  # the scans at the fit, as the skinning stage left them
             scans = [refiner.samples(row) for row in range(len(subject.frames))]
     else:
-        scans = read_canonical_scans(run, subject)
+        scans = read_canonical_scans(run, subject, space)
         if cfg.geometry.replace_hands_feet:
             scans = swap_hands_feet(scans, subject, space)
     prior = prior_body_pose(run, subject, space, scans, resume)
@@ -378,7 +378,7 @@ def pose_refiner(run: TrainedRun, subject: Subject, space: CanonicalSpace, skin:
         region = hand_foot_vertices(subject.body.tensor("weights"))
         body_canonical = subject.canonical_body(space.pose)
         extra = hands_feet_part(body_canonical, torch.as_tensor(subject.body.faces), region)
-    motions = subject_motions(subject.root, tuple(cfg.geometry.motion_lags),
+    motions = subject_motions(subject.root, tuple(run.geometry_config(space).motion_lags),
                               frame_unit(subject.frames[0]))
     scans = []
     for frame, c in zip(subject.frames, canon, strict=True):
@@ -500,7 +500,7 @@ def train_texture_stage(run: TrainedRun, subject: Subject, resume: bool, progres
     space = canonical_space(run, subject)
     skin, _ = run.load_skinning(subject, space, device)
     geometry = run.load_geometry(subject, space, device)
-    scans = read_canonical_scans(run, subject)
+    scans = read_canonical_scans(run, subject, space)
     if all(s.corner_colors is None for s in scans):
         raise InputError("the scans have no vertex colours; leave out the texture stage",
                          subject.root)
