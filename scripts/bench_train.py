@@ -194,8 +194,9 @@ def bench(subject_dir: Path, preset: str, overrides: list[str], iters: int,
 
         torch.manual_seed(cfg.seed + 2)
         geometry = run.build_geometry(subject, space).to(device)
-        geo_total = max(1, geometry_schedule(cfg.geometry, space).iterations)
-        geo_cfg = replace(cfg.geometry, iterations=max(geo_total, needed))
+        geo_run_cfg = run.geometry_config(space)  # a skirt's settings, as training takes them
+        geo_total = max(1, geometry_schedule(geo_run_cfg, space).iterations)
+        geo_cfg = replace(geo_run_cfg, iterations=max(geo_total, needed))
         log(f"timing geometry ({needed} iterations) ...")
         timing = StepTimer(iters, device, profile, "geometry").run(
             lambda on_step: train_geometry(geometry, skin.forward_net, geo_scans, body, geo_cfg,
