@@ -73,7 +73,7 @@ SUBJECTS = ("loose", "loose-skirt", "loose-trousers")
 # before issue 29 (nearest weights, local encoding, no near-surface term, the pose alone)
 UNBRIDGED = ["skinning.net.bridged_prior_field=null", "geometry.bridged_pose_encoding=null",
              "geometry.bridged_near_surface=null", "geometry.bridged_motion_lags=null"]
-# the leg-mixed weights and the global encoding alone (the stop-39 opt-in "bridged" settings)
+# the leg-mixed weights and the global encoding alone (the earlier opt-in "bridged" settings)
 BRIDGED = ["geometry.bridged_near_surface=null", "geometry.bridged_motion_lags=null"]
 ROWS = {
     "ours": [],
@@ -169,6 +169,7 @@ def bench_subject(args, preset: str, log) -> dict:
     results: dict[str, dict] = {}
     colour: dict = {}
     skin = runs / "skinning"
+    skin_unbridged = runs / "skinning_unbridged"
     if args.collect:
         return _collect(args, preset, subject, meta)
     if any(r not in OWN_SKINNING and r not in ON_UNBRIDGED for r in args.rows):
@@ -176,14 +177,14 @@ def bench_subject(args, preset: str, log) -> dict:
         train(skin, "skinning", [], False)
     if any(r in ON_UNBRIDGED for r in args.rows):
         log(f"{preset}: skinning without the settings for cloth between the legs")
-        train(runs / "skinning_unbridged", "skinning", UNBRIDGED, False)
+        train(skin_unbridged, "skinning", UNBRIDGED, False)
     for row in [r for r in args.rows if r != "ours"] + ["ours"]:
         run = runs / row
         log(f"{preset}: {row}")
         if row in OWN_SKINNING:
             train(run, "skinning,geometry", ROWS[row], False)
         else:
-            _copy_skinning(runs / "skinning_unbridged" if row in ON_UNBRIDGED else skin, run)
+            _copy_skinning(skin_unbridged if row in ON_UNBRIDGED else skin, run)
             train(run, "geometry,texture" if row == "ours" else "geometry", ROWS[row], True)
         t0 = time.perf_counter()
         out = run / "eval.json"

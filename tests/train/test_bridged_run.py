@@ -34,8 +34,8 @@ def test_a_skirt_run_trains_and_loads_with_the_bridged_settings(tmp_path):
     assert losses["near_surface"] > 0
     avatar = Avatar(run)
     assert isinstance(avatar.geometry.pose_encoding, GlobalPoseEncoding)
-    # the surface sees the recent motion (the preset's lags for such cloth alone), and its
-    # checkpoint has the motion inputs' weights
+    # the surface sees the recent motion (the preset's lags for such cloth alone): the
+    # checkpoint loaded into a surface built with the motion inputs
     assert avatar.motion_lags == (0.2, 0.4)
     assert avatar.run.cfg.geometry.motion_lags == ()
     net = avatar.run.skinning_config(avatar.space)
