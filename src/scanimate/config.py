@@ -359,6 +359,15 @@ class GeometryConfig:
     bridged_motion_lags: tuple[float, ...] | None = None
     """(impl, issue 29) ``motion_lags`` instead for a subject whose cloth hangs between the
     legs (its run's canonical space took ``canonical.bridged_hip_degrees``); None: the same."""
+    motion_break_speed: float = 4.0
+    """(impl) A frame whose non-root joints turned faster than this since the frame before it
+    (mean over the joints, radians per second) does not follow on from it: its recent motion
+    starts still there (:func:`scanimate.data.motion_history.subject_stretches`), as it does
+    where ``scanimate fit`` fitted a scan afresh."""
+    motion_min_share: float = 0.5
+    """(impl) The recent motion is learned only when at least this share of the training
+    frames have an earlier frame of their stretch within the longest lag; otherwise (scans
+    that are not a sequence) the run's surface sees the pose alone, and says so."""
     replace_hands_feet: bool = False
     """docs/method.md#hands-and-feet, optional (impl): the canonical scans' hands and feet, which
     scanners capture badly, are swapped for the minimal body's before sampling."""

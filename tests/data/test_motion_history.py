@@ -5,7 +5,15 @@ import json
 import numpy as np
 import pytest
 
-from scanimate.data.motion_history import past_poses, poses_at, subject_history
+from scanimate.data.motion_history import (
+    history_share,
+    joint_speed,
+    past_poses,
+    poses_at,
+    subject_history,
+    subject_stretches,
+)
+from scanimate.data.subject_dir import SubjectDir
 
 
 def _sequence():
@@ -57,3 +65,59 @@ def test_a_subjects_frames_are_timed_by_their_numbers_and_their_sequences_rate(t
     assert history["walk_0003"][2][0, 12] == pytest.approx(0.6)  # 0.1 s = one frame back
     assert history["walk_0000"][2][0, 12] == pytest.approx(0.0)
     assert history["jump_0000"][2][0, 12] == pytest.approx(0.5)  # its own start, still
+
+
+def test_joint_speed_is_the_mean_turn_of_the_non_root_joints_per_second():
+    a, b = np.zeros(72), np.zeros(72)
+    b[12] = 0.46  # one of the 23 joints turns 0.46 rad
+    b[:3] = [0.0, 3.0, 0.0]  # the root's turn does not count
+    assert joint_speed(a, b, 0.5) == pytest.approx(0.46 / 23 / 0.5)
+
+
+def _walk(tmp_path, knee_and_arms, starts=()):
+    """Frames ``walk_0000 ...`` at 10 fps with the given (knee, every other joint) angles;
+    ``starts``: the frames a fit report says were fitted afresh."""
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    ids = []
+    for i, (knee, rest) in enumerate(knee_and_arms):
+        pose = np.zeros(72)
+        pose[3:] = rest
+        pose[12] = knee
+        fid = f"walk_{i:04d}"
+        ids.append(fid)
+        np.savez(frames / f"{fid}.npz", pose=pose, transl=np.zeros(3), betas=np.zeros(10))
+        (frames / f"{fid}.ply").write_text("ply\nformat ascii 1.0\nelement vertex 0\nend_header\n")
+    (tmp_path / "subject.json").write_text(json.dumps({"name": "s", "fps": 10.0}))
+    if starts:
+        report = {"frames": [{"id": i, "start": "hypotheses" if i in starts else "previous"}
+                             for i in ids]}
+        (tmp_path / "fit_report.json").write_text(json.dumps(report))
+    return tmp_path
+
+
+def test_a_sequence_is_cut_where_the_fit_started_afresh(tmp_path):
+    root = _walk(tmp_path, [(0.0, 0), (0.1, 0), (0.2, 0), (0.3, 0)],
+                 starts=("walk_0000", "walk_0002"))
+    stretches = subject_stretches(SubjectDir.open(root), break_speed=4.0)
+    assert [ids for ids, *_ in stretches] == [["walk_0000", "walk_0001"],
+                                              ["walk_0002", "walk_0003"]]
+    history = subject_history(root, (0.1,), break_speed=4.0)
+    assert history["walk_0002"][2][0, 12] == pytest.approx(0.2)  # starts still, not at 0.1
+    assert history["walk_0003"][2][0, 12] == pytest.approx(0.2)
+    assert history_share(root, (0.1,), 4.0) == (2, 4)
+    assert history_share(root, (0.1,), 4.0, ["walk_0000", "walk_0001"]) == (1, 2)
+    assert history_share(root, (0.05,), 4.0) == (0, 4)  # no earlier frame within 0.05 s
+
+
+def test_a_sequence_is_cut_where_the_body_would_have_turned_too_fast(tmp_path):
+    """Every joint turns 0.2 rad from frame 1 to frame 2, 0.1 s apart: 2 rad/s."""
+    root = _walk(tmp_path, [(0.0, 0.0), (0.0, 0.0), (0.0, 0.2), (0.0, 0.21)])
+    subject = SubjectDir.open(root)
+    assert len(subject_stretches(subject, break_speed=4.0)) == 1
+    cut = subject_stretches(subject, break_speed=1.0)
+    assert [ids for ids, *_ in cut] == [["walk_0000", "walk_0001"], ["walk_0002", "walk_0003"]]
+    assert history_share(root, (0.1,), 1.0) == (2, 4)
+    # an unreadable report is no report
+    (root / "fit_report.json").write_text("{")
+    assert len(subject_stretches(subject, break_speed=4.0)) == 1

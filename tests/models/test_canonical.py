@@ -195,3 +195,34 @@ def test_a_tie_among_few_scans_does_not_decide_a_dress(monkeypatch):
     assert not few and sorted(shares) == [0.0] * 4 + [0.1] * 4
     many, shares = legs_bridged(frames, body, np.zeros(10), 0.05)
     assert many and len(shares) == RunConfig().canonical.bridged_frames == 24
+
+
+def test_a_run_learns_the_recent_motion_only_from_scans_that_are_a_sequence(tmp_path, caplog):
+    """The three frames, 1/30 s apart, raise one shoulder smoothly: a sequence. Once the fit
+    report says each was fitted afresh (separate scans), the run sees the pose alone."""
+    import logging
+
+    root = _subject(tmp_path / "subject", skirt=False)
+    subject = Subject.load(root)
+    cfg = RunConfig()
+    run = TrainedRun(tmp_path / "run", cfg, root)
+    assert run.canonical_space(subject).motion is None  # no lags: nothing asked
+    cfg.geometry.motion_lags = [0.04]
+    space = run.canonical_space(subject)
+    assert space.motion is True and tuple(run.geometry_config(space).motion_lags) == (0.04,)
+    report = {"frames": [{"id": f.id, "start": "hypotheses"} for f in subject.frames]}
+    (root / "fit_report.json").write_text(json.dumps(report))
+    with caplog.at_level(logging.INFO, logger="scanimate.models.trained_run"):
+        space = run.canonical_space(subject)
+    assert space.motion is False
+    assert "recent motion off: 0 of 3 training frames" in caplog.text
+    assert run.geometry_config(space).motion_lags == ()
+    assert run.build_geometry(subject, space).motion_lags == ()
+    # the finding is saved with the space, so every later command builds the same surface
+    space.save(tmp_path / "space.json")
+    assert CanonicalSpace.load(tmp_path / "space.json").motion is False
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps({"pose": [0.0] * 72, "box": [[-1, -1, -1], [1, 1, 1]],
+                                "motion": 1}))
+    with pytest.raises(InputError, match="motion must be true, false or null"):
+        CanonicalSpace.load(path)

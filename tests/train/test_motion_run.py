@@ -15,6 +15,9 @@ from scanimate.cli import main
 from tests.train.test_colourless import TINY
 
 LAGS = "geometry.motion_lags=[0.034,0.067]"
+# the body subject's frames are random poses 1/30 s apart, far faster than a body turns:
+# by default the run would find them no sequence and see the pose alone
+NO_BREAKS = "geometry.motion_break_speed=1e9"
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +37,7 @@ def moving_run(moving_subject, tmp_path_factory):
     run = tmp_path_factory.mktemp("motion_run") / "run"
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        code = main(["train", str(moving_subject), "--out", str(run), LAGS,
+        code = main(["train", str(moving_subject), "--out", str(run), LAGS, NO_BREAKS,
                      "texture.iterations=10", "texture.widths=[16,16,16,16]",
                      "texture.skip_layer=2", *TINY])
     assert code == 0, out.getvalue()

@@ -133,7 +133,8 @@ class Avatar:
         root = Path(subject_dir if subject_dir is not None else self.subject.root).resolve()
         key = (str(root), frame_unit(frame))
         if key not in self._frame_motions:
-            self._frame_motions[key] = subject_motions(root, self.motion_lags, key[1])
+            self._frame_motions[key] = subject_motions(
+                root, self.motion_lags, key[1], self.cfg.geometry.motion_break_speed)
         found = self._frame_motions[key].get(frame.id)
         return None if found is None else found.numpy()
 

@@ -8,13 +8,24 @@ else its ``fps``, else :data:`DEFAULT_FPS`), so a sequence with frames left out 
 scan, held-out frames) still has the right times. Between two frames the pose is slerped per
 joint and the translation interpolated linearly; before a sequence's first frame it is that
 frame (the body held still before it).
+
+A sequence by name need not be one in time: scans from a booth, named ``pose_01 ...``, are
+separate poses. A sequence is therefore cut into *stretches* where a frame does not follow on
+from the one before it: where ``scanimate fit`` fitted it from its starting bodies because the
+scan was not a small step from the previous one (``fit_report.json``'s ``start``), or where the
+body's joints would have turned faster than a body does (:func:`joint_speed` over
+``break_speed``). Each stretch starts still. :func:`history_share` says how many frames have a
+past to learn from; a run whose training frames mostly lack one sees the pose alone
+(docs/method.md#recent-motion).
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from scanimate.body.skeleton import NUM_POSE
 from scanimate.data.motion import blend_frames
@@ -83,35 +94,118 @@ def sequence_rates(subject: SubjectDir) -> dict[str, float]:
     return rates
 
 
-def subject_history(root: str | Path, lags: tuple[float, ...], metres_per_unit: float = 1.0
+def joint_speed(pose_a: np.ndarray, pose_b: np.ndarray, seconds: float) -> float:
+    """How fast a body turned its joints between two poses: the mean over the 23 non-root
+    joints of the angle between their rotations, over the time between them.
+
+    Args:
+        pose_a, pose_b: (72,) axis-angle, radians.
+        seconds: the time between them (> 0).
+
+    Returns:
+        radians per second.
+    """
+    a = Rotation.from_rotvec(np.asarray(pose_a, dtype=np.float64).reshape(-1, 3)[1:])
+    b = Rotation.from_rotvec(np.asarray(pose_b, dtype=np.float64).reshape(-1, 3)[1:])
+    return float(np.mean((a.inv() * b).magnitude()) / float(seconds))
+
+
+def fit_starts(subject: SubjectDir) -> set[str]:
+    """The frames ``scanimate fit`` fitted from its starting bodies (``fit_report.json``'s
+    ``"start": "hypotheses"``: a sequence's first frame, or a scan that is not a small step
+    from the one before it); empty for a subject without a readable report (fits from
+    elsewhere, CAPE's)."""
+    path = subject.fit_report_path
+    try:
+        frames = json.loads(path.read_text()).get("frames", [])
+        return {str(f["id"]) for f in frames
+                if isinstance(f, dict) and f.get("start") == "hypotheses"}
+    except (OSError, ValueError, AttributeError, KeyError, TypeError):
+        return set()
+
+
+def subject_stretches(subject: SubjectDir, break_speed: float
+                      ) -> list[tuple[list[str], np.ndarray, np.ndarray, np.ndarray]]:
+    """The subject's frames (every split) as stretches that follow on in time (module
+    docstring): each sequence in frame order, cut before a frame the fit started afresh and
+    before one whose :func:`joint_speed` from the frame before exceeds ``break_speed``.
+
+    Returns:
+        per stretch: its frame ids, (T, 72) poses, (T, 3) translations (the fits' unit) and
+        (T,) times (seconds), in time order.
+    """
+    rates = sequence_rates(subject)
+    starts = fit_starts(subject)
+    by_seq: dict[str, list[tuple[int, str]]] = {}
+    for frame in subject.frame_ids():
+        seq, index = parse_frame_id(frame)
+        by_seq.setdefault(seq, []).append((index, frame))
+    out = []
+    for seq, frames in by_seq.items():
+        frames.sort()
+        fits = [subject.read_fit(frame) for _, frame in frames]
+        times = np.array([index for index, _ in frames], dtype=np.float64) / rates[seq]
+        cut = [0]
+        for k in range(1, len(frames)):
+            gap = times[k] - times[k - 1]
+            if (frames[k][1] in starts or gap <= 0
+                    or joint_speed(fits[k - 1][0], fits[k][0], gap) > break_speed):
+                cut.append(k)
+        cut.append(len(frames))
+        for lo, hi in zip(cut[:-1], cut[1:], strict=True):
+            out.append(([frame for _, frame in frames[lo:hi]],
+                        np.stack([np.asarray(f[0], dtype=np.float64).reshape(-1)
+                                  for f in fits[lo:hi]]),
+                        np.stack([np.asarray(f[1], dtype=np.float64).reshape(-1)
+                                  for f in fits[lo:hi]]),
+                        times[lo:hi]))
+    return out
+
+
+def history_share(root: str | Path, lags: tuple[float, ...], break_speed: float,
+                  frame_ids: list[str] | None = None) -> tuple[int, int]:
+    """How many of ``frame_ids`` (default: the training split) have a past to learn the
+    recent motion from: an earlier frame of their stretch (:func:`subject_stretches`) at most
+    the longest lag before them.
+
+    Returns:
+        (frames with a past, frames asked about that the subject has).
+    """
+    subject = SubjectDir.open(root)
+    wanted = set(subject.splits().get("train", []) if frame_ids is None else frame_ids)
+    reach = max((float(lag) for lag in lags), default=0.0)
+    with_past = total = 0
+    for ids, _, _, times in subject_stretches(subject, break_speed):
+        for k, frame in enumerate(ids):
+            if frame in wanted:
+                total += 1
+                with_past += int(k > 0 and times[k] - times[k - 1] <= reach)
+    return with_past, total
+
+
+def subject_history(root: str | Path, lags: tuple[float, ...], metres_per_unit: float = 1.0,
+                    break_speed: float = float("inf")
                     ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
     """The recent motion of every frame of a subject, from its body fits.
 
     Every frame of every split takes part (a training frame's past may be a held-out frame).
+    Each stretch (:func:`subject_stretches`, cut at ``break_speed`` rad/s) starts still.
 
     Args:
         root: the subject folder.
         lags: L lags, seconds.
         metres_per_unit: the fits' translation unit in metres (the factor its dataset found).
+        break_speed: see :func:`subject_stretches`.
 
     Returns:
         frame id -> (pose (72,), transl (3,) metres, past pose (L, 72), past transl (L, 3)
         metres), float64.
     """
     subject = SubjectDir.open(root)
-    rates = sequence_rates(subject)
-    by_seq: dict[str, list[tuple[int, str]]] = {}
-    for frame in subject.frame_ids():
-        seq, index = parse_frame_id(frame)
-        by_seq.setdefault(seq, []).append((index, frame))
     out = {}
-    for seq, frames in by_seq.items():
-        frames.sort()
-        fits = [subject.read_fit(frame) for _, frame in frames]
-        poses = np.stack([f[0] for f in fits])
-        trans = np.stack([f[1] for f in fits]) * float(metres_per_unit)
-        times = np.array([index for index, _ in frames], dtype=np.float64) / rates[seq]
+    for ids, poses, trans, times in subject_stretches(subject, break_speed):
+        trans = trans * float(metres_per_unit)
         past_p, past_t = past_poses(poses, trans, times, lags)
-        for k, (_, frame) in enumerate(frames):
+        for k, frame in enumerate(ids):
             out[frame] = (poses[k], trans[k], past_p[k], past_t[k])
     return out

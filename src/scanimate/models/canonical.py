@@ -28,11 +28,16 @@ class CanonicalSpace:
         input by it, f lives in it, the avatar is extracted in it.
     bridged: whether the pose was chosen for cloth that hangs between the legs
         (:func:`legs_bridged`; False for spaces saved before it was recorded).
+    motion: whether the subject's training frames form sequences the surface's recent motion
+        can be learned from (:func:`scanimate.data.motion_history.history_share`); None
+        where it was not asked (a run without motion lags, or saved before it was
+        recorded), which leaves the lags as configured.
     """
 
     pose: np.ndarray
     box: np.ndarray
     bridged: bool = False
+    motion: bool | None = None
 
     @classmethod
     def for_body(cls, canonical_vertices: np.ndarray, cfg: CanonicalConfig,
@@ -48,7 +53,8 @@ class CanonicalSpace:
                    bool(bridged))
 
     def to_json(self) -> dict:
-        return {"pose": self.pose.tolist(), "box": self.box.tolist(), "bridged": self.bridged}
+        return {"pose": self.pose.tolist(), "box": self.box.tolist(), "bridged": self.bridged,
+                "motion": self.motion}
 
     @classmethod
     def from_json(cls, data: dict, path: Path | None = None) -> CanonicalSpace:
@@ -63,7 +69,10 @@ class CanonicalSpace:
         bridged = data.get("bridged", False)
         if not isinstance(bridged, bool):
             raise InputError("canonical space file: bridged must be true or false", path)
-        return cls(pose, box, bridged)
+        motion = data.get("motion")
+        if motion is not None and not isinstance(motion, bool):
+            raise InputError("canonical space file: motion must be true, false or null", path)
+        return cls(pose, box, bridged, motion)
 
     def save(self, path: Path) -> None:
         atomic_write_json(path, self.to_json())

@@ -198,17 +198,18 @@ def sequence_motions(poses: np.ndarray, trans: np.ndarray, times: np.ndarray,
                            torch.as_tensor(past_t, dtype=torch.float32))
 
 
-def subject_motions(root, lags: tuple[float, ...], metres_per_unit: float = 1.0
-                    ) -> dict[str, Tensor]:
+def subject_motions(root, lags: tuple[float, ...], metres_per_unit: float = 1.0,
+                    break_speed: float = float("inf")) -> dict[str, Tensor]:
     """frame id -> (L, 99) float32 recent-motion features of every frame of the subject
     folder ``root`` (every split), from its body fits
     (:func:`scanimate.data.motion_history.subject_history`; ``metres_per_unit``: the fits'
-    translation unit); empty without lags."""
+    translation unit; ``break_speed``: rad/s, ``geometry.motion_break_speed``); empty without
+    lags."""
     from scanimate.data.motion_history import subject_history
 
     if not lags:
         return {}
-    history = subject_history(root, tuple(lags), metres_per_unit)
+    history = subject_history(root, tuple(lags), metres_per_unit, break_speed)
     ids = list(history)
     if not ids:
         return {}

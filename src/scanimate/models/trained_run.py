@@ -186,7 +186,29 @@ class TrainedRun:
                          ", ".join(f"{s:.0%}" for s in shares), angle,
                          f"; {settings}" if settings else "")
         pose = canonical_pose(cfg, bridged)
-        return CanonicalSpace.for_body(subject.canonical_body(pose).numpy(), cfg, pose, bridged)
+        space = CanonicalSpace.for_body(subject.canonical_body(pose).numpy(), cfg, pose, bridged)
+        return dataclasses.replace(space, motion=self.motion_learnable(subject, space))
+
+    def motion_learnable(self, subject: Subject, space: CanonicalSpace) -> bool | None:
+        """Whether the subject's training frames can teach the surface its recent motion
+        (``geometry.motion_min_share`` of them with a past,
+        :func:`~scanimate.data.motion_history.history_share`); None where the surface sees
+        no motion in ``space``. Says so in the log when they cannot."""
+        from scanimate.data.motion_history import history_share
+
+        geo = self.geometry_config(space)
+        if not geo.motion_lags:
+            return None
+        with_past, total = history_share(subject.root, tuple(geo.motion_lags),
+                                         geo.motion_break_speed,
+                                         [frame.id for frame in subject.frames])
+        if total and with_past >= geo.motion_min_share * total:
+            return True
+        reach = max(float(lag) for lag in geo.motion_lags)
+        log.info("recent motion off: %d of %d training frames follow on from a frame of "
+                 "their sequence within %g s (scans that are not a sequence); the surface "
+                 "sees the pose alone", with_past, total, reach)
+        return False
 
     def bridged_settings(self) -> str:
         """The settings the configuration gives a subject whose cloth hangs between the legs
@@ -255,7 +277,8 @@ class TrainedRun:
         with ``bridged_pose_encoding`` for its ``pose_encoding``, ``bridged_near_surface``
         for its ``near_surface``, ``bridged_gap_share`` for its ``gap_share`` and
         ``bridged_motion_lags`` for its ``motion_lags`` when the space was chosen for cloth
-        between the legs and the key is set."""
+        between the legs and the key is set; no motion lags where the subject's frames were
+        found not to be a sequence (``space.motion`` False)."""
         geo = self.cfg.geometry
         if space.bridged and geo.bridged_pose_encoding is not None:
             geo = dataclasses.replace(geo, pose_encoding=geo.bridged_pose_encoding)
@@ -265,6 +288,8 @@ class TrainedRun:
             geo = dataclasses.replace(geo, gap_share=geo.bridged_gap_share)
         if space.bridged and geo.bridged_motion_lags is not None:
             geo = dataclasses.replace(geo, motion_lags=tuple(geo.bridged_motion_lags))
+        if space.motion is False:
+            geo = dataclasses.replace(geo, motion_lags=())
         return geo
 
     def build_texture(self, geometry: GeometryModel) -> TextureModel:

@@ -110,6 +110,12 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(cfg.geometry, key)
         if value is not None and not all(float(lag) > 0 for lag in value):
             raise ConfigError(f"geometry.{key} must be positive seconds, got {list(value)}")
+    if not float(cfg.geometry.motion_break_speed) > 0:
+        raise ConfigError(f"geometry.motion_break_speed must be > 0 radians per second, "
+                          f"got {cfg.geometry.motion_break_speed!r}")
+    if not 0 <= float(cfg.geometry.motion_min_share) <= 1:
+        raise ConfigError(f"geometry.motion_min_share must be a share in [0, 1], "
+                          f"got {cfg.geometry.motion_min_share!r}")
     if not 0 < cfg.geometry.gap_threshold <= 0.5:
         raise ConfigError(f"geometry.gap_threshold must be in (0, 0.5], "
                           f"got {cfg.geometry.gap_threshold!r}")

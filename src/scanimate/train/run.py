@@ -148,8 +148,9 @@ def read_canonical_scans(run: TrainedRun, subject: Subject, space: CanonicalSpac
     from scanimate.train.geometry import canonical_samples
 
     refined = run.refined_poses()
-    motions = subject_motions(subject.root, tuple(run.geometry_config(space).motion_lags),
-                              frame_unit(subject.frames[0]))
+    geo = run.geometry_config(space)
+    motions = subject_motions(subject.root, tuple(geo.motion_lags), frame_unit(subject.frames[0]),
+                              geo.motion_break_speed)
     out = []
     for frame in subject.frames:
         found = None if refined is None else refined.get(frame.id)
@@ -378,8 +379,9 @@ def pose_refiner(run: TrainedRun, subject: Subject, space: CanonicalSpace, skin:
         region = hand_foot_vertices(subject.body.tensor("weights"))
         body_canonical = subject.canonical_body(space.pose)
         extra = hands_feet_part(body_canonical, torch.as_tensor(subject.body.faces), region)
-    motions = subject_motions(subject.root, tuple(run.geometry_config(space).motion_lags),
-                              frame_unit(subject.frames[0]))
+    geo = run.geometry_config(space)
+    motions = subject_motions(subject.root, tuple(geo.motion_lags), frame_unit(subject.frames[0]),
+                              geo.motion_break_speed)
     scans = []
     for frame, c in zip(subject.frames, canon, strict=True):
         faces = c.faces[c.keep].cpu()
