@@ -74,50 +74,35 @@ def test_joint_speed_is_the_mean_turn_of_the_non_root_joints_per_second():
     assert joint_speed(a, b, 0.5) == pytest.approx(0.46 / 23 / 0.5)
 
 
-def _walk(tmp_path, knee_and_arms, starts=()):
-    """Frames ``walk_0000 ...`` at 10 fps with the given (knee, every other joint) angles;
-    ``starts``: the frames a fit report says were fitted afresh."""
+def _walk(tmp_path, knee_and_arms):
+    """Frames ``walk_0000 ...`` at 10 fps with the given (knee, every other joint) angles."""
     frames = tmp_path / "frames"
     frames.mkdir()
-    ids = []
     for i, (knee, rest) in enumerate(knee_and_arms):
         pose = np.zeros(72)
         pose[3:] = rest
         pose[12] = knee
-        fid = f"walk_{i:04d}"
-        ids.append(fid)
-        np.savez(frames / f"{fid}.npz", pose=pose, transl=np.zeros(3), betas=np.zeros(10))
-        (frames / f"{fid}.ply").write_text("ply\nformat ascii 1.0\nelement vertex 0\nend_header\n")
+        np.savez(frames / f"walk_{i:04d}.npz", pose=pose, transl=np.zeros(3),
+                 betas=np.zeros(10))
+        (frames / f"walk_{i:04d}.ply").write_text(
+            "ply\nformat ascii 1.0\nelement vertex 0\nend_header\n")
     (tmp_path / "subject.json").write_text(json.dumps({"name": "s", "fps": 10.0}))
-    if starts:
-        report = {"frames": [{"id": i, "start": "hypotheses" if i in starts else "previous"}
-                             for i in ids]}
-        (tmp_path / "fit_report.json").write_text(json.dumps(report))
     return tmp_path
-
-
-def test_a_sequence_is_cut_where_the_fit_started_afresh(tmp_path):
-    root = _walk(tmp_path, [(0.0, 0), (0.1, 0), (0.2, 0), (0.3, 0)],
-                 starts=("walk_0000", "walk_0002"))
-    stretches = subject_stretches(SubjectDir.open(root), break_speed=4.0)
-    assert [ids for ids, *_ in stretches] == [["walk_0000", "walk_0001"],
-                                              ["walk_0002", "walk_0003"]]
-    history = subject_history(root, (0.1,), break_speed=4.0)
-    assert history["walk_0002"][2][0, 12] == pytest.approx(0.2)  # starts still, not at 0.1
-    assert history["walk_0003"][2][0, 12] == pytest.approx(0.2)
-    assert history_share(root, (0.1,), 4.0) == (2, 4)
-    assert history_share(root, (0.1,), 4.0, ["walk_0000", "walk_0001"]) == (1, 2)
-    assert history_share(root, (0.05,), 4.0) == (0, 4)  # no earlier frame within 0.05 s
 
 
 def test_a_sequence_is_cut_where_the_body_would_have_turned_too_fast(tmp_path):
     """Every joint turns 0.2 rad from frame 1 to frame 2, 0.1 s apart: 2 rad/s."""
-    root = _walk(tmp_path, [(0.0, 0.0), (0.0, 0.0), (0.0, 0.2), (0.0, 0.21)])
+    root = _walk(tmp_path, [(0.0, 0.0), (0.1, 0.0), (0.1, 0.2), (0.2, 0.21)])
     subject = SubjectDir.open(root)
     assert len(subject_stretches(subject, break_speed=4.0)) == 1
+    assert history_share(root, (0.1,), 4.0) == (3, 4)
     cut = subject_stretches(subject, break_speed=1.0)
     assert [ids for ids, *_ in cut] == [["walk_0000", "walk_0001"], ["walk_0002", "walk_0003"]]
     assert history_share(root, (0.1,), 1.0) == (2, 4)
-    # an unreadable report is no report
-    (root / "fit_report.json").write_text("{")
-    assert len(subject_stretches(subject, break_speed=4.0)) == 1
+    assert history_share(root, (0.1,), 1.0, ["walk_0000", "walk_0001"]) == (1, 2)
+    assert history_share(root, (0.05,), 4.0) == (0, 4)  # no earlier frame within 0.05 s
+    history = subject_history(root, (0.1,), break_speed=1.0)
+    assert history["walk_0002"][2][0, 12] == pytest.approx(0.1)  # starts still
+    assert history["walk_0002"][2][0, 15] == pytest.approx(0.2)  # not at frame 1's 0.0
+    assert history["walk_0003"][2][0, 15] == pytest.approx(0.2)  # follows on from frame 2
+    assert subject_history(root, (0.1,))["walk_0002"][2][0, 15] == pytest.approx(0.0)

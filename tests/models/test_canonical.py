@@ -198,8 +198,9 @@ def test_a_tie_among_few_scans_does_not_decide_a_dress(monkeypatch):
 
 
 def test_a_run_learns_the_recent_motion_only_from_scans_that_are_a_sequence(tmp_path, caplog):
-    """The three frames, 1/30 s apart, raise one shoulder smoothly: a sequence. Once the fit
-    report says each was fitted afresh (separate scans), the run sees the pose alone."""
+    """The three frames, 1/30 s apart, raise one shoulder smoothly: a sequence. Once their
+    fits are separate random poses (a booth's scans named as a sequence), the run sees the
+    pose alone."""
     import logging
 
     root = _subject(tmp_path / "subject", skirt=False)
@@ -210,8 +211,12 @@ def test_a_run_learns_the_recent_motion_only_from_scans_that_are_a_sequence(tmp_
     cfg.geometry.motion_lags = [0.04]
     space = run.canonical_space(subject)
     assert space.motion is True and tuple(run.geometry_config(space).motion_lags) == (0.04,)
-    report = {"frames": [{"id": f.id, "start": "hypotheses"} for f in subject.frames]}
-    (root / "fit_report.json").write_text(json.dumps(report))
+    rng = np.random.default_rng(0)
+    for frame in subject.frames:
+        pose = np.zeros(72)
+        pose[3:] = rng.normal(0, 0.3, 69)
+        np.savez(root / "frames" / f"{frame.id}.npz", pose=pose, transl=np.zeros(3),
+                 betas=np.zeros(10))
     with caplog.at_level(logging.INFO, logger="scanimate.models.trained_run"):
         space = run.canonical_space(subject)
     assert space.motion is False

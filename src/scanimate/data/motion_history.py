@@ -11,17 +11,15 @@ frame (the body held still before it).
 
 A sequence by name need not be one in time: scans from a booth, named ``pose_01 ...``, are
 separate poses. A sequence is therefore cut into *stretches* where a frame does not follow on
-from the one before it: where ``scanimate fit`` fitted it from its starting bodies because the
-scan was not a small step from the previous one (``fit_report.json``'s ``start``), or where the
-body's joints would have turned faster than a body does (:func:`joint_speed` over
-``break_speed``). Each stretch starts still. :func:`history_share` says how many frames have a
-past to learn from; a run whose training frames mostly lack one sees the pose alone
-(docs/method.md#recent-motion).
+from the one before it: where the body's joints would have turned faster than a body does
+(:func:`joint_speed` over ``break_speed``). Each stretch starts still. (The scans themselves
+are not asked: a sparse sequence's scans are often far apart, though its times are right.)
+:func:`history_share` says how many frames have a past to learn from; a run whose training
+frames mostly lack one sees the pose alone (docs/method.md#recent-motion).
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -110,32 +108,17 @@ def joint_speed(pose_a: np.ndarray, pose_b: np.ndarray, seconds: float) -> float
     return float(np.mean((a.inv() * b).magnitude()) / float(seconds))
 
 
-def fit_starts(subject: SubjectDir) -> set[str]:
-    """The frames ``scanimate fit`` fitted from its starting bodies (``fit_report.json``'s
-    ``"start": "hypotheses"``: a sequence's first frame, or a scan that is not a small step
-    from the one before it); empty for a subject without a readable report (fits from
-    elsewhere, CAPE's)."""
-    path = subject.fit_report_path
-    try:
-        frames = json.loads(path.read_text()).get("frames", [])
-        return {str(f["id"]) for f in frames
-                if isinstance(f, dict) and f.get("start") == "hypotheses"}
-    except (OSError, ValueError, AttributeError, KeyError, TypeError):
-        return set()
-
-
 def subject_stretches(subject: SubjectDir, break_speed: float
                       ) -> list[tuple[list[str], np.ndarray, np.ndarray, np.ndarray]]:
     """The subject's frames (every split) as stretches that follow on in time (module
-    docstring): each sequence in frame order, cut before a frame the fit started afresh and
-    before one whose :func:`joint_speed` from the frame before exceeds ``break_speed``.
+    docstring): each sequence in frame order, cut before a frame whose :func:`joint_speed`
+    from the frame before exceeds ``break_speed``.
 
     Returns:
         per stretch: its frame ids, (T, 72) poses, (T, 3) translations (the fits' unit) and
         (T,) times (seconds), in time order.
     """
     rates = sequence_rates(subject)
-    starts = fit_starts(subject)
     by_seq: dict[str, list[tuple[int, str]]] = {}
     for frame in subject.frame_ids():
         seq, index = parse_frame_id(frame)
@@ -148,8 +131,7 @@ def subject_stretches(subject: SubjectDir, break_speed: float
         cut = [0]
         for k in range(1, len(frames)):
             gap = times[k] - times[k - 1]
-            if (frames[k][1] in starts or gap <= 0
-                    or joint_speed(fits[k - 1][0], fits[k][0], gap) > break_speed):
+            if gap <= 0 or joint_speed(fits[k - 1][0], fits[k][0], gap) > break_speed:
                 cut.append(k)
         cut.append(len(frames))
         for lo, hi in zip(cut[:-1], cut[1:], strict=True):
