@@ -127,6 +127,7 @@ def test_corrupt_checkpoint_on_resume(trained, tmp_path, capsys, body_subject):
     (["geometry.bridged_motion_lags=[0.2,0]"], "bridged_motion_lags must be positive seconds"),
     (["geometry.motion_lags=[-0.1]"], "motion_lags must be positive seconds"),
     (["geometry.motion_break_speed=0"], "motion_break_speed must be > 0"),
+    (["skinning.net.prior_legs_margin=-0.01"], "prior_legs_margin must be >= 0 metres"),
     (["geometry.motion_min_share=1.5"], "motion_min_share must be a share in [0, 1]"),
 ])
 def test_bad_options(body_subject, tmp_path, capsys, args, needle):

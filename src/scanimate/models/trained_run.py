@@ -57,6 +57,10 @@ from scanimate.utils.layout import LayoutPath
 
 log = logging.getLogger(__name__)
 
+BRIDGED_GEOMETRY_KEYS = ("pose_encoding", "near_surface", "gap_share", "motion_lags")
+"""The geometry keys ``key`` whose ``bridged_<key>``, when set, a run takes instead for a
+subject whose cloth hangs between the legs (:meth:`TrainedRun.geometry_config`)."""
+
 
 class TrainedRun:
     """One run directory.
@@ -280,14 +284,10 @@ class TrainedRun:
         between the legs and the key is set; no motion lags where the subject's frames were
         found not to be a sequence (``space.motion`` False)."""
         geo = self.cfg.geometry
-        if space.bridged and geo.bridged_pose_encoding is not None:
-            geo = dataclasses.replace(geo, pose_encoding=geo.bridged_pose_encoding)
-        if space.bridged and geo.bridged_near_surface is not None:
-            geo = dataclasses.replace(geo, near_surface=geo.bridged_near_surface)
-        if space.bridged and geo.bridged_gap_share is not None:
-            geo = dataclasses.replace(geo, gap_share=geo.bridged_gap_share)
-        if space.bridged and geo.bridged_motion_lags is not None:
-            geo = dataclasses.replace(geo, motion_lags=tuple(geo.bridged_motion_lags))
+        if space.bridged:
+            chosen = {key: getattr(geo, f"bridged_{key}") for key in BRIDGED_GEOMETRY_KEYS}
+            geo = dataclasses.replace(geo, **{k: v for k, v in chosen.items() if v is not None})
+        geo = dataclasses.replace(geo, motion_lags=tuple(geo.motion_lags))
         if space.motion is False:
             geo = dataclasses.replace(geo, motion_lags=())
         return geo

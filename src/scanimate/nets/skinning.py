@@ -53,7 +53,8 @@ def prior_weight_grid(body_vertices: Tensor, body_weights: Tensor, box: Tensor,
                                   cfg.prior_neighbours, cfg.prior_diffusion_margin)
     if cfg.prior_field == "legs":
         if cfg.prior_diffusion_margin < 0:
-            raise ValueError("prior_diffusion_margin must be >= 0")
+            raise ValueError("the legs field's margin (prior_legs_margin, which a run gives it "
+                             "as prior_diffusion_margin) must be >= 0")
         return legs_weight_grid(body_vertices, body_weights, box, cfg.prior_cell,
                                 cfg.prior_neighbours, cfg.prior_diffusion_margin)
     raise ValueError(f"prior_field must be one of {', '.join(PRIOR_FIELDS)}, got "

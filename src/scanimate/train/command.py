@@ -129,6 +129,10 @@ def run(args: argparse.Namespace) -> int:
         if value is not None and value not in PRIOR_FIELDS:
             raise ConfigError(f"skinning.net.{key} must be one of {', '.join(PRIOR_FIELDS)}, "
                               f"got {value!r}")
+    for key in ("prior_diffusion_margin", "prior_legs_margin"):
+        if not float(getattr(cfg.skinning.net, key)) >= 0:
+            raise ConfigError(f"skinning.net.{key} must be >= 0 metres, "
+                              f"got {getattr(cfg.skinning.net, key)!r}")
     device = resolve_device(cfg.device)
     resolve_precision(cfg.precision, device)  # a bad value fails before the run is made
     D.init_from_env(device)

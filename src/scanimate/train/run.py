@@ -281,7 +281,8 @@ def train_geometry_stage(run: TrainedRun, subject: Subject, resume: bool, progre
     def preview():
         return canonical_preview(model, skin.forward_net)
 
-    shown = ("total", "surface", "normal", "eikonal") + (("pose_prior",) if refiner else ())
+    shown = (("total", "surface", "normal", "eikonal", "near_surface")
+             + (("pose_prior",) if refiner else ()))
     def extra() -> dict:
         out = {} if prior is None else {"prior_pose": torch.as_tensor(prior[0]),
                                         "prior_ends": prior[1]}
