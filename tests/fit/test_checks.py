@@ -92,10 +92,10 @@ def _check(frames, fits, small_body, **changes):
     """check_fits without re-fitting (the solver is not called): (accepted ids, rejected)."""
     options = FitOptions(solver=quick_solver(check_refit=False, **changes))
     rejected: list[dict] = []
-    accepted = check_fits(None, small_body, fits, {f.file.id: f for f in frames}, {},
-                          np.ones(len(fits) - 1, dtype=bool),
-                          torch.zeros(1, small_body.num_betas), options,
-                          {f.file.id: 0.0 for f in frames}, rejected)
+    accepted, _ = check_fits(None, small_body, fits, {f.file.id: f for f in frames}, {},
+                             np.ones(len(fits) - 1, dtype=bool),
+                             torch.zeros(1, small_body.num_betas), options,
+                             {f.file.id: 0.0 for f in frames}, rejected)
     return [f.file.id for f in accepted], rejected
 
 
@@ -162,3 +162,41 @@ def test_pose_jumps_against_both_neighbours_of_a_sequence_only():
     steady = np.stack([base] * 5)
     steady[:, 7:12] += 0.1 * np.arange(5)[:, None, None]
     assert np.all(pose_jumps(steady, np.ones(4, dtype=bool)) == 0.0)
+
+
+def _check_with(far_share, region_far, region_points):
+    from scanimate.fit.checks import FitCheck
+
+    return FitCheck(0.0, far_share, dict(region_far), region_points=dict(region_points))
+
+
+def test_a_skirt_swinging_out_is_no_misfit_but_an_arm_outside_its_scan_still_is():
+    """A folder whose legs' scan lies far from the body in most frames (a skirt): a frame where
+    the skirt swings out further passes, as long as each leg stays within its own threshold,
+    while the same frame with an arm out of its scan is still flagged."""
+    from scanimate.fit.checks import loose_regions
+
+    cfg = FitConfig()
+    points = {"left arm": 0.1, "right arm": 0.1, "left leg": 0.25, "right leg": 0.25,
+              "torso": 0.3}
+    usual_region = {"left arm": 0.0, "right arm": 0.0, "left leg": 0.38, "right leg": 0.37,
+                    "torso": 0.03}
+    loose = loose_regions(usual_region, cfg.check_loose_share)
+    assert loose == {"left leg", "right leg"}
+    usual = _check_with(0.0, usual_region, points).far_share_without(loose)
+    assert usual == pytest.approx(0.03 * 0.3 / 0.5)
+    swing = {**usual_region, "left leg": 0.6, "right leg": 0.6}
+    check = _check_with(0.31, swing, points)  # 31 % in all, the folder's median 20 %
+    assert judge(check, 0.2, usual_region, cfg) != []  # counted in all, it is flagged
+    assert judge(check, usual, usual_region, cfg, loose) == []
+    arm = _check_with(0.35, {**swing, "right arm": 0.7}, points)
+    reasons = judge(arm, usual, usual_region, cfg, loose)
+    assert len(reasons) == 1 and "left leg and right leg, where cloth hangs loose, apart" in \
+        reasons[0], reasons
+    # a leg far beyond its own usual share is still flagged on its own
+    leg = _check_with(0.2, {**usual_region, "left leg": 0.75}, points)
+    reasons = judge(leg, usual, usual_region, cfg, loose)
+    assert len(reasons) == 1 and "left leg" in reasons[0], reasons
+    # a folder of tight clothes has no loose region, and the share in all is judged as before
+    assert loose_regions({**usual_region, "left leg": 0.05, "right leg": 0.05},
+                         cfg.check_loose_share) == frozenset()

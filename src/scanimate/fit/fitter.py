@@ -32,6 +32,7 @@ from scanimate.fit.checks import (
     REGION_NAMES,
     FitCheck,
     judge,
+    loose_regions,
     measure_fit,
     pose_jumps,
     sample_points,
@@ -336,8 +337,9 @@ def fit_scans(
     t3 = time.perf_counter()
     scores = {fid: solver.score({k: v[n] for k, v in terms.items()}) if
               options.solver.refine_iterations > 0 else np.inf for n, fid in enumerate(ids)}
-    accepted = check_fits(solver, body, [fits[i] for i in ids], frames, targets, linked,
-                          joint.betas[:1].detach(), options, scores, rejected)
+    accepted, loose = check_fits(solver, body, [fits[i] for i in ids], frames, targets, linked,
+                                 joint.betas[:1].detach(), options, scores, rejected)
+    detected = {**detected, "loose_cloth": sorted(loose)}
     if not accepted:
         raise InputError("every scan was rejected: no body fits them", folder)
     t_check = time.perf_counter() - t3
@@ -378,10 +380,11 @@ def refit_frame(solver: Solver, target: Target, frame: Frame, betas: Tensor, fee
 def check_fits(solver: Solver, body: BodyModel, fits: list[FrameFit], frames: dict[str, Frame],
                targets: dict[str, Target], linked: np.ndarray, betas: Tensor,
                options: FitOptions, scores: dict[str, float], rejected: list[dict],
-               ) -> list[FrameFit]:
+               ) -> tuple[list[FrameFit], frozenset[str]]:
     """Check every fit (:mod:`scanimate.fit.checks`, and the residual outside the scan against
     ``options.reject_mm``), re-fit those that fail from the hypotheses (the re-fit is kept when
-    it fails fewer checks, or as many with a better data score), and return the fits that pass;
+    it fails fewer checks, or as many with a better data score), and return the fits that pass
+    and the regions found to hold loose cloth (:func:`~scanimate.fit.checks.loose_regions`);
     the others are appended to ``rejected`` with their reasons.
 
     Args:
@@ -397,12 +400,13 @@ def check_fits(solver: Solver, body: BodyModel, fits: list[FrameFit], frames: di
         fit.check = measure_fit(sample_points(verts[k], idx, w), regions, fr.points, fr.floor,
                                 cfg.check_far)
         fit.check.jump = float(jumps[k])
-    usual_far = float(np.median([f.check.far_share for f in fits]))
     usual_region = {r: float(np.median([f.check.region_far[r] for f in fits]))
                     for r in REGION_NAMES}
+    loose = loose_regions(usual_region, cfg.check_loose_share)
+    usual_far = float(np.median([f.check.far_share_without(loose) for f in fits]))
 
     def reasons_of(fit: FrameFit) -> list[str]:
-        out = judge(fit.check, usual_far, usual_region, cfg)
+        out = judge(fit.check, usual_far, usual_region, cfg, loose)
         if fit.outside_mm > options.reject_mm:
             out.insert(0, f"the body lies {fit.outside_mm:.1f} mm outside the scan on average "
                           f"(threshold {options.reject_mm:g} mm)")
@@ -444,4 +448,4 @@ def check_fits(solver: Solver, body: BodyModel, fits: list[FrameFit], frames: di
                              "reason": "; ".join(reasons), "checks": fit.check.to_json()})
         else:
             accepted.append(fit)
-    return accepted
+    return accepted, loose
