@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from scanimate.data.subject_dir import SubjectDir
+
 
 def renaming(ids: list[str], seed: int) -> dict[str, str]:
     """old id -> ``pose_NNNN``, the new numbers in a random order of ``ids``."""
@@ -37,34 +39,33 @@ def _link_renamed(src_dir: Path, dst_dir: Path, new: dict[str, str]) -> None:
 
 def unordered_copy(subject: Path, out: Path, seed: int = 7, fps: float = 30.0) -> dict[str, str]:
     """Write the copy (module docstring) and return the renaming."""
-    subject, out = Path(subject), Path(out)
-    meta = json.loads((subject / "subject.json").read_text())
-    ids = sorted({p.name.partition(".")[0] for p in (subject / "frames").iterdir()})
+    src, dst = SubjectDir(subject), SubjectDir(out)
+    meta = json.loads(src.meta_path.read_text())
+    ids = sorted(src.frame_ids())
     new = renaming(ids, seed)
-    out.mkdir(parents=True)
-    _link_renamed(subject / "frames", out / "frames", new)
-    gt = subject / "gt"
-    if gt.is_dir():
-        (out / "gt").mkdir()
-        for path in sorted(gt.iterdir()):
+    dst.root.mkdir(parents=True)
+    _link_renamed(src.frames_dir, dst.frames_dir, new)
+    if src.gt_dir.is_dir():
+        dst.gt_dir.mkdir()
+        for path in sorted(src.gt_dir.iterdir()):
             stem, dot, rest = path.name.partition(".")
-            if path.name == "poses.npz":
+            if path == src.gt_poses_path:
                 with np.load(path) as data:
                     arrays = {k: data[k] for k in data.files}
                 arrays["ids"] = np.array([new.get(str(i), str(i)) for i in arrays["ids"]])
-                np.savez(out / "gt" / "poses.npz", **arrays)
+                np.savez(dst.gt_poses_path, **arrays)
             else:
-                os.symlink(path.resolve(), out / "gt" / f"{new.get(stem, stem)}{dot}{rest}")
-    for path in sorted(subject.iterdir()):
-        if path.is_file() and path.name not in ("subject.json", "fit_report.json"):
-            os.symlink(path.resolve(), out / path.name)
+                os.symlink(path.resolve(), dst.gt_dir / f"{new.get(stem, stem)}{dot}{rest}")
+    for path in sorted(src.root.iterdir()):
+        if path.is_file() and path not in (src.meta_path, src.fit_report_path):
+            os.symlink(path.resolve(), dst.root / path.name)
     if meta.get("split"):
         meta["split"] = {k: [new[i] for i in v] for k, v in meta["split"].items()}
     meta.pop("motions", None)
     meta["fps"] = float(fps)
-    meta["name"] = out.name
-    (out / "subject.json").write_text(json.dumps(meta, indent=1))
-    (out / "renamed.json").write_text(json.dumps(new, indent=1))
+    meta["name"] = dst.root.name
+    dst.meta_path.write_text(json.dumps(meta, indent=1))
+    (dst.root / "renamed.json").write_text(json.dumps(new, indent=1))
     return new
 
 
