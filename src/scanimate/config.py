@@ -545,9 +545,10 @@ class FitConfig:
     """The same, of the scan points nearest one body region (an arm, a leg, the torso)."""
     check_loose_share: float = 0.2
     """A region where, in the folder's median frame, more than this share of the scan points
-    lie farther than ``check_far`` from the body holds loose cloth (a skirt around the legs):
-    it is left out of the share in all (``check_far_share``), since the cloth's swing raises it
-    in some frames only, and checked on its own (``check_region_share``)."""
+    lie farther than ``check_far`` from the body holds loose cloth (a skirt around the legs).
+    A folder with such a region is not judged on the share in all (``check_far_share``), which
+    the cloth's swing raises in some frames only, but region by region
+    (``check_region_share``)."""
     check_jump: float = 0.06
     """A frame whose root-relative joints lie on average this far (m) from both neighbouring
     frames' (scans a small step apart), which agree with each other, is re-fitted, and rejected

@@ -88,23 +88,30 @@ def _true_fits(frames, poses, transl) -> list[FrameFit]:
             for fr, p, t in zip(frames, poses, transl, strict=True)]
 
 
-def _check(frames, fits, small_body, **changes):
-    """check_fits without re-fitting (the solver is not called): (accepted ids, rejected)."""
+def _checked(frames, fits, small_body, **changes):
+    """check_fits without re-fitting (the solver is not called): (accepted ids, rejected),
+    and the loose regions it found."""
     options = FitOptions(solver=quick_solver(check_refit=False, **changes))
     rejected: list[dict] = []
-    accepted, _ = check_fits(None, small_body, fits, {f.file.id: f for f in frames}, {},
-                             np.ones(len(fits) - 1, dtype=bool),
-                             torch.zeros(1, small_body.num_betas), options,
-                             {f.file.id: 0.0 for f in frames}, rejected)
-    return [f.file.id for f in accepted], rejected
+    accepted, loose = check_fits(None, small_body, fits, {f.file.id: f for f in frames}, {},
+                                 np.ones(len(fits) - 1, dtype=bool),
+                                 torch.zeros(1, small_body.num_betas), options,
+                                 {f.file.id: 0.0 for f in frames}, rejected)
+    return ([f.file.id for f in accepted], rejected), loose
+
+
+def _check(frames, fits, small_body, **changes):
+    """(accepted ids, rejected) of :func:`_checked`."""
+    return _checked(frames, fits, small_body, **changes)[0]
 
 
 def test_true_fits_pass_and_floating_feet_are_flagged(folder, prepared, small_body):
     _, poses, transl = folder
     frames, _ = prepared
     frames, poses, transl = frames[:3], poses[:3], transl[:3]
-    ok, rejected = _check(frames, _true_fits(frames, poses, transl), small_body)
+    (ok, rejected), loose = _checked(frames, _true_fits(frames, poses, transl), small_body)
     assert ok == ["walk_0000", "walk_0001", "walk_0002"] and rejected == []
+    assert loose == frozenset()  # a body's own scans: no loose cloth anywhere
     lifted = transl.copy()
     lifted[1, 1] += 0.06  # the second body 6 cm above its scan
     ok, rejected = _check(frames, _true_fits(frames, poses, lifted), small_body)
@@ -164,39 +171,71 @@ def test_pose_jumps_against_both_neighbours_of_a_sequence_only():
     assert np.all(pose_jumps(steady, np.ones(4, dtype=bool)) == 0.0)
 
 
-def _check_with(far_share, region_far, region_points):
+def _check_with(far_share, region_far):
     from scanimate.fit.checks import FitCheck
 
-    return FitCheck(0.0, far_share, dict(region_far), region_points=dict(region_points))
+    return FitCheck(0.0, far_share, dict(region_far))
 
 
 def test_a_skirt_swinging_out_is_no_misfit_but_an_arm_outside_its_scan_still_is():
     """A folder whose legs' scan lies far from the body in most frames (a skirt): a frame where
-    the skirt swings out further passes, as long as each leg stays within its own threshold,
-    while the same frame with an arm out of its scan is still flagged."""
+    the skirt swings out further passes, as long as each region stays within its own
+    threshold, while the same frame with an arm out of its scan is still flagged."""
     from scanimate.fit.checks import loose_regions
 
     cfg = FitConfig()
-    points = {"left arm": 0.1, "right arm": 0.1, "left leg": 0.25, "right leg": 0.25,
-              "torso": 0.3}
     usual_region = {"left arm": 0.0, "right arm": 0.0, "left leg": 0.38, "right leg": 0.37,
                     "torso": 0.03}
     loose = loose_regions(usual_region, cfg.check_loose_share)
     assert loose == {"left leg", "right leg"}
-    usual = _check_with(0.0, usual_region, points).far_share_without(loose)
-    assert usual == pytest.approx(0.03 * 0.3 / 0.5)
-    swing = {**usual_region, "left leg": 0.6, "right leg": 0.6}
-    check = _check_with(0.31, swing, points)  # 31 % in all, the folder's median 20 %
-    assert judge(check, 0.2, usual_region, cfg) != []  # counted in all, it is flagged
-    assert judge(check, usual, usual_region, cfg, loose) == []
-    arm = _check_with(0.35, {**swing, "right arm": 0.7}, points)
-    reasons = judge(arm, usual, usual_region, cfg, loose)
-    assert len(reasons) == 1 and "left leg and right leg, where cloth hangs loose, apart" in \
-        reasons[0], reasons
-    # a leg far beyond its own usual share is still flagged on its own
-    leg = _check_with(0.2, {**usual_region, "left leg": 0.75}, points)
-    reasons = judge(leg, usual, usual_region, cfg, loose)
+    # the skirt of a turn, 31 % of the scan far against the folder's 20 %, the legs' 60 %
+    check = _check_with(0.31, {**usual_region, "left leg": 0.6, "right leg": 0.6})
+    assert judge(check, 0.2, usual_region, cfg) != []  # judged on the share in all: flagged
+    assert judge(check, 0.2, usual_region, cfg, loose) == []
+    # a lunge's cloth hanging from the hips shows near the torso, within its threshold
+    assert judge(_check_with(0.18, {**usual_region, "torso": 0.27}), 0.2, usual_region, cfg,
+                 loose) == []
+    arm = _check_with(0.35, {**usual_region, "right arm": 0.7})
+    reasons = judge(arm, 0.2, usual_region, cfg, loose)
+    assert len(reasons) == 1 and "right arm" in reasons[0], reasons
+    leg = _check_with(0.2, {**usual_region, "left leg": 0.75})  # beyond its own usual share
+    reasons = judge(leg, 0.2, usual_region, cfg, loose)
     assert len(reasons) == 1 and "left leg" in reasons[0], reasons
     # a folder of tight clothes has no loose region, and the share in all is judged as before
     assert loose_regions({**usual_region, "left leg": 0.05, "right leg": 0.05},
                          cfg.check_loose_share) == frozenset()
+
+
+def test_the_fitter_judges_a_skirts_folder_region_by_region(folder, prepared, small_body):
+    """The walk's true fits with a skirt added to each scan (a ring of points around the
+    thighs, 20 cm out); in the last frame it swings out wider and shows more. Judged on the
+    share of the whole scan, that frame is a misfit; the folder's loose legs are found and it
+    passes."""
+    import dataclasses
+
+    _, poses, transl = folder
+    frames, _ = prepared
+    frames, poses, transl = frames[:3], poses[:3], transl[:3]
+    rng = np.random.default_rng(0)
+    skirted = []
+    for k, frame in enumerate(frames):
+        with torch.no_grad():
+            joints = small_body.forward(torch.as_tensor(poses[k:k + 1], dtype=torch.float32),
+                                        None, torch.as_tensor(transl[k:k + 1],
+                                                              dtype=torch.float32)).joints[0]
+        pelvis, knee = joints[0].numpy(), joints[4].numpy()
+        count, radius = (2800, 0.25) if k == 2 else (2000, 0.2)
+        angle = rng.uniform(0, 2 * np.pi, count)
+        ring = np.stack([pelvis[0] + radius * np.cos(angle),
+                         rng.uniform(knee[1], pelvis[1] - 0.05, count),
+                         pelvis[2] + radius * np.sin(angle)], axis=1)
+        skirted.append(dataclasses.replace(
+            frame, points=np.concatenate([frame.points, ring]).astype(np.float32)))
+    fits = _true_fits(skirted, poses, transl)
+    ok, rejected = _check(skirted, fits, small_body, check_loose_share=1.0)  # no loose region
+    assert [r["id"] for r in rejected] == ["walk_0002"], rejected
+    assert "of the scan lies farther than" in rejected[0]["reason"]
+    ok, rejected = _check(skirted, fits, small_body)
+    assert ok == ["walk_0000", "walk_0001", "walk_0002"] and rejected == [], rejected
+    _, loose = _checked(skirted, fits, small_body)
+    assert loose == {"left leg", "right leg"}

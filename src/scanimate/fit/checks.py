@@ -109,26 +109,12 @@ class FitCheck:
             to that region's vertices that are farther than ``far`` from the body.
         jump: mean root-relative joint distance (m) to the neighbours when the pose jumps
             against both (:func:`pose_jumps`), else 0.
-        region_points: per region, the share of all the scan's points nearest to it.
     """
 
     feet_gap: float
     far_share: float
     region_far: dict[str, float] = field(default_factory=dict)
     jump: float = 0.0
-    region_points: dict[str, float] = field(default_factory=dict)
-
-    def far_share_without(self, regions: frozenset[str] | set[str]) -> float:
-        """The share of unexplained scan points among those nearest to the other regions
-        (``far_share`` itself when ``regions`` is empty, or where the shares per region were
-        not measured)."""
-        if not regions or not self.region_points:
-            return self.far_share
-        kept = [r for r in self.region_far if r not in regions]
-        total = sum(self.region_points.get(r, 0.0) for r in kept)
-        if total <= 0:
-            return 0.0
-        return sum(self.region_far[r] * self.region_points.get(r, 0.0) for r in kept) / total
 
     def to_json(self) -> dict:
         return {"feet_gap_mm": round(1000 * self.feet_gap, 1),
@@ -152,20 +138,20 @@ def measure_fit(body_verts: np.ndarray, regions: np.ndarray, scan_pts: np.ndarra
     dist, idx = KDTree(verts).query(np.ascontiguousarray(scan_pts, dtype=np.float32), k=1)
     is_far = dist > far
     owner = regions[idx.astype(np.int64)]
-    region_far, region_points = {}, {}
+    region_far = {}
     for k, name in enumerate(REGION_NAMES):
         mine = owner == k
         region_far[name] = float(is_far[mine].mean()) if mine.any() else 0.0
-        region_points[name] = float(mine.mean())
     gap = float(verts[:, 1].min()) - scan_lowest(scan_pts, floor)
-    return FitCheck(gap, float(is_far.mean()), region_far, region_points=region_points)
+    return FitCheck(gap, float(is_far.mean()), region_far)
 
 
 def loose_regions(usual_region: dict[str, float], share: float) -> frozenset[str]:
     """The regions where, in most frames of a folder, over ``share`` of the scan points lie
     far from the body (``usual_region``: the folder's median per region): loose cloth hangs
     there (a skirt or a dress around the legs), and how far it swings out in one frame says
-    nothing about the fit."""
+    nothing about the fit: the share in all then varies with the swing, and :func:`judge`
+    leaves it to the regions."""
     return frozenset(r for r, v in usual_region.items() if v > share)
 
 
@@ -201,27 +187,26 @@ def judge(check: FitCheck, usual_far: float, usual_region: dict[str, float], cfg
 
     Args:
         check: the frame's figures.
-        usual_far, usual_region: the folder's median share of unexplained points (outside the
-            ``loose`` regions) and ``region_far`` (clothing far from the body, a skirt, raises
-            every frame's share alike).
+        usual_far, usual_region: the folder's median ``far_share`` and ``region_far``
+            (clothing far from the body, tight or wide trousers, raises every frame's share
+            alike).
         cfg: a :class:`~scanimate.fit.solver.SolverConfig` (``check_*`` thresholds).
-        loose: regions left out of the share in all (:func:`loose_regions`: a skirt's swing
-            raises it in some frames only); each is still checked on its own.
+        loose: the folder's regions that hold loose cloth (:func:`loose_regions`); where there
+            are any, the share in all is not judged (a skirt swinging out in a turn raises it
+            in those frames only, and the cloth hanging from the hips in a lunge shows near the
+            torso), only each region's.
     """
     reasons = []
-    far_share = check.far_share_without(loose)
-    apart = f"; {' and '.join(sorted(loose))}, where cloth hangs loose, apart" if loose else ""
     if check.feet_gap > cfg.check_feet:
         reasons.append(f"the body's feet float {1000 * check.feet_gap:.0f} mm above the scan's "
                        f"lowest points (threshold {1000 * cfg.check_feet:g} mm)")
     elif check.feet_gap < -cfg.check_feet:
         reasons.append(f"the body's feet sink {-1000 * check.feet_gap:.0f} mm below the scan's "
                        f"lowest points (threshold {1000 * cfg.check_feet:g} mm)")
-    if far_share > usual_far + cfg.check_far_share:
-        reasons.append(f"{100 * far_share:.1f}% of the scan lies farther than "
+    if not loose and check.far_share > usual_far + cfg.check_far_share:
+        reasons.append(f"{100 * check.far_share:.1f}% of the scan lies farther than "
                        f"{1000 * cfg.check_far:g} mm from the body (the folder's median "
-                       f"{100 * usual_far:.1f}%, threshold +{100 * cfg.check_far_share:g}%"
-                       f"{apart})")
+                       f"{100 * usual_far:.1f}%, threshold +{100 * cfg.check_far_share:g}%)")
     else:
         worst = max(REGION_NAMES,
                     key=lambda r: check.region_far.get(r, 0.0) - usual_region.get(r, 0.0))

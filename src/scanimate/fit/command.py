@@ -121,8 +121,8 @@ def run(args: argparse.Namespace) -> int:
     s = report["summary"]
     loose = result.detected.get("loose_cloth") or []
     if loose:
-        print(f"loose cloth around the {' and '.join(loose)} in most scans: its swing is not "
-              "counted against a frame's fit there (check_loose_share)")
+        print(f"loose cloth around the {' and '.join(loose)} in most scans: fits judged region "
+              "by region, not on the share of the whole scan (check_loose_share)")
     print(f"fitted {s['frames']} scans ({s['rejected']} rejected) in "
           f"{result.seconds['total']:.1f} s ({result.seconds['per_frame']:.2f} s per frame); "
           f"scans in {result.world.units} ({result.detected['units']}), up "
