@@ -231,3 +231,23 @@ def test_a_run_learns_the_recent_motion_only_from_scans_that_are_a_sequence(tmp_
                                 "motion": 1}))
     with pytest.raises(InputError, match="motion must be true, false or null"):
         CanonicalSpace.load(path)
+
+
+def test_a_skirts_log_line_says_when_its_scans_are_no_sequence(tmp_path, caplog):
+    import logging
+
+    root = _subject(tmp_path / "subject", skirt=True)
+    subject = Subject.load(root)
+    cfg = RunConfig()
+    cfg.canonical.bridged_hip_degrees = 0.0
+    cfg.geometry.bridged_motion_lags = [0.04]
+    with caplog.at_level(logging.INFO, logger="scanimate.models.trained_run"):
+        assert TrainedRun(tmp_path / "run", cfg, root).canonical_space(subject).motion is True
+    assert "recent motion over 0.04 s" in caplog.text and "recent motion off" not in caplog.text
+    caplog.clear()
+    cfg.geometry.motion_break_speed = 1e-6  # every frame turned faster: none follows on
+    with caplog.at_level(logging.INFO, logger="scanimate.models.trained_run"):
+        space = TrainedRun(tmp_path / "run", cfg, root).canonical_space(subject)
+    assert space.bridged and space.motion is False
+    assert "the pose alone (the scans are not a sequence)" in caplog.text
+    assert "recent motion over" not in caplog.text and "recent motion off" in caplog.text

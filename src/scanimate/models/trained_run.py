@@ -180,18 +180,18 @@ class TrainedRun:
         if cfg.bridged_hip_degrees is not None:
             bridged, shares = legs_bridged(subject.frames, subject.body, subject.betas,
                                            cfg.bridged_threshold, cfg.bridged_frames)
-            if bridged:
-                angle = (f"at {cfg.bridged_hip_degrees:g} degrees instead of {cfg.hip_degrees:g}"
-                         if cfg.bridged_hip_degrees != cfg.hip_degrees else
-                         f"kept at {cfg.hip_degrees:g} degrees")
-                settings = self.bridged_settings()
-                log.info("cloth hangs between the legs in most scans (%s of the points "
-                         "around the thighs): canonical hips %s%s",
-                         ", ".join(f"{s:.0%}" for s in shares), angle,
-                         f"; {settings}" if settings else "")
         pose = canonical_pose(cfg, bridged)
         space = CanonicalSpace.for_body(subject.canonical_body(pose).numpy(), cfg, pose, bridged)
-        return dataclasses.replace(space, motion=self.motion_learnable(subject, space))
+        space = dataclasses.replace(space, motion=self.motion_learnable(subject, space))
+        if bridged:
+            angle = (f"at {cfg.bridged_hip_degrees:g} degrees instead of {cfg.hip_degrees:g}"
+                     if cfg.bridged_hip_degrees != cfg.hip_degrees else
+                     f"kept at {cfg.hip_degrees:g} degrees")
+            settings = self.bridged_settings(motion_off=space.motion is False)
+            log.info("cloth hangs between the legs in most scans (%s of the points around "
+                     "the thighs): canonical hips %s%s", ", ".join(f"{s:.0%}" for s in shares),
+                     angle, f"; {settings}" if settings else "")
+        return space
 
     def motion_learnable(self, subject: Subject, space: CanonicalSpace) -> bool | None:
         """Whether the subject's training frames can teach the surface its recent motion
@@ -214,9 +214,11 @@ class TrainedRun:
                  "sees the pose alone", with_past, total, reach)
         return False
 
-    def bridged_settings(self) -> str:
+    def bridged_settings(self, motion_off: bool = False) -> str:
         """The settings the configuration gives a subject whose cloth hangs between the legs
-        (its ``bridged_*`` keys that are set), as one phrase for the log; "" where none is."""
+        (its ``bridged_*`` keys that are set), as one phrase for the log; "" where none is.
+        ``motion_off``: the subject's frames were found not to be a sequence, so its recent
+        motion lags are not used (:meth:`motion_learnable`)."""
         net, geo = self.cfg.skinning.net, self.cfg.geometry
         parts = []
         if net.bridged_prior_field is not None:
@@ -229,7 +231,10 @@ class TrainedRun:
             parts.append(f"{geo.bridged_gap_share:g} of E_LS's points between the legs")
         if geo.bridged_motion_lags is not None:
             lags = ", ".join(f"{float(lag):g}" for lag in geo.bridged_motion_lags)
-            parts.append(f"recent motion over {lags} s" if lags else "the pose alone")
+            if lags and motion_off:
+                parts.append("the pose alone (the scans are not a sequence)")
+            else:
+                parts.append(f"recent motion over {lags} s" if lags else "the pose alone")
         if geo.bridged_iterations is not None:
             parts.append(f"{geo.bridged_iterations} geometry steps")
         return ", ".join(parts)
