@@ -46,16 +46,13 @@ def unordered_copy(subject: Path, out: Path, seed: int = 7, fps: float = 30.0) -
     dst.root.mkdir(parents=True)
     _link_renamed(src.frames_dir, dst.frames_dir, new)
     if src.gt_dir.is_dir():
-        dst.gt_dir.mkdir()
-        for path in sorted(src.gt_dir.iterdir()):
-            stem, dot, rest = path.name.partition(".")
-            if path == src.gt_poses_path:
-                with np.load(path) as data:
-                    arrays = {k: data[k] for k in data.files}
-                arrays["ids"] = np.array([new.get(str(i), str(i)) for i in arrays["ids"]])
-                np.savez(dst.gt_poses_path, **arrays)
-            else:
-                os.symlink(path.resolve(), dst.gt_dir / f"{new.get(stem, stem)}{dot}{rest}")
+        _link_renamed(src.gt_dir, dst.gt_dir, new)
+        if src.gt_poses_path.is_file():  # its ids renamed: written, not linked
+            with np.load(src.gt_poses_path) as data:
+                arrays = {k: data[k] for k in data.files}
+            arrays["ids"] = np.array([new.get(str(i), str(i)) for i in arrays["ids"]])
+            dst.gt_poses_path.unlink()
+            np.savez(dst.gt_poses_path, **arrays)
     for path in sorted(src.root.iterdir()):
         if path.is_file() and path not in (src.meta_path, src.fit_report_path):
             os.symlink(path.resolve(), dst.root / path.name)

@@ -362,8 +362,7 @@ class GeometryConfig:
     motion_break_speed: float = 4.0
     """(impl) A frame whose non-root joints turned faster than this since the frame before it
     (mean over the joints, radians per second) does not follow on from it: its recent motion
-    starts still there (:func:`scanimate.data.motion_history.subject_stretches`), as it does
-    where ``scanimate fit`` fitted a scan afresh."""
+    starts still there (:func:`scanimate.data.motion_history.subject_stretches`)."""
     motion_min_share: float = 0.5
     """(impl) The recent motion is learned only when at least this share of the training
     frames have an earlier frame of their stretch within the longest lag; otherwise (scans

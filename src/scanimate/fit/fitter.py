@@ -400,10 +400,10 @@ def check_fits(solver: Solver, body: BodyModel, fits: list[FrameFit], frames: di
         fit.check = measure_fit(sample_points(verts[k], idx, w), regions, fr.points, fr.floor,
                                 cfg.check_far)
         fit.check.jump = float(jumps[k])
+    usual_far = float(np.median([f.check.far_share for f in fits]))
     usual_region = {r: float(np.median([f.check.region_far[r] for f in fits]))
                     for r in REGION_NAMES}
     loose = loose_regions(usual_region, cfg.check_loose_share)
-    usual_far = float(np.median([f.check.far_share for f in fits]))
 
     def reasons_of(fit: FrameFit) -> list[str]:
         out = judge(fit.check, usual_far, usual_region, cfg, loose)

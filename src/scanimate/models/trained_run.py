@@ -231,10 +231,9 @@ class TrainedRun:
             parts.append(f"{geo.bridged_gap_share:g} of E_LS's points between the legs")
         if geo.bridged_motion_lags is not None:
             lags = ", ".join(f"{float(lag):g}" for lag in geo.bridged_motion_lags)
-            if lags and motion_off:
-                parts.append("the pose alone (the scans are not a sequence)")
-            else:
-                parts.append(f"recent motion over {lags} s" if lags else "the pose alone")
+            parts.append("the pose alone" if not lags else
+                         "the pose alone (the scans are not a sequence)" if motion_off else
+                         f"recent motion over {lags} s")
         if geo.bridged_iterations is not None:
             parts.append(f"{geo.bridged_iterations} geometry steps")
         return ", ".join(parts)
