@@ -23,6 +23,12 @@ reference samples), the reference points in the between-the-legs region
   each region point's nearest kept scan vertex, measured to f's zero set in the frame's pose
   (``RUN``'s canonical mesh at ``--res``; with the frame's recent motion, for a surface that
   sees it).
+- with ``--training-scans``, every training frame's kept canonical scan carried by the run's
+  g^c into the frame's pose: the one that meets the most of the region ("NAME: best training
+  scan") and, point by point, the nearest of them all ("NAME: any training scan"). A surface
+  that gave, for a frame, the cloth of one of its training scans could reach the first; the
+  second is what the training scans hold, posed, of the frame's cloth at all. Far below 0.9 on
+  held-out frames, it says the cloth there is unlike any that training saw, in any of its poses.
 
 Per split and prediction it prints the share within 10, 20 and 30 mm and the median and 90th
 percentile distance (mm) over the region's points of all frames with cloth there, and writes
@@ -50,6 +56,40 @@ def region_distances(inside: np.ndarray | None,
     if inside is None:
         return {name: np.zeros(0) for name in meshes}
     return {name: 1000.0 * closest_points(inside, v, f)[0] for name, (v, f) in meshes.items()}
+
+
+def training_scans(avatar, subject: Path) -> dict[str, tuple]:
+    """{training frame id: its kept canonical scan}, (V, 3) canonical vertices (metres), (F, 3)
+    the kept triangles over them and (V, J) their g^c weights, for the frames whose canonical
+    scan the run holds."""
+    import torch
+
+    from scanimate.data.dataset import SubjectDataset
+    from scanimate.data.meshio import read_mesh
+
+    out = {}
+    for tid in SubjectDataset(subject, split="train").ids:
+        mesh_path, keep_path = avatar.run.canonical_scan_paths(tid)
+        if not (mesh_path.exists() and keep_path.exists()):
+            continue
+        mesh = read_mesh(mesh_path)
+        faces = np.asarray(mesh.faces)[np.load(keep_path)["keep"].astype(bool)]
+        used, inverse = np.unique(faces, return_inverse=True)
+        vertices = np.asarray(mesh.vertices, dtype=np.float64)[used]
+        weights = avatar.skinning_weights(torch.as_tensor(vertices, dtype=torch.float32))
+        out[tid] = (vertices, inverse.reshape(-1, 3), weights)
+    return out
+
+
+def best_and_nearest(dist: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Per-point distances (mm) to several meshes -> (those of the mesh with the most points
+    within 10 mm, the point-wise minimum over all meshes); empty arrays for no mesh or no
+    points."""
+    if not dist or not len(next(iter(dist.values()))):
+        return np.zeros(0), np.zeros(0)
+    stack = np.stack(list(dist.values()))  # (S, M)
+    best = stack[int(np.argmax((stack <= THRESHOLDS_MM[0]).mean(1)))]
+    return best, stack.min(0)
 
 
 def canonical_fit(inside: np.ndarray | None, scan_vertices: np.ndarray, canonical: np.ndarray,
@@ -90,6 +130,8 @@ def main() -> int:
     parser.add_argument("--res", type=int, default=96)
     parser.add_argument("--points", type=int, default=20000)
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--training-scans", action="store_true",
+                        help="also each run's training scans, reposed into the frame's pose")
     args = parser.parse_args()
 
     from scanimate.animate.avatar import Avatar
@@ -102,6 +144,8 @@ def main() -> int:
     for spec in args.run:
         name, _, run = spec.rpartition("=")
         runs[name or run] = Avatar(run)
+    training = ({name: training_scans(avatar, args.subject) for name, avatar in runs.items()}
+                if args.training_scans else {})
     result: dict = {}
     for split in [s for s in args.split.split(",") if s]:
         ds = SubjectDataset(args.subject, split=split)
@@ -142,6 +186,12 @@ def main() -> int:
             for name, (canonical, faces, f_mesh) in fits.items():
                 dist[f"{name}: f's fit, canonical"] = canonical_fit(
                     inside, meshes["scan"][0], canonical, faces, f_mesh)
+            for name, scans in training.items():
+                reposed = {tid: (runs[name].skin(v, frame.pose, frame.transl, w), f)
+                           for tid, (v, f, w) in scans.items()}
+                best, nearest = best_and_nearest(region_distances(inside, reposed))
+                dist[f"{name}: best training scan"] = best
+                dist[f"{name}: any training scan"] = nearest
             per_frame[fid] = {name: summary(d) for name, d in dist.items()}
             for name, d in dist.items():
                 pooled.setdefault(name, []).append(d)

@@ -66,3 +66,24 @@ def test_the_canonical_fit_reads_each_region_point_at_its_scan_vertex(bound):
     assert np.percentile(near, 90) < 15.0
     # ... and far where f lost the cloth
     assert np.median(far) > 30.0 and float((far <= 10.0).mean()) < 0.1
+
+
+def test_best_and_nearest_training_scans(bound):
+    reference = with_legs(skirt())
+    samples = sample_reference(reference.vertices, reference.faces, POINTS, 0)
+    body = legs()
+    inside = region_points(*samples, scene_joints(), body.vertices, body.faces)[0]
+    cut = _arrays(with_legs(without_the_cloth_between_the_legs()))
+    # one scan holds the cloth's left half, another its right half: none alone has it all
+    v, f = _arrays(reference)
+    left = f[v[f].mean(1)[:, 0] < 0.0]
+    right = f[v[f].mean(1)[:, 0] >= 0.0]
+    dist = bound.region_distances(inside, {"cut": cut, "left": (v, left), "right": (v, right)})
+    best, nearest = bound.best_and_nearest(dist)
+    shares = {name: float((d <= 10.0).mean()) for name, d in dist.items()}
+    assert shares["cut"] < 0.05 and 0.2 < shares["left"] < 0.8 and 0.2 < shares["right"] < 0.8
+    assert float((best <= 10.0).mean()) == max(shares.values())
+    assert float((nearest <= 10.0).mean()) == 1.0
+    assert np.array_equal(nearest, np.minimum.reduce(list(dist.values())))
+    empty_best, empty_nearest = bound.best_and_nearest({})
+    assert len(empty_best) == len(empty_nearest) == 0

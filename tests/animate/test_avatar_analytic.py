@@ -58,6 +58,11 @@ def test_skin_with_the_body_weights_is_the_body_model_posed(subject, tmp_path):
         skinned = avatar.skin(canonical, pose, t)
         assert np.abs(skinned - canonical).max() > 0.2  # a real motion
         assert np.abs(skinned - _posed_body(body, pose, t)).max() < 2e-5
+        # weights the caller evaluated once give the same vertices; other weights do not
+        weights = avatar.skinning_weights(torch.as_tensor(canonical))
+        assert np.abs(avatar.skin(canonical, pose, t, weights) - skinned).max() < 1e-9
+        wrong = torch.roll(weights, 1, dims=1)
+        assert np.abs(avatar.skin(canonical, pose, t, wrong) - skinned).max() > 0.01
 
 
 def test_skin_from_the_vitruvian_pose_is_exact_where_the_weights_move_rigidly(subject, tmp_path):

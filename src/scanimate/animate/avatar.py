@@ -280,13 +280,15 @@ class Avatar:
         return out
 
     @torch.no_grad()
-    def skin(self, canonical_vertices: np.ndarray, pose: np.ndarray, transl: np.ndarray
-             ) -> np.ndarray:
-        """Forward-skin canonical vertices with g^c to the pose, then place them in the world
-        (on the avatar's device)."""
+    def skin(self, canonical_vertices: np.ndarray, pose: np.ndarray, transl: np.ndarray,
+             weights: torch.Tensor | None = None) -> np.ndarray:
+        """Forward-skin (N, 3) canonical vertices with g^c to the (72,) pose (radians), then
+        place them in the world at the (3,) ``transl`` (metres), on the avatar's device.
+        ``weights``: their (N, J) weights from :meth:`skinning_weights`, for a caller that
+        poses the same vertices many times; None: evaluated here."""
         x = torch.as_tensor(canonical_vertices, dtype=torch.float32, device=self.device)
         world, _ = lbs.canonical_to_world(
-            x[None], self.skinning_weights(x),
+            x[None], self.skinning_weights(x) if weights is None else weights.to(self.device),
             torch.as_tensor(pose, dtype=torch.float32, device=self.device)[None],
             torch.as_tensor(transl, dtype=torch.float32, device=self.device)[None],
             self.rest_joints.to(self.device), self.subject.body.parents,
