@@ -24,11 +24,13 @@ reference samples), the reference points in the between-the-legs region
   (``RUN``'s canonical mesh at ``--res``; with the frame's recent motion, for a surface that
   sees it).
 - with ``--training-scans``, every training frame's kept canonical scan carried by the run's
-  g^c into the frame's pose: the one that meets the most of the region ("NAME: best training
-  scan") and, point by point, the nearest of them all ("NAME: any training scan"). A surface
-  that gave, for a frame, the cloth of one of its training scans could reach the first; the
-  second is what the training scans hold, posed, of the frame's cloth at all. Far below 0.9 on
-  held-out frames, it says the cloth there is unlike any that training saw, in any of its poses.
+  g^c into the frame's pose: the one whose body pose is nearest the frame's (the 23 non-root
+  joints' rotation features, :func:`scanimate.nets.pose_encoding.joint_rotation_features`;
+  "NAME: nearest-pose training scan", a look-up that needs no surface), the one that meets the
+  most of the region ("NAME: best training scan", chosen with the reference, so a bound, not a
+  method) and, point by point, the nearest of them all ("NAME: any training scan"). A surface
+  that gave, for a frame, the cloth of one of its training scans could reach the second; the
+  third is what the training scans hold, posed, of the frame's cloth at all.
 
 Per split and prediction it prints the share within 10, 20 and 30 mm and the median and 90th
 percentile distance (mm) over the region's points of all frames with cloth there, and writes
@@ -60,15 +62,16 @@ def region_distances(inside: np.ndarray | None,
 
 def training_scans(avatar, subject: Path) -> dict[str, tuple]:
     """{training frame id: its kept canonical scan}, (V, 3) canonical vertices (metres), (F, 3)
-    the kept triangles over them and (V, J) their g^c weights, for the frames whose canonical
-    scan the run holds."""
+    the kept triangles over them, (V, J) their g^c weights and the frame's (72,) pose
+    (radians), for the frames whose canonical scan the run holds."""
     import torch
 
     from scanimate.data.dataset import SubjectDataset
     from scanimate.data.meshio import read_mesh
 
     out = {}
-    for tid in SubjectDataset(subject, split="train").ids:
+    train = SubjectDataset(subject, split="train")
+    for tid in train.ids:
         mesh_path, keep_path = avatar.run.canonical_scan_paths(tid)
         if not (mesh_path.exists() and keep_path.exists()):
             continue
@@ -77,8 +80,22 @@ def training_scans(avatar, subject: Path) -> dict[str, tuple]:
         used, inverse = np.unique(faces, return_inverse=True)
         vertices = np.asarray(mesh.vertices, dtype=np.float64)[used]
         weights = avatar.skinning_weights(torch.as_tensor(vertices, dtype=torch.float32))
-        out[tid] = (vertices, inverse.reshape(-1, 3), weights)
+        out[tid] = (vertices, inverse.reshape(-1, 3), weights,
+                    np.asarray(train[tid].pose, dtype=np.float64))
     return out
+
+
+def nearest_pose(pose: np.ndarray, poses: dict[str, np.ndarray]) -> str:
+    """The key of ``poses`` ({id: (72,) radians}) whose 23 non-root joints' rotation features
+    are nearest (Euclidean) to those of ``pose`` (72,); the global orientation is left out."""
+    import torch
+
+    from scanimate.nets.pose_encoding import joint_rotation_features
+
+    ids = list(poses)
+    feats = joint_rotation_features(torch.as_tensor(
+        np.stack([pose, *(poses[i] for i in ids)]), dtype=torch.float64)).flatten(1)
+    return ids[int(torch.argmin((feats[1:] - feats[0]).norm(dim=1)))]
 
 
 def best_and_nearest(dist: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -187,9 +204,15 @@ def main() -> int:
                 dist[f"{name}: f's fit, canonical"] = canonical_fit(
                     inside, meshes["scan"][0], canonical, faces, f_mesh)
             for name, scans in training.items():
+                if not scans:
+                    continue
                 reposed = {tid: (runs[name].skin(v, frame.pose, frame.transl, w), f)
-                           for tid, (v, f, w) in scans.items()}
-                best, nearest = best_and_nearest(region_distances(inside, reposed))
+                           for tid, (v, f, w, _) in scans.items()}
+                per_scan = region_distances(inside, reposed)
+                best, nearest = best_and_nearest(per_scan)
+                near = nearest_pose(np.asarray(frame.pose, dtype=np.float64),
+                                    {tid: scan[3] for tid, scan in scans.items()})
+                dist[f"{name}: nearest-pose training scan"] = per_scan[near]
                 dist[f"{name}: best training scan"] = best
                 dist[f"{name}: any training scan"] = nearest
             per_frame[fid] = {name: summary(d) for name, d in dist.items()}

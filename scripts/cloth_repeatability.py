@@ -8,7 +8,8 @@ same way just before: the 92 rotation features of the 23 non-root joints
 (:func:`scanimate.nets.pose_encoding.joint_rotation_features`) differ by at most ``--pose-tol``
 (Euclidean norm), and so do their changes over each of ``--lags`` seconds (the joints' part of
 :func:`scanimate.nets.motion_encoding.motion_features`, by at most ``--motion-tol``). The
-root's orientation and travel may differ: a walk that turns or moves on still has twins.
+root's orientation and travel may differ: a walk that turns or moves on still has twins (the
+distance of their root motion features, the turn and travel over the lags, is printed).
 
 For each ordered pair (A, B) of twins where A has cloth between the legs, A's reference samples
 in the region (those of :mod:`scanimate.eval.between_legs`, placed by A's body) are measured to
@@ -68,6 +69,16 @@ def share_and_median(dist_mm: np.ndarray, threshold_mm: float = 10.0) -> dict:
             "median_mm": float(np.median(dist_mm))}
 
 
+def summarize(rows: list[dict], dists: list[np.ndarray], which) -> dict:
+    """The pooled share and median of the pairs ``which`` (indices into ``rows`` and their
+    (M,) distance arrays ``dists``, mm), the mean of their shares and their count."""
+    which = list(which)
+    if not which:
+        return {"pairs": 0}
+    return {"pairs": len(which), **share_and_median(np.concatenate([dists[k] for k in which])),
+            "mean_share": float(np.mean([rows[k]["within_10mm"] for k in which]))}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("subject", type=Path)
@@ -104,7 +115,9 @@ def main() -> int:
     stack = [torch.as_tensor(np.stack([history[i][k] for i in ids]), dtype=torch.float32)
              for k in range(4)]
     pose_f = joint_rotation_features(stack[0]).flatten(1).numpy()
-    motion_f = motion_features(*stack)[..., :-ROOT_DIM].flatten(1).numpy()
+    motion_all = motion_features(*stack)
+    motion_f = motion_all[..., :-ROOT_DIM].flatten(1).numpy()
+    root_f = motion_all[..., -ROOT_DIM:].flatten(1).numpy()
     pairs = twin_pairs(pose_f, motion_f, args.pose_tol, args.motion_tol)
     print(f"{len(ids)} frames, {len(pairs)} ordered twin pairs "
           f"(pose within {args.pose_tol}, motion within {args.motion_tol} over lags {lags} s)")
@@ -136,19 +149,25 @@ def main() -> int:
                           rot_a, pelvis_a)
         dist = 1000.0 * closest_points(inside, moved, np.asarray(ref_b.faces))[0]
         pooled.append(dist)
+        root = float(np.linalg.norm(root_f[a] - root_f[b]))
         rows.append({"frame": ids[a], "twin": ids[b], "pose_distance": dp,
-                     "motion_distance": dm, "reference": kind, **share_and_median(dist)})
-        print(f"{ids[a]} <- {ids[b]}: pose {dp:.3f}, motion {dm:.3f}, "
+                     "motion_distance": dm, "root_motion_distance": root, "reference": kind,
+                     **share_and_median(dist)})
+        print(f"{ids[a]} <- {ids[b]}: pose {dp:.3f}, motion {dm:.3f}, root motion {root:.3f}, "
               f"within 10 mm {rows[-1]['within_10mm']:.3f}, median {rows[-1]['median_mm']:.1f} mm")
-    total = share_and_median(np.concatenate(pooled)) if pooled else {"points": 0}
-    mean = float(np.mean([r["within_10mm"] for r in rows])) if rows else None
-    print(f"pooled over {len(rows)} pairs with cloth between the legs: "
-          + (f"within 10 mm {total['within_10mm']:.3f}, median {total['median_mm']:.1f} mm, "
-             f"mean of the pairs' shares {mean:.3f}" if rows else "no pair"))
+    strict = [k for k, row in enumerate(rows) if row["root_motion_distance"] <= args.motion_tol]
+    summary = {"all": summarize(rows, pooled, range(len(rows))),
+               "root_motion_too": summarize(rows, pooled, strict)}
+    for name, text in (("all", "all pairs"), ("root_motion_too", "pairs whose root moved the "
+                                                                "same way too")):
+        got = summary[name]
+        print(f"{text} ({got['pairs']} with cloth between the legs): "
+              + (f"within 10 mm {got['within_10mm']:.3f} pooled, {got['mean_share']:.3f} the "
+                 f"mean of the pairs, median {got['median_mm']:.1f} mm" if got["pairs"]
+                 else "none"))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"pairs": rows, "pooled": total,
-                                         "mean_share": mean}, indent=2))
+        args.json.write_text(json.dumps({"pairs": rows, **summary}, indent=2))
     return 0
 
 

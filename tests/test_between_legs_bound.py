@@ -87,3 +87,14 @@ def test_best_and_nearest_training_scans(bound):
     assert np.array_equal(nearest, np.minimum.reduce(list(dist.values())))
     empty_best, empty_nearest = bound.best_and_nearest({})
     assert len(empty_best) == len(empty_nearest) == 0
+
+
+def test_nearest_pose_reads_the_joints_not_the_global_orientation(bound):
+    rng = np.random.default_rng(3)
+    poses = {name: rng.normal(scale=0.3, size=72) for name in ("a", "b", "c")}
+    query = poses["b"].copy()
+    query[:3] = [2.0, -1.0, 0.5]  # another global orientation: still b's body pose
+    query[3:] += rng.normal(scale=0.01, size=69)
+    assert bound.nearest_pose(query, poses) == "b"
+    query[3:] = poses["c"][3:]
+    assert bound.nearest_pose(query, poses) == "c"

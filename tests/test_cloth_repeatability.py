@@ -43,3 +43,14 @@ def test_share_and_median(rep):
     assert rep.share_and_median(np.zeros(0)) == {"points": 0}
     out = rep.share_and_median(np.array([1.0, 5.0, 12.0, 40.0]))
     assert out == {"points": 4, "within_10mm": 0.5, "median_mm": 8.5}
+
+
+def test_summarize_pools_only_the_pairs_asked_for(rep):
+    dists = [np.array([1.0, 2.0]), np.array([50.0, 60.0, 70.0])]
+    rows = [rep.share_and_median(d) for d in dists]
+    assert rep.summarize(rows, dists, []) == {"pairs": 0}
+    first = rep.summarize(rows, dists, [0])
+    assert first["within_10mm"] == 1.0 and first["mean_share"] == 1.0 and first["pairs"] == 1
+    both = rep.summarize(rows, dists, range(2))
+    assert both["within_10mm"] == pytest.approx(0.4) and both["mean_share"] == 0.5
+    assert both["median_mm"] == 50.0 and both["points"] == 5
