@@ -15,7 +15,8 @@ For each ordered pair (A, B) of twins where A has cloth between the legs, A's re
 in the region (those of :mod:`scanimate.eval.between_legs`, placed by A's body) are measured to
 B's reference mesh (the GT posed mesh, or the scan without one), moved rigidly so that B's
 pelvis and root orientation meet A's. Printed per pair and pooled: the share within 10 mm and
-the median distance.
+the median distance, and the share within 20 mm: a surface halfway between two twins' cloth
+meets both within 10 mm only where they are within 20 mm of each other.
 
 A surface that sees the pose and the recent motion alone (the geometry net f with
 ``geometry.motion_lags``) gives twins one and the same shape. A surface that met B exactly would
@@ -61,11 +62,13 @@ def move_root(points: np.ndarray, rot_from: np.ndarray, pelvis_from: np.ndarray,
     return (points - pelvis_from) @ rot_from @ rot_to.T + pelvis_to
 
 
-def share_and_median(dist_mm: np.ndarray, threshold_mm: float = 10.0) -> dict:
-    """(M,) distances, mm -> {"points", "within_10mm", "median_mm"} ({"points": 0} for none)."""
+def share_and_median(dist_mm: np.ndarray) -> dict:
+    """(M,) distances, mm -> {"points", "within_10mm", "within_20mm", "median_mm"}
+    ({"points": 0} for none)."""
     if not len(dist_mm):
         return {"points": 0}
-    return {"points": int(len(dist_mm)), "within_10mm": float((dist_mm <= threshold_mm).mean()),
+    return {"points": int(len(dist_mm)), "within_10mm": float((dist_mm <= 10.0).mean()),
+            "within_20mm": float((dist_mm <= 20.0).mean()),
             "median_mm": float(np.median(dist_mm))}
 
 
@@ -163,8 +166,8 @@ def main() -> int:
         got = summary[name]
         print(f"{text} ({got['pairs']} with cloth between the legs): "
               + (f"within 10 mm {got['within_10mm']:.3f} pooled, {got['mean_share']:.3f} the "
-                 f"mean of the pairs, median {got['median_mm']:.1f} mm" if got["pairs"]
-                 else "none"))
+                 f"mean of the pairs; within 20 mm {got['within_20mm']:.3f}; median "
+                 f"{got['median_mm']:.1f} mm" if got["pairs"] else "none"))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"pairs": rows, **summary}, indent=2))

@@ -42,7 +42,7 @@ def test_move_root_puts_one_body_where_the_other_is(rep):
 def test_share_and_median(rep):
     assert rep.share_and_median(np.zeros(0)) == {"points": 0}
     out = rep.share_and_median(np.array([1.0, 5.0, 12.0, 40.0]))
-    assert out == {"points": 4, "within_10mm": 0.5, "median_mm": 8.5}
+    assert out == {"points": 4, "within_10mm": 0.5, "within_20mm": 0.75, "median_mm": 8.5}
 
 
 def test_summarize_pools_only_the_pairs_asked_for(rep):
