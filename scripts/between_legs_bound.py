@@ -1,7 +1,7 @@
 """How far the cloth between the legs is from each prediction, and what the scanner saw of it.
 
     python scripts/between_legs_bound.py SUBJECT [--run NAME=RUN ...] [--split interp,extrap] \
-        [--frames 6] [--res 96] [--json out.json]
+        [--frames 6] [--res 96] [--training-scans] [--json out.json]
 
 For the frames ``scanimate eval --frames N`` scores (the same choice and the same seeded
 reference samples), the reference points in the between-the-legs region
@@ -206,12 +206,14 @@ def main() -> int:
             for name, scans in training.items():
                 if not scans:
                     continue
-                reposed = {tid: (runs[name].skin(v, frame.pose, frame.transl, w), f)
-                           for tid, (v, f, w, _) in scans.items()}
-                per_scan = region_distances(inside, reposed)
-                best, nearest = best_and_nearest(per_scan)
                 near = nearest_pose(np.asarray(frame.pose, dtype=np.float64),
                                     {tid: scan[3] for tid, scan in scans.items()})
+                per_scan = {tid: np.zeros(0) for tid in scans}  # no cloth there: no figure
+                if inside is not None:  # repose only where there is something to measure
+                    per_scan = region_distances(inside, {
+                        tid: (runs[name].skin(v, frame.pose, frame.transl, w), f)
+                        for tid, (v, f, w, _) in scans.items()})
+                best, nearest = best_and_nearest(per_scan)
                 dist[f"{name}: nearest-pose training scan"] = per_scan[near]
                 dist[f"{name}: best training scan"] = best
                 dist[f"{name}: any training scan"] = nearest
