@@ -68,6 +68,7 @@ def training_scans(avatar, subject: Path) -> dict[str, tuple]:
 
     from scanimate.data.dataset import SubjectDataset
     from scanimate.data.meshio import read_mesh
+    from scanimate.mesh.topology import compact
 
     out = {}
     train = SubjectDataset(subject, split="train")
@@ -76,12 +77,13 @@ def training_scans(avatar, subject: Path) -> dict[str, tuple]:
         if not (mesh_path.exists() and keep_path.exists()):
             continue
         mesh = read_mesh(mesh_path)
-        faces = np.asarray(mesh.faces)[np.load(keep_path)["keep"].astype(bool)]
-        used, inverse = np.unique(faces, return_inverse=True)
-        vertices = np.asarray(mesh.vertices, dtype=np.float64)[used]
+        vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        faces, used = compact(np.asarray(mesh.faces)[np.load(keep_path)["keep"].astype(bool)],
+                              len(vertices))
+        vertices = vertices[used]
         weights = avatar.skinning_weights(torch.as_tensor(vertices, dtype=torch.float32))
-        out[tid] = (vertices, inverse.reshape(-1, 3), weights,
-                    np.asarray(train[tid].pose, dtype=np.float64))
+        pose = train.dir.read_fit(tid)[0]  # the fit alone: the frame's scan is not needed
+        out[tid] = (vertices, faces, weights, pose)
     return out
 
 
