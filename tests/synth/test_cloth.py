@@ -52,6 +52,47 @@ def test_timeline_keeps_the_clip_frames_after_ramp_and_hold():
     np.testing.assert_allclose(line.poses[0, :3], poses[0, :3], atol=1e-12)
 
 
+
+
+def test_timeline_lead_in_plays_the_looped_clip_before_the_kept_frames():
+    rng = np.random.default_rng(1)
+    poses, trans = rng.normal(0, 0.3, (4, 72)), rng.normal(0, 0.1, (4, 3))
+    line = timeline(poses, trans, fps=10.0, substeps=2, ramp=3, hold=1, lead_in=6)
+    # 6 lead-in frames (clip frames 2, 3, 0, 1, 2, 3), then the clip's 4
+    assert line.poses.shape == (3 + 1 + 2 * 9 + 1, 72)
+    np.testing.assert_array_equal(line.keep, [16, 18, 20, 22])
+    np.testing.assert_allclose(line.poses[line.keep], poses, atol=1e-9)
+    np.testing.assert_allclose(line.trans[line.keep], trans, atol=1e-12)
+    played = line.poses[4::2]  # the ramp's end, the hold, then one solver frame a clip frame
+    np.testing.assert_allclose(played[:6], poses[[2, 3, 0, 1, 2, 3]], atol=1e-9)
+    np.testing.assert_allclose(line.poses[3], poses[2], atol=1e-9)  # held at the first played
+    assert np.abs(line.poses[0, 3:]).max() == 0.0
+    np.testing.assert_allclose(line.poses[0, :3], poses[2, :3], atol=1e-12)
+    with pytest.raises(ValueError):
+        timeline(poses, trans, fps=10.0, lead_in=-1)
+
+
+def test_lead_in_is_for_looping_clips_only():
+    from scanimate.synth.cloth.dressing import lead_in_frames
+    from scanimate.synth.motions import MotionClip
+
+    def clip(source):
+        return MotionClip("m", np.zeros((12, 72)), np.zeros((12, 3)), 5.0, source, np.arange(12))
+
+    assert lead_in_frames(clip("procedural"), 1.0) == 12
+    assert lead_in_frames(clip("procedural"), 0.5) == 6
+    assert lead_in_frames(clip("procedural"), 0.0) == 0
+    assert lead_in_frames(clip("cmu_01_01"), 1.0) == 0  # a motion file does not loop
+
+
+def test_cloth_lead_in_reaches_the_solver_settings():
+    from scanimate.synth.subject import make_config
+
+    assert make_config("loose-skirt").cloth.lead_in == 0.0
+    assert make_config("loose-skirt", cloth_lead_in=1).cloth.lead_in == 1.0
+    assert "lead_in" not in make_config("loose", cloth_lead_in=1).cloth.solver_params()
+    with pytest.raises(ConfigError, match="lead-in"):
+        make_config("loose", cloth_lead_in=-0.5)
 @pytest.fixture(scope="module")
 def small_clothed():
     from scanimate.body.loaders import load_body_model

@@ -49,6 +49,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cloth-cache", metavar="DIR",
                         help="cache of simulated garments (default ~/.cache/scanimate/cloth, "
                              "or $SCANIMATE_CACHE/cloth)")
+    parser.add_argument("--cloth-lead-in", type=float, metavar="PERIODS",
+                        help="periods of each procedural motion the simulated garment goes "
+                             "through before its first frame, so its cloth swings as in a "
+                             "motion that has been going on (preset: 0)")
     parser.add_argument("--preview", action="store_true", help="also write DIR/preview.png")
     parser.add_argument("--force", action="store_true",
                         help="replace an existing non-empty DIR (as a whole)")
@@ -63,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
         preset=args.preset, seed=args.seed, garments=args.garments, motions=args.motions,
         extrap_motions=args.extrap_motions, units=args.units, noise_mm=args.noise,
         pose_noise=args.pose_noise, cell_mm=args.cell, workers=args.workers,
+        cloth_lead_in=args.cloth_lead_in,
     )
     start = time.perf_counter()
     out = synthesize_subject(args.out, preview=args.preview, force=args.force,

@@ -49,6 +49,7 @@ class Preset:
     subdivisions: int = 1
     workers: int = 2
     interp_every: int = 5
+    cloth_lead_in: float = 0.0
 
 
 PRESETS: dict[str, Preset] = {
@@ -104,6 +105,7 @@ def make_config(
     pose_noise: float = 0.0,
     cell_mm: float | None = None,
     workers: int | None = None,
+    cloth_lead_in: float | None = None,
 ) -> SynthConfig:
     """Resolve a preset and overrides into a :class:`SynthConfig`.
 
@@ -112,6 +114,8 @@ def make_config(
             (frame counts default to the preset's first training / extrapolation count).
         noise_mm: scanner position noise (standard deviation, millimetres).
         pose_noise: standard deviation (radians) added to the written body-fit pose.
+        cloth_lead_in: periods of each looping motion simulated before its first frame
+            (:class:`~scanimate.synth.cloth.simulate.ClothParams`; None: the preset's).
 
     Raises:
         ConfigError: unknown preset or units, bad numbers, repeated sequence names.
@@ -125,6 +129,9 @@ def make_config(
         raise ConfigError("noise levels must be >= 0")
     if cell_mm is not None and not cell_mm > 0:
         raise ConfigError("the remeshing cell must be > 0 mm")
+    lead_in = p.cloth_lead_in if cloth_lead_in is None else float(cloth_lead_in)
+    if not (np.isfinite(lead_in) and lead_in >= 0):
+        raise ConfigError(f"the cloth lead-in must be >= 0 periods, got {lead_in}")
     names = p.garments if garments is None else garments
     names = tuple(n.strip() for n in (names.split(",") if isinstance(names, str) else names)
                   if n.strip())
@@ -144,7 +151,7 @@ def make_config(
         preset=preset, seed=int(seed), body=p.body, garments=names, train=train, extrap=extrap,
         units=units, pose_noise=float(pose_noise), subdivisions=p.subdivisions,
         interp_every=p.interp_every, workers=p.workers if workers is None else int(workers),
-        scanner=scanner,
+        scanner=scanner, cloth=ClothParams(lead_in=lead_in),
     )
 
 

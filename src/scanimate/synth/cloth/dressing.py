@@ -54,6 +54,14 @@ def refinement(template: ClothTemplate, edge_length: float) -> tuple[np.ndarray,
     return subdivide_n(template.faces, len(template.vertices), times)
 
 
+def lead_in_frames(clip, periods: float) -> int:
+    """Clip frames simulated before ``clip``'s first frame: ``periods`` times its N frames,
+    rounded, for a procedural clip (one period of a looping motion); 0 for a motion file's."""
+    if periods < 0:
+        raise ValueError("the cloth lead-in must be >= 0 periods")
+    return int(round(periods * len(clip.poses))) if clip.source == "procedural" else 0
+
+
 def simulate_garment(name: str, body, clothed, clips, seed: int, params: S.ClothParams,
                      cache_dir: Path | None, log=None) -> SimulatedGarment:
     """Dress ``clothed`` (a :class:`~scanimate.synth.clothed.ClothedBody`) in cloth garment
@@ -71,8 +79,9 @@ def simulate_garment(name: str, body, clothed, clips, seed: int, params: S.Cloth
     model = deform_model(clothed)
     positions, sequences, blender = {}, {}, "?"
     for clip, _ in clips:
+        lead = lead_in_frames(clip, params.lead_in)
         line = timeline(clip.poses, clip.trans, clip.fps, params.substeps, params.ramp,
-                        params.hold)
+                        params.hold, lead)
         collider = S.body_frames(model, clothed.canonical_vertices, clothed.rest_joints,
                                  clothed.canonical_pose, line, body.num_vertices)
         base = S.template_frames(template, clothed.rest_joints, line)
@@ -80,7 +89,7 @@ def simulate_garment(name: str, body, clothed, clips, seed: int, params: S.Cloth
         positions[clip.name] = np.stack([matrix @ p.astype(np.float64)
                                          for p in out["positions"]])
         sequences[clip.name] = {
-            "solver_frames": out["frames"], "cached": out["cached"],
+            "solver_frames": out["frames"], "lead_in_frames": lead, "cached": out["cached"],
             "solver_seconds": round(float(out["seconds"].sum()), 3),
             "seconds_per_frame": round(float(out["seconds"].mean()), 4),
         }

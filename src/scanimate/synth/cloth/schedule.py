@@ -3,15 +3,23 @@
 A clip has N frames (poses theta_i (72,) axis-angle radians, translations t_i (3,) metres) at
 f frames per second. The solver steps at s f frames per second (``substeps`` s) over
 
-    ramp:  R frames from the rest pose (local joint rotations zero, root rotation and
-           translation of frame 0) to theta_0, slerped per joint;
-    hold:  H frames at theta_0, so that the cloth settles before the motion;
-    clip:  (N - 1) s + 1 frames through theta_0 .. theta_{N-1}, consecutive frames slerped per
-           joint (translations linear),
+    ramp:    R frames from the rest pose (local joint rotations zero, root rotation and
+             translation of the first played frame) to that frame's pose, slerped per joint;
+    hold:    H frames at that pose, so that the cloth settles before the motion;
+    lead-in: L s frames through the clip's last L frames theta_{N-L} .. theta_{N-1} (taken
+             modulo N where L > N), played as if the clip looped, then on into theta_0;
+    clip:    (N - 1) s + 1 frames through theta_0 .. theta_{N-1}, consecutive frames slerped
+             per joint (translations linear),
 
-T = R + H + (N - 1) s + 1 frames in all, and clip frame i is solver frame R + H + i s
+T = R + H + L s + (N - 1) s + 1 frames in all, and clip frame i is solver frame R + H + (L + i) s
 (0-based). Frame 0 is the rest pose itself, where the garment template was built, so the
 solver starts from an unstretched garment.
+
+With L = 0 the cloth enters the clip at rest: a motion's first cycle then starts from hanging
+cloth, its later cycles from swinging cloth, and two frames of the same pose and the same
+recent motion can differ between the legs by centimetres. A lead-in of one period (L = N) on a
+clip that is one period of a looping motion (the procedural ones) makes the kept frames those
+of a motion that has been going on.
 """
 
 from __future__ import annotations
@@ -44,26 +52,30 @@ def slerp_poses(a: np.ndarray, b: np.ndarray, steps: np.ndarray) -> np.ndarray:
 
 
 def timeline(poses: np.ndarray, trans: np.ndarray, fps: float, substeps: int = 3,
-             ramp: int = 15, hold: int = 15) -> Timeline:
+             ramp: int = 15, hold: int = 15, lead_in: int = 0) -> Timeline:
     """The solver time line of a clip (module docstring).
 
     Args:
         poses: (N, 72) axis-angle, radians; trans: (N, 3) metres; fps: clip frames a second.
         substeps: solver frames per clip frame (s >= 1); ramp, hold: R >= 1 and H >= 0.
+        lead_in: L >= 0 clip frames of the looped clip played before frame 0.
     """
     poses, trans = np.asarray(poses, float), np.asarray(trans, float)
-    if substeps < 1 or ramp < 1 or hold < 0:
-        raise ValueError("substeps and ramp must be >= 1, hold >= 0")
+    if substeps < 1 or ramp < 1 or hold < 0 or lead_in < 0:
+        raise ValueError("substeps and ramp must be >= 1, hold and lead_in >= 0")
+    order = np.concatenate([np.arange(-lead_in, 0) % len(poses), np.arange(len(poses))])
+    played, moved = poses[order], trans[order]
     rest = np.zeros(72)
-    rest[:3] = poses[0, :3]
-    parts = [slerp_poses(rest, poses[0], np.arange(ramp) / ramp), np.repeat(poses[:1], hold, 0)]
-    moves = [np.repeat(trans[:1], ramp + hold, 0)]
+    rest[:3] = played[0, :3]
+    parts = [slerp_poses(rest, played[0], np.arange(ramp) / ramp),
+             np.repeat(played[:1], hold, 0)]
+    moves = [np.repeat(moved[:1], ramp + hold, 0)]
     frac = np.arange(substeps) / substeps
-    for i in range(len(poses) - 1):
-        parts.append(slerp_poses(poses[i], poses[i + 1], frac))
-        moves.append(trans[i] + frac[:, None] * (trans[i + 1] - trans[i]))
-    parts.append(poses[-1:])
-    moves.append(trans[-1:])
-    keep = ramp + hold + substeps * np.arange(len(poses))
+    for i in range(len(played) - 1):
+        parts.append(slerp_poses(played[i], played[i + 1], frac))
+        moves.append(moved[i] + frac[:, None] * (moved[i + 1] - moved[i]))
+    parts.append(played[-1:])
+    moves.append(moved[-1:])
+    keep = ramp + hold + substeps * (lead_in + np.arange(len(poses)))
     return Timeline(np.concatenate(parts), np.concatenate(moves), keep.astype(np.int64),
                     float(fps) * substeps)

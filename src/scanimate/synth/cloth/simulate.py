@@ -43,7 +43,7 @@ from scanimate.utils.io import atomic_save_npz
 
 SOLVER = Path(__file__).with_name("blender_process.py")
 """The solver script, run by path in its own process (never imported here)."""
-SCHEDULE_KEYS = ("substeps", "ramp", "hold")
+SCHEDULE_KEYS = ("substeps", "ramp", "hold", "lead_in")
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,10 @@ class ClothParams:
         pin_stiffness: spring of the pinned vertices to their base positions. body_thickness:
         the collider's outer thickness, metres. substeps: solver frames per clip frame.
         ramp, hold: solver frames from the rest pose to the first pose, then of settling.
+        lead_in: periods of a looping (procedural) clip simulated before its first kept frame,
+            so that the cloth enters the kept frames swinging as it would in a motion that has
+            been going on (:mod:`scanimate.synth.cloth.schedule`); clips from motion files,
+            which do not loop, get none.
     """
 
     mass: float = 0.02
@@ -77,6 +81,7 @@ class ClothParams:
     substeps: int = 3
     ramp: int = 15
     hold: int = 15
+    lead_in: float = 0.0
 
     def solver_params(self) -> dict:
         """The solver's settings (``PARAM_KEYS`` of the solver script): all but the time line."""
