@@ -106,3 +106,20 @@ def test_a_sequence_is_cut_where_the_body_would_have_turned_too_fast(tmp_path):
     assert history["walk_0002"][2][0, 15] == pytest.approx(0.2)  # not at frame 1's 0.0
     assert history["walk_0003"][2][0, 15] == pytest.approx(0.2)  # follows on from frame 2
     assert subject_history(root, (0.1,))["walk_0002"][2][0, 15] == pytest.approx(0.0)
+
+
+def test_a_sequence_that_played_in_a_loop_has_its_own_end_as_the_past_of_its_start(tmp_path):
+    """Four frames at 10 fps, looped before frame 0 (``lead_in``): frame 0's past 0.1 s back is
+    frame 3 one period (0.4 s) earlier, 0.05 s back halfway between the two."""
+    root = _walk(tmp_path, [(0.0, 0.0), (0.1, 0.0), (0.2, 0.0), (0.4, 0.0)])
+    assert subject_history(root, (0.1,))["walk_0000"][2][0, 12] == pytest.approx(0.0)  # still
+    meta = {"name": "s", "fps": 10.0, "motions": {"walk": {"frames": 4, "fps": 10.0,
+                                                            "lead_in": 4}}}
+    (root / "subject.json").write_text(json.dumps(meta))
+    history = subject_history(root, (0.1, 0.05, 0.2))
+    assert history["walk_0000"][2][0, 12] == pytest.approx(0.4)
+    assert history["walk_0000"][2][1, 12] == pytest.approx(0.2)
+    assert history["walk_0000"][2][2, 12] == pytest.approx(0.2)  # frame 2, a period earlier
+    assert history["walk_0001"][2][2, 12] == pytest.approx(0.4)  # frame 3, a period earlier
+    assert history["walk_0002"][2][0, 12] == pytest.approx(0.1)  # within the sequence: as before
+    assert history_share(root, (0.1,), 4.0) == (4, 4)

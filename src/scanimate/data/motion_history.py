@@ -7,7 +7,10 @@ subject is at ``n / fps`` with the sequence's rate (``subject.json``'s ``motions
 else its ``fps``, else :data:`DEFAULT_FPS`), so a sequence with frames left out (every third
 scan, held-out frames) still has the right times. Between two frames the pose is slerped per
 joint and the translation interpolated linearly; before a sequence's first frame it is that
-frame (the body held still before it).
+frame (the body held still before it), except for a sequence that ``subject.json`` says was
+playing in a loop before its first frame (``motions[seq].lead_in`` > 0, written by ``scanimate
+synth --cloth-lead-in``): there the past before the first frame is the sequence's own end, one
+period (``motions[seq].frames`` / fps) earlier, as the simulated cloth saw it.
 
 A sequence by name need not be one in time: scans from a booth, named ``pose_01 ...``, are
 separate poses. A sequence is therefore cut into *stretches* where a frame does not follow on
@@ -92,6 +95,18 @@ def sequence_rates(subject: SubjectDir) -> dict[str, float]:
     return rates
 
 
+def sequence_periods(subject: SubjectDir) -> dict[str, float]:
+    """Period (seconds) of each sequence that played in a loop before its first frame
+    (``motions[seq].lead_in`` > 0 and ``motions[seq].frames`` known; module docstring)."""
+    rates = sequence_rates(subject)
+    out = {}
+    for seq, info in (subject.meta.motions or {}).items():
+        if (isinstance(info, dict) and seq in rates and (info.get("lead_in") or 0) > 0
+                and (info.get("frames") or 0) > 0):
+            out[seq] = float(info["frames"]) / rates[seq]
+    return out
+
+
 def joint_speed(pose_a: np.ndarray, pose_b: np.ndarray, seconds: float) -> float:
     """How fast a body turned its joints between two poses: the mean over the 23 non-root
     joints of the angle between their rotations, over the time between them.
@@ -144,6 +159,29 @@ def subject_stretches(subject: SubjectDir, break_speed: float
     return out
 
 
+def _looped(subject: SubjectDir, stretches: list) -> list:
+    """``stretches`` with, for each that starts a looping sequence (:func:`sequence_periods`)
+    at its frame 0, the sequence's last stretch one period earlier put before it: per stretch
+    (ids, poses, trans, times, n), where the first n of the arrays' T + n rows are that lead."""
+    periods = sequence_periods(subject)
+    last: dict[str, tuple] = {}
+    for stretch in stretches:
+        last[parse_frame_id(stretch[0][0])[0]] = stretch  # in frame order: the last one wins
+    out = []
+    for ids, poses, trans, times in stretches:
+        seq, first = parse_frame_id(ids[0])
+        lead = last[seq] if seq in periods and first == 0 else None
+        if lead is None:
+            out.append((ids, poses, trans, times, 0))
+            continue
+        before = lead[3] - periods[seq]
+        keep = before < times[0]
+        out.append((ids, np.concatenate([lead[1][keep], poses]),
+                    np.concatenate([lead[2][keep], trans]),
+                    np.concatenate([before[keep], times]), int(keep.sum())))
+    return out
+
+
 def history_share(root: str | Path, lags: tuple[float, ...], break_speed: float,
                   frame_ids: list[str] | None = None) -> tuple[int, int]:
     """How many of ``frame_ids`` (default: the training split) have a past to learn the
@@ -157,11 +195,11 @@ def history_share(root: str | Path, lags: tuple[float, ...], break_speed: float,
     wanted = set(subject.splits().get("train", []) if frame_ids is None else frame_ids)
     reach = max((float(lag) for lag in lags), default=0.0)
     with_past = total = 0
-    for ids, _, _, times in subject_stretches(subject, break_speed):
-        for k, frame in enumerate(ids):
+    for ids, _, _, times, n in _looped(subject, subject_stretches(subject, break_speed)):
+        for k, frame in enumerate(ids, start=n):
             if frame in wanted:
                 total += 1
-                with_past += int(k > 0 and times[k] - times[k - 1] <= reach)
+                with_past += int(k > 0 and times[k] - times[k - 1] <= reach + 1e-9)
     return with_past, total
 
 
@@ -171,7 +209,8 @@ def subject_history(root: str | Path, lags: tuple[float, ...], metres_per_unit: 
     """The recent motion of every frame of a subject, from its body fits.
 
     Every frame of every split takes part (a training frame's past may be a held-out frame).
-    Each stretch (:func:`subject_stretches`, cut at ``break_speed`` rad/s) starts still.
+    Each stretch (:func:`subject_stretches`, cut at ``break_speed`` rad/s) starts still, but
+    the first of a sequence that played in a loop (module docstring).
 
     Args:
         root: the subject folder.
@@ -185,9 +224,9 @@ def subject_history(root: str | Path, lags: tuple[float, ...], metres_per_unit: 
     """
     subject = SubjectDir.open(root)
     out = {}
-    for ids, poses, trans, times in subject_stretches(subject, break_speed):
+    for ids, poses, trans, times, n in _looped(subject, subject_stretches(subject, break_speed)):
         trans = trans * float(metres_per_unit)
         past_p, past_t = past_poses(poses, trans, times, lags)
-        for k, frame in enumerate(ids):
+        for k, frame in enumerate(ids, start=n):
             out[frame] = (poses[k], trans[k], past_p[k], past_t[k])
     return out

@@ -224,6 +224,10 @@ def subject_metadata(cfg: SynthConfig, subject: SubjectDir, betas, clothed, clip
                   "holes": L.summarise([s["holes"] for s in stats])},
     }
     if garment is not None:
+        for clip, _ in clips:  # the clip played in a loop before its first frame
+            lead = garment.stats["sequences"][clip.name].get("lead_in_frames", 0)
+            if lead:
+                motions[clip.name]["lead_in"] = int(lead)
         gt |= {
             "vertices": clothed.num_vertices + len(garment.rest), "faces": int(
                 len(clothed.faces) + len(garment.faces)),
