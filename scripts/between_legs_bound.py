@@ -1,7 +1,7 @@
 """How far the cloth between the legs is from each prediction, and what the scanner saw of it.
 
     python scripts/between_legs_bound.py SUBJECT [--run NAME=RUN ...] [--split interp,extrap] \
-        [--frames 6] [--res 96] [--training-scans] [--json out.json]
+        [--frames 6] [--res 96] [--training-scans] [--neighbours] [--json out.json]
 
 For the frames ``scanimate eval --frames N`` scores (the same choice and the same seeded
 reference samples), the reference points in the between-the-legs region
@@ -31,6 +31,13 @@ reference samples), the reference points in the between-the-legs region
   method) and, point by point, the nearest of them all ("NAME: any training scan"). A surface
   that gave, for a frame, the cloth of one of its training scans could reach the second; the
   third is what the training scans hold, posed, of the frame's cloth at all.
+- with ``--neighbours``, the vertex-wise mean of the GT meshes of the frames just before and
+  just after the frame in its sequence ("GT of the two neighbour frames, averaged"), where both
+  exist with the frame's topology (a simulated subject's GT meshes share one). For an interp
+  frame these are training frames, so this is what interpolating the cloth in time between
+  the two training frames around it would give: an oracle that knows the frames' order and
+  their exact cloth, no method. Where even it misses the cloth, the cloth moves more between
+  two scans than the 10 mm the figure allows.
 
 Per split and prediction it prints the share within 10, 20 and 30 mm and the median and 90th
 percentile distance (mm) over the region's points of all frames with cloth there, and writes
@@ -131,6 +138,28 @@ def canonical_fit(inside: np.ndarray | None, scan_vertices: np.ndarray, canonica
                                    np.asarray(f_mesh[1]))[0]
 
 
+def neighbour_mean(ds, fid: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """The vertex-wise mean of the GT meshes (metres) of the frames before and after ``fid`` in
+    its sequence, ((V, 3), (F, 3)), or None where either is missing, has no GT mesh, or has
+    another topology than ``fid``'s. ``ds``: a :class:`~scanimate.data.dataset.SubjectDataset`
+    of every split (the neighbours of a held-out frame may be training frames)."""
+    from scanimate.data.meshio import read_mesh
+    from scanimate.data.subject_dir import frame_id, parse_frame_id
+    from scanimate.data.units import to_metres
+
+    seq, index = parse_frame_id(fid)
+    paths = [ds.gt_path(i) for i in (frame_id(seq, index - 1), fid, frame_id(seq, index + 1))]
+    if any(p is None for p in paths):
+        return None
+    meshes = [to_metres(read_mesh(p), ds.units)[0] for p in paths]
+    if any(m.vertices.shape != meshes[1].vertices.shape
+           or not np.array_equal(m.faces, meshes[1].faces) for m in meshes):
+        return None
+    mean = 0.5 * (np.asarray(meshes[0].vertices, dtype=np.float64)
+                  + np.asarray(meshes[2].vertices, dtype=np.float64))
+    return mean, np.asarray(meshes[1].faces)
+
+
 def summary(dist: np.ndarray) -> dict:
     """Shares within :data:`THRESHOLDS_MM` and the median and 90th percentile (mm)."""
     if len(dist) == 0:
@@ -151,6 +180,8 @@ def main() -> int:
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--training-scans", action="store_true",
                         help="also each run's training scans, reposed into the frame's pose")
+    parser.add_argument("--neighbours", action="store_true",
+                        help="also the mean of the GT meshes of the frames before and after")
     args = parser.parse_args()
 
     from scanimate.animate.avatar import Avatar
@@ -165,6 +196,7 @@ def main() -> int:
         runs[name or run] = Avatar(run)
     training = ({name: training_scans(avatar, args.subject) for name, avatar in runs.items()}
                 if args.training_scans else {})
+    everything = SubjectDataset(args.subject) if args.neighbours else None
     result: dict = {}
     for split in [s for s in args.split.split(",") if s]:
         ds = SubjectDataset(args.subject, split=split)
@@ -200,6 +232,10 @@ def main() -> int:
                     motion = avatar.frame_motion(frame, args.subject)  # None: pose alone
                     fits[name] = (canonical, faces,
                                   avatar.canonical_mesh(frame.pose, args.res, motion=motion))
+            if everything is not None:
+                around = neighbour_mean(everything, fid)
+                if around is not None:
+                    meshes["GT of the two neighbour frames, averaged"] = around
             inside = region_points(*samples, joints, posed_body.vertices, posed_body.faces)[0]
             dist = region_distances(inside, meshes)
             for name, (canonical, faces, f_mesh) in fits.items():

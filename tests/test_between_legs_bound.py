@@ -98,3 +98,31 @@ def test_nearest_pose_reads_the_joints_not_the_global_orientation(bound):
     assert bound.nearest_pose(query, poses) == "b"
     query[3:] = poses["c"][3:]
     assert bound.nearest_pose(query, poses) == "c"
+
+
+def test_neighbour_mean_averages_the_frames_around_and_needs_both_with_one_topology(
+        bound, tmp_path):
+    """GT meshes of walk_0000 .. walk_0002 moved 0, 0.1 and 0.3 m along x: the mean of the
+    first and the last is 0.15 m; the first and last frames lack a neighbour, and a neighbour
+    with another topology gives no mean."""
+    box = trimesh.creation.box()
+    paths = {}
+    for i, shift in enumerate((0.0, 0.1, 0.3)):
+        paths[f"walk_{i:04d}"] = tmp_path / f"walk_{i:04d}.ply"
+        trimesh.Trimesh(box.vertices + [shift, 0, 0], box.faces).export(paths[f"walk_{i:04d}"])
+    other = tmp_path / "odd.ply"
+    trimesh.Trimesh(box.vertices, box.faces[:, ::-1]).export(other)
+
+    class Frames:
+        units = "m"
+
+        def gt_path(self, fid):
+            return paths.get(fid)
+
+    mean, faces = bound.neighbour_mean(Frames(), "walk_0001")
+    np.testing.assert_allclose(mean, box.vertices + [0.15, 0, 0], atol=1e-6)
+    np.testing.assert_array_equal(faces, box.faces)
+    assert bound.neighbour_mean(Frames(), "walk_0000") is None
+    assert bound.neighbour_mean(Frames(), "walk_0002") is None
+    paths["walk_0002"] = other
+    assert bound.neighbour_mean(Frames(), "walk_0001") is None
