@@ -138,26 +138,29 @@ def canonical_fit(inside: np.ndarray | None, scan_vertices: np.ndarray, canonica
                                    np.asarray(f_mesh[1]))[0]
 
 
-def neighbour_mean(ds, fid: str) -> tuple[np.ndarray, np.ndarray] | None:
+def neighbour_mean(ds, fid: str, reference: tuple[np.ndarray, np.ndarray]
+                   ) -> tuple[np.ndarray, np.ndarray] | None:
     """The vertex-wise mean of the GT meshes (metres) of the frames before and after ``fid`` in
     its sequence, ((V, 3), (F, 3)), or None where either is missing, has no GT mesh, or has
-    another topology than ``fid``'s. ``ds``: a :class:`~scanimate.data.dataset.SubjectDataset`
-    of every split (the neighbours of a held-out frame may be training frames)."""
+    another topology than ``reference``, ``fid``'s own GT mesh ((V, 3), (F, 3)) as the caller
+    read it. ``ds``: a :class:`~scanimate.data.dataset.SubjectDataset` of every split (the
+    neighbours of a held-out frame may be training frames)."""
     from scanimate.data.meshio import read_mesh
     from scanimate.data.subject_dir import frame_id, parse_frame_id
     from scanimate.data.units import to_metres
 
     seq, index = parse_frame_id(fid)
-    paths = [ds.gt_path(i) for i in (frame_id(seq, index - 1), fid, frame_id(seq, index + 1))]
+    paths = [ds.gt_path(frame_id(seq, index + step)) for step in (-1, 1)]
     if any(p is None for p in paths):
         return None
     meshes = [to_metres(read_mesh(p), ds.units)[0] for p in paths]
-    if any(m.vertices.shape != meshes[1].vertices.shape
-           or not np.array_equal(m.faces, meshes[1].faces) for m in meshes):
+    vertices, faces = np.asarray(reference[0]), np.asarray(reference[1])
+    if any(m.vertices.shape != vertices.shape or not np.array_equal(m.faces, faces)
+           for m in meshes):
         return None
     mean = 0.5 * (np.asarray(meshes[0].vertices, dtype=np.float64)
-                  + np.asarray(meshes[2].vertices, dtype=np.float64))
-    return mean, np.asarray(meshes[1].faces)
+                  + np.asarray(meshes[1].vertices, dtype=np.float64))
+    return mean, faces
 
 
 def summary(dist: np.ndarray) -> dict:
@@ -233,7 +236,7 @@ def main() -> int:
                     fits[name] = (canonical, faces,
                                   avatar.canonical_mesh(frame.pose, args.res, motion=motion))
             if everything is not None:
-                around = neighbour_mean(everything, fid)
+                around = neighbour_mean(everything, fid, (reference.vertices, reference.faces))
                 if around is not None:
                     meshes["GT of the two neighbour frames, averaged"] = around
             inside = region_points(*samples, joints, posed_body.vertices, posed_body.faces)[0]

@@ -119,10 +119,11 @@ def test_neighbour_mean_averages_the_frames_around_and_needs_both_with_one_topol
         def gt_path(self, fid):
             return paths.get(fid)
 
-    mean, faces = bound.neighbour_mean(Frames(), "walk_0001")
+    own = (box.vertices + [0.1, 0, 0], box.faces)  # walk_0001's GT, as the caller read it
+    mean, faces = bound.neighbour_mean(Frames(), "walk_0001", own)
     np.testing.assert_allclose(mean, box.vertices + [0.15, 0, 0], atol=1e-6)
     np.testing.assert_array_equal(faces, box.faces)
-    assert bound.neighbour_mean(Frames(), "walk_0000") is None
-    assert bound.neighbour_mean(Frames(), "walk_0002") is None
+    assert bound.neighbour_mean(Frames(), "walk_0000", own) is None
+    assert bound.neighbour_mean(Frames(), "walk_0002", own) is None
     paths["walk_0002"] = other
-    assert bound.neighbour_mean(Frames(), "walk_0001") is None
+    assert bound.neighbour_mean(Frames(), "walk_0001", own) is None
