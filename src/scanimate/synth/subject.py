@@ -49,7 +49,6 @@ class Preset:
     subdivisions: int = 1
     workers: int = 2
     interp_every: int = 5
-    cloth_lead_in: float = 0.0
 
 
 PRESETS: dict[str, Preset] = {
@@ -115,7 +114,7 @@ def make_config(
         noise_mm: scanner position noise (standard deviation, millimetres).
         pose_noise: standard deviation (radians) added to the written body-fit pose.
         cloth_lead_in: periods of each looping motion simulated before its first frame
-            (:class:`~scanimate.synth.cloth.simulate.ClothParams`; None: the preset's).
+            (:class:`~scanimate.synth.cloth.simulate.ClothParams`; None: its default, 0).
 
     Raises:
         ConfigError: unknown preset or units, bad numbers, repeated sequence names.
@@ -129,7 +128,7 @@ def make_config(
         raise ConfigError("noise levels must be >= 0")
     if cell_mm is not None and not cell_mm > 0:
         raise ConfigError("the remeshing cell must be > 0 mm")
-    lead_in = p.cloth_lead_in if cloth_lead_in is None else float(cloth_lead_in)
+    lead_in = ClothParams.lead_in if cloth_lead_in is None else float(cloth_lead_in)
     if not (np.isfinite(lead_in) and lead_in >= 0):
         raise ConfigError(f"the cloth lead-in must be >= 0 periods, got {lead_in}")
     names = p.garments if garments is None else garments
